@@ -1,0 +1,35 @@
+# The verbs a user types. Everything installs into .venv from pyproject.toml,
+# MPI included (the mpich wheel provides mpirun).
+PYTHON ?= python3
+VENV   ?= .venv
+BIN     = $(VENV)/bin
+STAMP   = $(VENV)/.installed
+NP     ?= 2
+
+.PHONY: install run test test-slow test-all bench check clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test,analysis]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+# The default job: the built-in default scene on $(NP) ranks (overwrites its result file).
+run: $(STAMP)
+	$(BIN)/mpirun -n $(NP) $(BIN)/mcwave run --force
+
+# The default test suite (what CI runs): everything not marked slow.
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -m slow
+
+test-all: $(STAMP)
+	$(BIN)/python -m pytest -m "slow or not slow"
+
+clean:
+	rm -rf $(VENV) results build *.egg-info .pytest_cache .hypothesis
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -1,0 +1,107 @@
+"""Command line: `mcwave [run] [SCENE ...]`, `mcwave show FILE`.
+
+Only rank 0 prints. Every McwaveError becomes one line on stderr and exit code 2;
+anything else is a bug: its traceback is printed and, under MPI, the job is aborted
+so that no rank hangs.
+"""
+import argparse
+import os
+import sys
+
+from .errors import McwaveError, RunError
+
+COMMANDS = ("run", "show")
+
+
+def _parser():
+    p = argparse.ArgumentParser(prog="mcwave", description="Monte Carlo of stress propagation "
+                                "in granular media (q-model, three-leg lattice, stochastic wave equation).")
+    sub = p.add_subparsers(dest="command")
+    r = sub.add_parser("run", help="run scenes in turn (default: the built-in default scene)")
+    r.add_argument("scenes", nargs="*", metavar="SCENE.toml")
+    r.add_argument("--force", action="store_true", help="overwrite existing result files")
+    r.add_argument("--quiet", action="store_true", help="no progress line and no summary")
+    r.add_argument("--max-time", type=float, metavar="S", help="stop cleanly after S seconds")
+    r.add_argument("--checkpoint-every", type=float, metavar="S",
+                   help="write the result file every S seconds while running")
+    s = sub.add_parser("show", help="print a readable summary of a result file")
+    s.add_argument("file")
+    return p
+
+
+def _normalise(argv):
+    """`mcwave` alone runs the default scene; `mcwave a.toml` means `mcwave run a.toml`."""
+    if not argv or (argv[0] not in COMMANDS and argv[0] not in ("-h", "--help")):
+        return ["run"] + list(argv)
+    return list(argv)
+
+
+def main(argv=None):
+    """Entry point of the `mcwave` console script; returns the exit code."""
+    argv = _normalise(sys.argv[1:] if argv is None else argv)
+    args = _parser().parse_args(argv)
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD
+    root = comm.Get_rank() == 0
+    try:
+        if args.command == "show":
+            if root:
+                _show(args.file)
+            return 0
+        return _run(args, comm)
+    except McwaveError as e:
+        if root:
+            print(f"mcwave: error: {e}", file=sys.stderr)
+        return 2
+    except Exception:
+        import traceback
+
+        traceback.print_exc()
+        sys.stderr.flush()
+        if comm.Get_size() > 1:
+            comm.Abort(1)
+        return 1
+
+
+def _show(path):
+    from .store import open_result
+    from .summary import describe_file
+
+    with open_result(path) as f:
+        print(describe_file(f))
+
+
+def _run(args, comm):
+    from .ensemble import RunOptions
+    from .runner import run_scene
+    from .scene import default_scene_path, load_scene
+    from .store import check_writable
+    from .summary import run_header, section_rows, table
+
+    root = comm.Get_rank() == 0
+    if args.max_time is not None and not args.max_time > 0:
+        raise RunError(f"--max-time: must be > 0, got {args.max_time:g}")
+    if args.checkpoint_every is not None and not args.checkpoint_every > 0:
+        raise RunError(f"--checkpoint-every: must be > 0, got {args.checkpoint_every:g}")
+    paths = args.scenes or [default_scene_path()]
+    scenes = [load_scene(p) for p in paths]
+    outputs = [os.path.abspath(s.output) for s in scenes]
+    for i, o in enumerate(outputs):
+        if o in outputs[:i]:
+            raise RunError(f"{scenes[i].source}: output.path {scenes[i].output} is also the output of "
+                           f"{scenes[outputs.index(o)].source}")
+    if root:
+        for s in scenes:
+            check_writable(s.output, overwrite=args.force)
+    comm.Barrier()
+    progress = root and not args.quiet and sys.stderr.isatty()
+    for s in scenes:
+        opts = RunOptions(progress=progress, max_time=args.max_time,
+                          checkpoint_every=args.checkpoint_every, label=os.path.basename(s.source))
+        _, result, sections = run_scene(s, comm, opts, force=args.force)
+        if root and not args.quiet:
+            print(run_header(s, result))
+            print(table(section_rows(sections)))
+            print()
+    return 0

@@ -1,0 +1,128 @@
+"""What every model offers the ensemble engine.
+
+A model owns a state (a tuple of arrays of shape (K, L, B): load channel, site,
+realisation, the realisation axis innermost and contiguous), advances it layer by
+layer with a numba kernel, and exposes the stress field that observables read.
+Sites are indexed j = 0..L-1 with horizontal position x = (j - L//2) * dx, so the
+point load sits at j = L//2; layer n lies at depth z = n * dz. Layer 0 is the loaded
+top row; gravity adds its weight to every layer n >= 1, so the mean stress at depth
+n is (top load)/L + n * gravity in every model (PHYSICS.md E2, E7).
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+from .. import rng
+from ..errors import SceneError
+
+
+class Model:
+    """Base class; subclasses set `kind`, `n_fields` and implement the kernel calls."""
+
+    kind = "?"
+    n_fields = 1
+    has_rays = True
+    negative_quantities = ("stress",)
+
+    def __init__(self, scene):
+        self.scene = scene
+        self.spec = scene.model
+        self.L = scene.lattice.width
+        self.depth = scene.lattice.depth
+        self.centre = self.L // 2
+        self.medium_key = rng.stream_key(scene.ensemble.seed, rng.STREAM_MEDIUM)
+
+    # ---- geometry and physics, in physical units unless said otherwise
+    dx = 1.0
+    dz = 1.0
+
+    @property
+    def c0(self):
+        """Bare ray speed (physical units, dx per dz); 0 for models without rays."""
+        return self.c0_cells * self.dx / self.dz
+
+    @property
+    def c0_cells(self):
+        raise NotImplementedError
+
+    def diffusion_cells(self):
+        """Rough per-layer growth of a peak's variance, in cells^2 (for wrap-around checks)."""
+        raise NotImplementedError
+
+    def reach_cells(self, depth):
+        """How far from its source a load's signal spreads by `depth`, with a margin."""
+        return self.c0_cells * depth + 4.0 * math.sqrt(self.diffusion_cells() * depth) + 2.0
+
+    def cone_halfwidth(self, depth):
+        """Half-width (sites) of the light cone |x| <= c0 z at `depth`."""
+        return int(math.floor(self.c0_cells * depth + 1e-9))
+
+    def check(self):
+        """Physics validation of the scene; raises SceneError naming the key."""
+        obs = self.scene.observables
+        half = self.L / 2.0
+        H = self.depth
+        if obs.response or (obs.negative and self.scene.load.point != 0.0):
+            need = self.reach_cells(H)
+            if need >= half:
+                raise SceneError(
+                    f"lattice.width: {self.L} is too narrow: the response to the point load spreads "
+                    f"{need:.0f} sites either side by depth {H}, and would wrap around the periodic box "
+                    f"(need width > {2 * need:.0f})")
+        if obs.correlation:
+            need = 2.0 * self.reach_cells(H)
+            if need >= half:
+                raise SceneError(
+                    f"lattice.width: {self.L} is too narrow for the correlation: rays from one top site "
+                    f"reach {need:.0f} sites apart by depth {H} (need width > {2 * need:.0f})")
+
+    # ---- state and kernels
+    def new_state(self, K, B):
+        return tuple(np.zeros((K, self.L, B)) for _ in range(self.n_fields))
+
+    def set_top(self, state, k, top):
+        """Load channel k: stress on the top row, shape (L, B)."""
+        state[0][k] = top
+
+    def advance(self, state, gravity, rid0, n_from, n_to):
+        """Advance all channels from layer n_from to n_to (gravity: per-channel weights)."""
+        raise NotImplementedError
+
+    def stress(self, state, n):
+        """The vertical stress at the current layer n, shape (K, L, B)."""
+        return state[0]
+
+    def negative_fractions(self, state, rid0, n, k, i0, i1):
+        """Per-realisation fractions of negative quantities on sites [i0, i1) of channel k
+        at layer n, for the batch starting at realisation rid0.
+
+        Returns {name: array (B,)}; every model has 'stress'."""
+        return {"stress": negative_fraction(self.stress(state, n)[k], i0, i1)}
+
+    def site_updates(self, realisations, channels):
+        return float(realisations) * channels * self.L * self.depth
+
+
+NEGATIVE_RTOL = 1e-12  # a value counts as negative below -NEGATIVE_RTOL * mean |value|
+
+
+@njit(cache=True)
+def negative_fraction(field, i0, i1):
+    """Fraction of sites i0 <= i < i1 with field[i, b] < -1e-12 * mean |field[., b]|, per b."""
+    L, B = field.shape
+    scale = np.zeros(B)
+    for i in range(i0, i1):
+        for b in range(B):
+            scale[b] += abs(field[i, b])
+    out = np.zeros(B)
+    n = i1 - i0
+    for b in range(B):
+        scale[b] *= NEGATIVE_RTOL / n
+    for i in range(i0, i1):
+        for b in range(B):
+            if field[i, b] < -scale[b]:
+                out[b] += 1.0
+    for b in range(B):
+        out[b] /= n
+    return out

@@ -1,0 +1,144 @@
+"""Random three-leg lattice (PHYSICS.md 1.2, seed eqs. wemicro1/2).
+
+Grain (i, n) rests on (i-1, n+1), (i, n+1), (i+1, n+1). With X = Fx / tan(psi), the
+vertical components sent down its right and left legs are
+
+    R = 1/2 [(1-p) Ft + X],     Lg = 1/2 [(1-p) Ft - X]
+
+and the grain below receives Ft = w0 + p Ft(i) + R(i-1) + Lg(i+1), X = R(i-1) - Lg(i+1),
+with p that of the *emitting* grain. Working with X instead of Fx makes the kernel
+independent of tan(psi): positions are x = i tan(psi) (layer spacing 1), so the bare
+ray speed is c0 = sqrt(1 - <p>) tan(psi) (E5, E6). A leg is tensile when R < 0 or Lg < 0.
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+from .. import rng
+from .base import Model, negative_fraction
+
+
+@njit(inline="always")
+def _legs_row(F, X, p, R, Lg):
+    """Leg forces of one row: R, Lg (vertical components) from F, X and per-realisation p."""
+    for b in range(F.shape[0]):
+        a = (1.0 - p[b]) * F[b]
+        R[b] = 0.5 * (a + X[b])
+        Lg[b] = 0.5 * (a - X[b])
+
+
+@njit(inline="always")
+def _update_row(F, X, p, Rprev, Lnext, g):
+    for b in range(F.shape[0]):
+        F[b] = g + p[b] * F[b] + Rprev[b] + Lnext[b]
+        X[b] = Rprev[b] - Lnext[b]
+
+
+@njit(cache=True)
+def _layer(F, X, P, g, buf):
+    """One layer for one channel, in place, periodic in i. P: p per (site, realisation).
+
+    Row i is updated from R of old row i-1 and Lg of old row i+1; the R of a row is
+    saved before that row is overwritten. buf: scratch of shape (5, B)."""
+    L = F.shape[0]
+    Rprev, Rcur, Rnext, Lnext, Lwrap = buf[0], buf[1], buf[2], buf[3], buf[4]
+    _legs_row(F[L - 1], X[L - 1], P[L - 1], Rprev, Lnext)
+    _legs_row(F[0], X[0], P[0], Rcur, Lwrap)
+    for i in range(L - 1):
+        _legs_row(F[i + 1], X[i + 1], P[i + 1], Rnext, Lnext)
+        _update_row(F[i], X[i], P[i], Rprev, Lnext, g)
+        Rprev, Rcur, Rnext = Rcur, Rnext, Rprev
+    _update_row(F[L - 1], X[L - 1], P[L - 1], Rprev, Lwrap, g)
+
+
+@njit(cache=True)
+def _draw_p(P, key, n, rid0, lo, hi):
+    kn = rng.layer_key(key, n)
+    w = hi - lo
+    for i in range(P.shape[0]):
+        ki = rng.site_key(kn, i)
+        for b in range(P.shape[1]):
+            P[i, b] = lo + w * rng.uniform01(ki, rid0 + b)
+
+
+@njit(cache=True)
+def advance(F, X, gravity, key, rid0, n_from, n_to, p_lo, p_hi, P, buf):
+    """Advance F, X (K, L, B) from layer n_from to n_to; p ~ U[p_lo, p_hi] per grain.
+
+    P (L, B) and buf (5, B) are scratch. Gravity adds gravity[k] to every new layer."""
+    K = F.shape[0]
+    random = p_hi > p_lo
+    if not random:
+        P[:, :] = p_lo
+    for n in range(n_from, n_to):
+        if random:
+            _draw_p(P, key, n, rid0, p_lo, p_hi)
+        for k in range(K):
+            _layer(F[k], X[k], P, gravity[k], buf)
+
+
+@njit(cache=True)
+def tensile_fraction(F, X, key, rid0, n, p_lo, p_hi, i0, i1):
+    """Per realisation, the fraction of diagonal legs emitted by sites [i0, i1) of layer n
+    that are tensile (R or Lg below -1e-12 * mean |Ft| of the region)."""
+    B = F.shape[1]
+    kn = rng.layer_key(key, n)
+    scale = np.zeros(B)
+    for i in range(i0, i1):
+        for b in range(B):
+            scale[b] += abs(F[i, b])
+    for b in range(B):
+        scale[b] *= 1e-12 / (i1 - i0)
+    out = np.zeros(B)
+    for i in range(i0, i1):
+        ki = rng.site_key(kn, i)
+        for b in range(B):
+            p = p_lo
+            if p_hi > p_lo:
+                p = p_lo + (p_hi - p_lo) * rng.uniform01(ki, rid0 + b)
+            a = (1.0 - p) * F[i, b]
+            if 0.5 * (a + X[i, b]) < -scale[b]:
+                out[b] += 1.0
+            if 0.5 * (a - X[i, b]) < -scale[b]:
+                out[b] += 1.0
+    for b in range(B):
+        out[b] /= 2.0 * (i1 - i0)
+    return out
+
+
+class ThreeLegModel(Model):
+    """The random three-leg lattice on a periodic strip."""
+
+    kind = "threeleg"
+    n_fields = 2
+    negative_quantities = ("stress", "tensile_legs")
+
+    def __init__(self, scene):
+        super().__init__(scene)
+        self.dx = self.spec.tan_psi
+        p = self.spec.p
+        self.p_lo, self.p_hi = (p.a, p.a) if p.kind == "fixed" else (p.a, p.b)
+
+    @property
+    def c0_cells(self):
+        return math.sqrt(1.0 - self.spec.p.mean)
+
+    def diffusion_cells(self):
+        # per-peak variance ~ p n / 2 (E5); the largest p bounds the spread of one realisation
+        return max(self.p_hi, 0.05) / 2.0
+
+    def new_state(self, K, B):
+        F = np.zeros((K, self.L, B))
+        X = np.zeros((K, self.L, B))
+        return (F, X, np.empty((self.L, B)), np.empty((5, B)))
+
+    def advance(self, state, gravity, rid0, n_from, n_to):
+        F, X, P, buf = state
+        advance(F, X, gravity, self.medium_key, rid0, n_from, n_to, self.p_lo, self.p_hi, P, buf)
+
+    def negative_fractions(self, state, rid0, n, k, i0, i1):
+        F, X = state[0][k], state[1][k]
+        return {"stress": negative_fraction(F, i0, i1),
+                "tensile_legs": tensile_fraction(F, X, self.medium_key, rid0,
+                                                 n, self.p_lo, self.p_hi, i0, i1)}

@@ -1,0 +1,72 @@
+"""Common machinery of observables: tallies keyed by depth, merged totals, and the
+delete-a-group jackknife used for nonlinear estimators (c_R, widths, beta)."""
+import numpy as np
+
+from ..stats import Counts, Moments, jackknife, merge_all
+
+MAX_JACKKNIFE_GROUPS = 100
+
+
+def key(name, di):
+    return f"{name}@{di}"
+
+
+class Observable:
+    """Base class. Subclasses set `name`, `channels` and implement the hooks."""
+
+    name = "?"
+    channels = ()
+
+    def __init__(self, plan):
+        self.plan = plan
+        self.scene = plan.scene
+        self.model = plan.model
+        self.depths = plan.depths
+
+    def new_tally(self):
+        """An empty block tally: {key: Moments | Counts}."""
+        raise NotImplementedError
+
+    def accumulate(self, tally, di, n, batch):
+        """Add the batch's state at recorded depth index di (layer n) to the tally."""
+        raise NotImplementedError
+
+    def finalize(self, total, blocks):
+        """Turn the merged tally and the per-block tallies (in block order) into a Section."""
+        raise NotImplementedError
+
+    # helpers for subclasses
+    def moments(self, total, name):
+        """Per-depth Moments of `name`, stacked: (n, mean (nd, ...), stderr (nd, ...))."""
+        ms = [total[key(name, di)] for di in range(len(self.depths))]
+        return ms[0].n, np.stack([m.mean for m in ms]), np.stack([m.stderr for m in ms])
+
+
+def jackknife_groups(blocks, estimator):
+    """Jackknife over at most MAX_JACKKNIFE_GROUPS groups of consecutive blocks.
+
+    `estimator(tally)` maps a merged tally to an array of estimates. Returns
+    (estimate on all blocks, jackknife standard error)."""
+    n = len(blocks)
+    full = np.asarray(estimator(merge_all(blocks)), dtype=np.float64)
+    groups = min(n, MAX_JACKKNIFE_GROUPS)
+    if groups < 2:
+        return full, np.full_like(full, np.nan)
+    edges = np.linspace(0, n, groups + 1).round().astype(int)
+    group_tallies = [merge_all(blocks[a:b]) for a, b in zip(edges[:-1], edges[1:])]
+    prefix = [None]            # prefix[g]: groups before g merged; suffix[g]: g and after
+    for t in group_tallies[:-1]:
+        prefix.append(t if prefix[-1] is None else merge_all([prefix[-1], t]))
+    suffix = [None] * (groups + 1)
+    for g in range(groups - 1, 0, -1):
+        t = group_tallies[g]
+        suffix[g] = t if suffix[g + 1] is None else merge_all([t, suffix[g + 1]])
+    loo = []
+    for g in range(groups):
+        parts = [t for t in (prefix[g], suffix[g + 1]) if t is not None]
+        loo.append(np.asarray(estimator(merge_all(parts)), dtype=np.float64))
+    _, err = jackknife(np.stack(loo))
+    return full, err
+
+
+__all__ = ["Observable", "Moments", "Counts", "key", "jackknife_groups"]

@@ -1,0 +1,83 @@
+"""Averaged response to the point load, its peaks, and the renormalised ray speed c_R."""
+import numpy as np
+
+from .. import peaks
+from ..results import Quantity, Row, Section
+from .base import Moments, Observable, jackknife_groups, key
+
+
+class Response(Observable):
+    """<G(x, z)>: stress per site at the recorded depths per unit point load."""
+
+    name = "response"
+    channels = ("point",)
+
+    def new_tally(self):
+        return {key("G", di): Moments.empty(self.model.L) for di in range(len(self.depths))}
+
+    def accumulate(self, tally, di, n, batch):
+        field = batch.stress(n)[batch.channel("point")]
+        tally[key("G", di)].add(field / self.scene.load.point)
+
+    # ---- estimators on a merged tally
+    def _profiles(self, tally):
+        return np.stack([tally[key("G", di)].mean for di in range(len(self.depths))])
+
+    def peak_table(self, tally):
+        """Per depth: right and left peak positions and widths (physical units); for
+        models without rays, the centroid and width of the single peak."""
+        m = self.model
+        out = []
+        for g in self._profiles(tally):
+            if m.has_rays:
+                out.append(peaks.two_peaks(g, m.centre))
+            else:
+                out.append(peaks.central_peak(g, m.centre))
+        return np.asarray(out) * m.dx
+
+    def ray_speed(self, tally):
+        table = self.peak_table(tally)
+        z = np.asarray(self.depths, dtype=np.float64) * self.model.dz
+        use = z > 0
+        if not use.any():
+            return np.nan
+        return peaks.ray_speed(z[use], 0.5 * (table[use, 0] - table[use, 1]))
+
+    def finalize(self, total, blocks):
+        m = self.model
+        n, mean, err = self.moments(total, "G")
+        x = (np.arange(m.L) - m.centre) * m.dx
+        z = np.asarray(self.depths, dtype=np.float64) * m.dz
+        table, table_err = jackknife_groups(blocks, self.peak_table)
+        q = {
+            "x": Quantity(x, "length (dx)", "horizontal position of each site"),
+            "depth": Quantity(np.asarray(self.depths), "layers", "recorded depths (layer index n)"),
+            "z": Quantity(z, "length (dz)", "recorded depths in physical units"),
+            "G": Quantity(mean, "fraction of the point load per site",
+                          "averaged response <G(x, z)> (rows: recorded depths)", err, n,
+                          "standard error over realisations"),
+        }
+        rows = []
+        if m.has_rays:
+            q["peak_right"] = _col(table, table_err, 0, n, "position of the right peak")
+            q["peak_left"] = _col(table, table_err, 1, n, "position of the left peak")
+            q["width_right"] = _col(table, table_err, 2, n, "rms width of the right peak")
+            q["width_left"] = _col(table, table_err, 3, n, "rms width of the left peak")
+            c, c_err = jackknife_groups(blocks, lambda t: np.array([self.ray_speed(t)]))
+            q["c_R"] = Quantity(c, "dx per dz", "renormalised ray speed: slope of the half peak "
+                                "separation against depth", c_err, n, "jackknife over blocks")
+            q["c0"] = Quantity(np.array([m.c0]), "dx per dz", "bare ray speed of the model")
+            rows.append(Row("c_R (ray speed)", c[0], c_err[0], m.c0, "reference: bare c0"))
+            rows.append(Row(f"peak width at n={self.depths[-1]}", 0.5 * (table[-1, 2] + table[-1, 3]),
+                            0.5 * np.hypot(table_err[-1, 2], table_err[-1, 3])))
+        else:
+            q["peak_centre"] = _col(table, table_err, 0, n, "centroid of the response")
+            q["width"] = _col(table, table_err, 1, n, "rms width of the response")
+            rows.append(Row(f"response width^2 at n={self.depths[-1]}", table[-1, 1] ** 2,
+                            2 * table[-1, 1] * table_err[-1, 1]))
+        return Section(self.name, q, {"channel": "point", "point_load": self.scene.load.point}, rows)
+
+
+def _col(table, err, j, n, description):
+    return Quantity(table[:, j], "length (dx)", description + " at each recorded depth",
+                    err[:, j], n, "jackknife over blocks")

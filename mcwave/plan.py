@@ -1,0 +1,156 @@
+"""From a scene to the work of one block: the model, the load channels, the observables.
+
+Only what the scene asks for is simulated. Each load an observable needs becomes a
+channel, and all channels travel through the same medium realisation in one pass,
+stacked along the kernels' first axis:
+
+    point  the point load F at x = 0 on the top row, no gravity (response, negative)
+    body   gravity plus the full random overload, if any (histogram, negative)
+    fluct  the zero-mean part of the random overload, no gravity (correlation)
+
+The kernels run only down to the deepest recorded depth.
+"""
+import numpy as np
+from numba import njit
+
+from . import rng
+from .errors import RunError
+from .models import model_for
+from .observables import observables_for
+
+CHANNELS = ("point", "body", "fluct")
+_DIST_CODES = {"fixed": 0, "uniform": 1, "exponential": 2}
+
+
+@njit(cache=True)
+def overload_rows(key, rid0, L, B, code, a, b, shift):
+    """Random overload on the top row, shape (L, B), minus `shift`: fixed a (code 0),
+    uniform on [a, b] (1), exponential of mean a (2); one draw per (realisation, site)."""
+    out = np.empty((L, B))
+    kn = rng.layer_key(key, 0)
+    for i in range(L):
+        ki = rng.site_key(kn, i)
+        for j in range(B):
+            if code == 0:
+                v = a
+            elif code == 1:
+                v = a + (b - a) * rng.uniform01(ki, rid0 + j)
+            else:
+                v = -a * np.log1p(-rng.uniform01(ki, rid0 + j))
+            out[i, j] = v - shift
+    return out
+
+
+def channel_names(scene):
+    """The load channels a scene needs, in the fixed order of CHANNELS."""
+    obs, load = scene.observables, scene.load
+    body_load = load.gravity > 0 or load.overload is not None
+    need = {
+        "point": obs.response or (obs.negative and load.point != 0.0),
+        "body": obs.histogram is not None or (obs.negative and body_load),
+        "fluct": obs.correlation,
+    }
+    return tuple(c for c in CHANNELS if need[c])
+
+
+class Batch:
+    """The state of B realisations starting at id rid0, as observables see it."""
+
+    def __init__(self, plan, rid0, B):
+        self.plan = plan
+        self.rid0 = rid0
+        self.B = B
+        self.state = plan.model.new_state(len(plan.channel_names), B)
+
+    def channel(self, name):
+        return self.plan.channel_index[name]
+
+    def stress(self, n):
+        return self.plan.model.stress(self.state, n)
+
+
+class Plan:
+    """Everything needed to compute blocks of a scene."""
+
+    def __init__(self, scene):
+        self.scene = scene
+        self.model = model_for(scene)
+        self.depths = scene.observables.depths
+        self.channel_names = channel_names(scene)
+        self.channel_index = {c: k for k, c in enumerate(self.channel_names)}
+        load = scene.load
+        self.gravity = np.array([load.gravity if c == "body" else 0.0 for c in self.channel_names])
+        self.overload_key = rng.stream_key(scene.ensemble.seed, rng.STREAM_OVERLOAD)
+        self.observables = observables_for(self)
+
+    @property
+    def n_layers(self):
+        """Layers actually simulated: down to the deepest recorded depth."""
+        return self.depths[-1]
+
+    def site_updates(self, realisations):
+        return float(realisations) * len(self.channel_names) * self.model.L * self.n_layers
+
+    def top_row(self, channel, rid0, B):
+        L, load = self.model.L, self.scene.load
+        if channel == "point":
+            top = np.zeros((L, B))
+            top[self.model.centre] = load.point
+            return top
+        o = load.overload
+        if o is None:
+            return np.zeros((L, B))
+        shift = o.mean if channel == "fluct" else 0.0
+        return overload_rows(self.overload_key, rid0, L, B, _DIST_CODES[o.kind], o.a, o.b, shift)
+
+    def new_tallies(self):
+        return {o.name: o.new_tally() for o in self.observables}
+
+    def run_batch(self, tallies, rid0, B):
+        """Simulate realisations rid0 .. rid0+B-1 and add them to the block tallies."""
+        batch = Batch(self, rid0, B)
+        for c, k in self.channel_index.items():
+            self.model.set_top(batch.state, k, self.top_row(c, rid0, B))
+        n = 0
+        for di, d in enumerate(self.depths):
+            if d > n:
+                self.model.advance(batch.state, self.gravity, rid0, n, d)
+                n = d
+            self._check_finite(batch, n)
+            for o in self.observables:
+                o.accumulate(tallies[o.name], di, n, batch)
+
+    def compute_block(self, block_id):
+        """Block tallies {observable: tally} of one block, realisations in id order."""
+        start, stop = self.scene.ensemble.block_range(block_id)
+        tallies = self.new_tallies()
+        step = self.scene.ensemble.batch
+        for rid0 in range(start, stop, step):
+            self.run_batch(tallies, rid0, min(step, stop - rid0))
+        return tallies
+
+    def warmup(self):
+        """Compile (or load from cache) every kernel on a one-realisation batch."""
+        self.run_batch(self.new_tallies(), 0, 1)
+
+    def _check_finite(self, batch, n):
+        s = batch.stress(n)
+        if np.isfinite(s).all():
+            return
+        bad = np.argwhere(~np.isfinite(s))[0]
+        rid = batch.rid0 + int(bad[2])
+        layer = self.first_nonfinite_layer(rid, n)
+        raise RunError(f"non-finite stress in realisation {rid} (channel {self.channel_names[bad[0]]}) "
+                       f"first at layer {layer}, site {int(bad[1]) - self.model.centre:+d}; "
+                       f"the scheme is unstable for this scene")
+
+    def first_nonfinite_layer(self, rid, n_max):
+        """Re-run one realisation layer by layer to find where it first goes non-finite."""
+        batch = Batch(self, rid, 1)
+        for c, k in self.channel_index.items():
+            self.model.set_top(batch.state, k, self.top_row(c, rid, 1))
+        for n in range(n_max):
+            self.model.advance(batch.state, self.gravity, rid, n, n + 1)
+            if not np.isfinite(batch.stress(n + 1)).all():
+                return n + 1
+        return n_max

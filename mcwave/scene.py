@@ -1,0 +1,364 @@
+"""Scenes: what a job simulates, read from TOML and validated before any work.
+
+A scene names the model and its disorder, the lattice, the load, the observables and
+the depths at which to record them, the ensemble and the output file. `load_scene`
+returns a frozen `Scene` or raises `SceneError` naming the offending key. The full
+key reference is in the README ("Scene files").
+"""
+import dataclasses
+import os
+from dataclasses import dataclass, field
+from importlib import resources
+
+try:
+    import tomllib
+except ImportError:  # Python 3.10
+    import tomli as tomllib
+
+from .errors import SceneError
+from .schema import Table
+
+MODEL_KINDS = ("threeleg", "qmodel", "wave")
+OBSERVABLES = ("response", "negative", "histogram", "correlation")
+MAX_SEED = 2**63 - 1
+
+
+@dataclass(frozen=True)
+class Dist:
+    """A scalar distribution: 'fixed' (a = b = value), 'uniform' on [a, b], or
+    'exponential' with mean a."""
+
+    kind: str
+    a: float
+    b: float = 0.0
+
+    @property
+    def random(self):
+        return self.kind == "exponential" or (self.kind == "uniform" and self.b > self.a)
+
+    @property
+    def mean(self):
+        return self.a if self.kind in ("fixed", "exponential") else 0.5 * (self.a + self.b)
+
+    @property
+    def variance(self):
+        if self.kind == "uniform":
+            return (self.b - self.a) ** 2 / 12.0
+        return self.a**2 if self.kind == "exponential" else 0.0
+
+    def describe(self):
+        if self.kind == "fixed":
+            return f"{self.a:g}"
+        if self.kind == "uniform":
+            return f"U[{self.a:g}, {self.b:g}]"
+        return f"Exp(mean {self.a:g})"
+
+
+@dataclass(frozen=True)
+class ThreeLeg:
+    """Random three-leg lattice (PHYSICS.md 1.2): p of the emitting grain ~ `p`."""
+
+    tan_psi: float
+    p: Dist
+
+
+@dataclass(frozen=True)
+class QModel:
+    """Scalar q-model (PHYSICS.md 1.1): q+ of the emitting grain ~ `q`."""
+
+    q: Dist
+
+
+@dataclass(frozen=True)
+class Wave:
+    """Stochastic wave equation (PHYSICS.md 1.3) on a leapfrog grid.
+
+    `noise` is the half-width eps of v ~ U[-eps, eps], constant over cells of `ell`
+    sites and `tau` layers (tau = 0 means frozen, never redrawn)."""
+
+    c0: float
+    courant: float
+    dx: float
+    noise: float
+    ell: int
+    tau: int
+
+    @property
+    def frozen(self):
+        return self.tau == 0
+
+
+@dataclass(frozen=True)
+class Lattice:
+    width: int
+    depth: int
+    boundary: str = "periodic"
+
+
+@dataclass(frozen=True)
+class Load:
+    """Point force at x = 0 on the top row, weight per grain, random overload per top site."""
+
+    point: float
+    gravity: float
+    overload: Dist | None
+
+
+@dataclass(frozen=True)
+class Histogram:
+    bins: int
+    lo: float
+    hi: float
+    tail_lo: float
+    tail_hi: float
+
+
+@dataclass(frozen=True)
+class Observables:
+    depths: tuple
+    response: bool
+    negative: bool
+    histogram: Histogram | None
+    correlation: bool
+
+    @property
+    def names(self):
+        on = {"response": self.response, "negative": self.negative,
+              "histogram": self.histogram is not None, "correlation": self.correlation}
+        return tuple(n for n in OBSERVABLES if on[n])
+
+
+@dataclass(frozen=True)
+class Ensemble:
+    realisations: int
+    block: int
+    batch: int
+    seed: int
+
+    @property
+    def n_blocks(self):
+        return -(-self.realisations // self.block)
+
+    def block_range(self, block_id):
+        """Realisation ids [start, stop) of one block."""
+        start = block_id * self.block
+        return start, min(start + self.block, self.realisations)
+
+
+@dataclass(frozen=True)
+class Scene:
+    title: str
+    model: ThreeLeg | QModel | Wave
+    lattice: Lattice
+    load: Load
+    observables: Observables
+    ensemble: Ensemble
+    output: str
+    text: str = field(repr=False)
+    source: str = "<string>"
+
+    @property
+    def kind(self):
+        return {ThreeLeg: "threeleg", QModel: "qmodel", Wave: "wave"}[type(self.model)]
+
+    def replace(self, **changes):
+        return dataclasses.replace(self, **changes)
+
+
+# ------------------------------------------------------------------ loading
+
+
+def default_scene_path():
+    """Path of the built-in default scene shipped inside the package."""
+    return str(resources.files("mcwave") / "scenes" / "default.toml")
+
+
+def load_scene(path):
+    """Read and validate a scene file; raises SceneError naming the problem."""
+    try:
+        with open(path, "rb") as f:
+            raw = f.read()
+    except OSError as e:
+        raise SceneError(f"{path}: cannot read scene ({e.strerror or e})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise SceneError(f"{path}: scene is not UTF-8 text") from None
+    return parse_scene(text, source=str(path))
+
+
+def parse_scene(text, source="<string>"):
+    """Validate scene TOML text and return a Scene."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"{source}: TOML syntax error: {e}") from None
+    try:
+        scene = _build(Table(data, ""), text, source)
+    except SceneError as e:
+        raise SceneError(f"{source}: {e}") from None
+    from .models import model_for
+
+    try:
+        model_for(scene).check()
+    except SceneError as e:
+        raise SceneError(f"{source}: {e}") from None
+    return scene
+
+
+def _build(top, text, source):
+    title = top.string("title", "")
+    lattice = _lattice(top.sub("lattice"))
+    model = _model(top.sub("model"))
+    load = _load(top.sub("load", {}))
+    observables = _observables(top.sub("observables", {}), lattice)
+    ensemble = _ensemble(top.sub("ensemble", {}))
+    output = _output(top.sub("output", {}), source)
+    top.finish()
+    scene = Scene(title, model, lattice, load, observables, ensemble, output, text, source)
+    _check_loads(scene)
+    return scene
+
+
+def _dist(t, lo, hi, kinds=("fixed", "uniform")):
+    """A distribution table {dist = 'uniform', lo, hi} | {dist = 'fixed', value} |
+    {dist = 'exponential', mean}, with support inside [lo, hi]."""
+    kind = t.string("dist", choices=kinds)
+    if kind == "fixed":
+        v = t.number("value", lo=lo, hi=hi)
+        d = Dist("fixed", v, v)
+    elif kind == "uniform":
+        a = t.number("lo", lo=lo, hi=hi)
+        b = t.number("hi", lo=lo, hi=hi)
+        if b < a:
+            raise SceneError(f"{t.key('hi')}: must be >= {t.key('lo')} ({a:g}), got {b:g}")
+        d = Dist("uniform", a, b)
+    else:
+        d = Dist("exponential", t.number("mean", lo=0.0, lo_open=True))
+    t.finish()
+    return d
+
+
+def _model(t):
+    kind = t.string("kind", choices=MODEL_KINDS)
+    if kind == "threeleg":
+        m = ThreeLeg(tan_psi=t.number("tan_psi", 1.0, lo=0.0, lo_open=True, hi=1e6),
+                     p=_dist(t.sub("p", {"dist": "fixed", "value": 0.5}), 0.0, 1.0))
+    elif kind == "qmodel":
+        q = _dist(t.sub("q", {"dist": "uniform", "lo": 0.0, "hi": 1.0}), 0.0, 1.0)
+        m = QModel(q=q)
+    else:
+        m = _wave(t)
+    t.finish()
+    return m
+
+
+def _wave(t):
+    c0 = t.number("c0", 1.0, lo=0.0, lo_open=True, hi=1e6)
+    r = t.number("courant", 0.5, lo=0.0, lo_open=True, hi=1.0)
+    dx = t.number("dx", 1.0, lo=0.0, lo_open=True, hi=1e6)
+    n = t.sub("noise", {})
+    eps = n.number("amplitude", 0.0, lo=0.0)
+    if eps >= 1.0:
+        raise SceneError(f"{n.key('amplitude')}: must be < 1 so that 1 + v > 0 everywhere "
+                         f"(the equation loses hyperbolicity where 1 + v <= 0), got {eps:g}")
+    ell = n.integer("ell", 1, lo=1)
+    tau_raw = n.raw("tau", 1)
+    if tau_raw == "frozen":
+        tau = 0
+    elif isinstance(tau_raw, int) and not isinstance(tau_raw, bool) and tau_raw >= 1:
+        tau = tau_raw
+    else:
+        raise SceneError(f"{n.key('tau')}: expected a positive integer (layers) or \"frozen\", "
+                         f"got {tau_raw!r}")
+    n.finish()
+    if r * r * (1.0 + eps) > 1.0 + 1e-12:
+        raise SceneError(f"model.courant: CFL violated: courant^2 * (1 + noise.amplitude) = "
+                         f"{r * r * (1 + eps):.6g} > 1 (leapfrog is unstable)")
+    return Wave(c0=c0, courant=r, dx=dx, noise=eps, ell=ell, tau=tau)
+
+
+def _lattice(t):
+    width = t.integer("width", lo=4, hi=10**8)
+    depth = t.integer("depth", lo=1, hi=10**8)
+    boundary = t.string("boundary", "periodic", choices=("periodic",))
+    t.finish()
+    return Lattice(width, depth, boundary)
+
+
+def _load(t):
+    point = t.number("point", 0.0)
+    gravity = t.number("gravity", 0.0, lo=0.0)
+    overload = None
+    if t.has("overload"):
+        overload = _dist(t.sub("overload"), None, None, kinds=("fixed", "uniform", "exponential"))
+    t.finish()
+    return Load(point, gravity, overload)
+
+
+def _observables(t, lattice):
+    depths = t.int_list("depths", [lattice.depth], lo=0, hi=lattice.depth)
+    if len(set(depths)) != len(depths) or depths != sorted(depths):
+        raise SceneError(f"{t.key('depths')}: must be strictly increasing, got {depths}")
+    response = _switch(t, "response")
+    negative = _switch(t, "negative")
+    correlation = _switch(t, "correlation")
+    histogram = None
+    if t.has("histogram"):
+        h = t.raw("histogram")
+        if isinstance(h, bool):
+            histogram = _histogram(Table({}, t.key("histogram"))) if h else None
+        else:
+            histogram = _histogram(t.sub("histogram"))
+    t.finish()
+    obs = Observables(tuple(depths), response, negative, histogram, correlation)
+    if not obs.names:
+        raise SceneError("observables: none requested (set response, negative, histogram or correlation)")
+    return obs
+
+
+def _switch(t, name):
+    """An observable without options: `name = true`."""
+    return t.boolean(name, False)
+
+
+def _histogram(t):
+    bins = t.integer("bins", 240, lo=2, hi=10**6)
+    lo, hi = t.number_pair("range", [-2.0, 10.0])
+    tail_lo, tail_hi = t.number_pair("tail", [1.5, hi])
+    if tail_lo < lo or tail_hi > hi:
+        raise SceneError(f"{t.key('tail')}: must lie inside range [{lo:g}, {hi:g}]")
+    t.finish()
+    return Histogram(bins, lo, hi, tail_lo, tail_hi)
+
+
+def _ensemble(t):
+    realisations = t.integer("realisations", 1024, lo=1, hi=10**12)
+    block = t.integer("block", min(realisations, 64), lo=1, hi=10**9)
+    batch = t.integer("batch", min(block, 64), lo=1, hi=block)
+    seed = t.integer("seed", 0, lo=0, hi=MAX_SEED)
+    t.finish()
+    return Ensemble(realisations, block, batch, seed)
+
+
+def _output(t, source):
+    default = os.path.splitext(os.path.basename(source))[0] if source != "<string>" else "mcwave"
+    path = t.string("path", os.path.join("results", default + ".h5"))
+    if not path.strip():
+        raise SceneError(f"{t.key('path')}: must not be empty")
+    t.finish()
+    return path
+
+
+def _check_loads(scene):
+    """Each observable needs a load that produces it."""
+    load, obs = scene.load, scene.observables
+    body = load.gravity > 0 or load.overload is not None
+    if obs.response and load.point == 0.0:
+        raise SceneError("observables.response: needs a point load (set load.point, e.g. 1.0)")
+    if obs.histogram is not None and load.gravity == 0.0:
+        raise SceneError("observables.histogram: needs gravity (set load.gravity > 0)")
+    if obs.correlation and (load.overload is None or not load.overload.random):
+        raise SceneError("observables.correlation: needs a random overload (set load.overload)")
+    if obs.negative and load.point == 0.0 and not body:
+        raise SceneError("observables.negative: needs a load (load.point, load.gravity or load.overload)")

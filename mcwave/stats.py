@@ -1,0 +1,125 @@
+"""Block sums that make every merge exact and order-fixed.
+
+A block tally holds, per quantity, either `Moments` (count, mean and sum of squared
+deviations, updated realisation by realisation with Welford's recurrence) or `Counts`
+(integers). Within a block, realisations are added strictly in id order, so the result
+does not depend on how the block was cut into batches; blocks are merged with Chan's
+formula in block-id order, so it does not depend on the number of ranks either.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _welford(mean, m2, n0, x):
+    """Add the columns x[:, b] (b in order) to (mean, m2) that already hold n0 samples."""
+    P, B = x.shape
+    for b in range(B):
+        inv = 1.0 / (n0 + b + 1)
+        for p in range(P):
+            d = x[p, b] - mean[p]
+            mean[p] += d * inv
+            m2[p] += d * (x[p, b] - mean[p])
+
+
+@dataclass
+class Moments:
+    """Running mean and squared deviations of samples of a fixed-shape quantity."""
+
+    n: int
+    mean: np.ndarray
+    m2: np.ndarray
+
+    @classmethod
+    def empty(cls, shape):
+        return cls(0, np.zeros(shape), np.zeros(shape))
+
+    def add(self, samples):
+        """Add samples given as an array of shape (*shape, B), realisations last, in order."""
+        samples = np.asarray(samples, dtype=np.float64)
+        B = samples.shape[-1]
+        _welford(self.mean.reshape(-1), self.m2.reshape(-1), self.n,
+                 np.ascontiguousarray(samples.reshape(-1, B)))
+        self.n += B
+
+    def merged(self, other):
+        """Chan's pairwise merge: self followed by other."""
+        if other.n == 0:
+            return Moments(self.n, self.mean.copy(), self.m2.copy())
+        if self.n == 0:
+            return Moments(other.n, other.mean.copy(), other.m2.copy())
+        n = self.n + other.n
+        d = other.mean - self.mean
+        mean = self.mean + d * (other.n / n)
+        m2 = self.m2 + other.m2 + d * d * (self.n * other.n / n)
+        return Moments(n, mean, m2)
+
+    @property
+    def variance(self):
+        """Sample variance (NaN with fewer than two samples)."""
+        if self.n < 2:
+            return np.full_like(self.mean, np.nan)
+        return self.m2 / (self.n - 1)
+
+    @property
+    def stderr(self):
+        """Standard error of the mean."""
+        return np.sqrt(self.variance / self.n) if self.n >= 2 else np.full_like(self.mean, np.nan)
+
+
+@dataclass
+class Counts:
+    """Integer counts (histograms); merged by addition."""
+
+    counts: np.ndarray
+
+    @classmethod
+    def empty(cls, shape):
+        return cls(np.zeros(shape, dtype=np.int64))
+
+    def merged(self, other):
+        return Counts(self.counts + other.counts)
+
+
+def merge(a, b):
+    """Merge two equal-keyed tallies: Moments/Counts, or (nested) dicts of them."""
+    if isinstance(a, dict):
+        return {k: merge(a[k], b[k]) for k in a}
+    return a.merged(b)
+
+
+def merge_all(tallies):
+    """Merge a non-empty sequence of equal-keyed tallies in order."""
+    tallies = list(tallies)
+    out = tallies[0]
+    for t in tallies[1:]:
+        out = merge(out, t)
+    return out
+
+
+def jackknife(estimates):
+    """Mean and standard error of leave-one-out estimates (axis 0 = left-out block).
+
+    Returns (mean of the estimates, jackknife standard error); NaN error with fewer
+    than two blocks."""
+    est = np.asarray(estimates, dtype=np.float64)
+    m = est.shape[0]
+    centre = est.mean(axis=0)
+    if m < 2:
+        return centre, np.full_like(centre, np.nan)
+    return centre, np.sqrt((m - 1) / m * ((est - centre) ** 2).sum(axis=0))
+
+
+def leave_one_out_means(block_moments):
+    """Means with each block left out in turn, from a list of per-block Moments.
+
+    Returns an array (n_blocks, *shape)."""
+    n = np.array([b.n for b in block_moments], dtype=np.float64)
+    means = np.stack([b.mean for b in block_moments])
+    total = (means * n.reshape((-1,) + (1,) * (means.ndim - 1))).sum(axis=0)
+    N = n.sum()
+    w = n.reshape((-1,) + (1,) * (means.ndim - 1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (total[None] - w * means) / (N - w)

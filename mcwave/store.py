@@ -1,0 +1,181 @@
+"""The HDF5 result file: one per scene, self-describing, written atomically by root.
+
+Layout (README, "Result files"):
+
+    /                 attrs: format, status, stop_reason, provenance (versions, ranks, seed)
+    /scene            the scene's TOML text
+    /timing           attrs: wall_s, compile_s, run_s, site_updates, site_updates_per_s, ...
+    /ensemble         done[n_blocks] (bool); attrs realisations, block, batch, n_blocks
+    /blocks/<obs>/<key>/{n, mean, m2 | counts}   per-block tallies, block id first
+    /<obs>/<name>     estimates, attrs units, description, n_samples, stderr_method;
+    /<obs>/<name>_stderr  their standard errors
+    /summary          the summary table (label, value, stderr, reference, note)
+
+Every write goes to PATH.tmp and is renamed over PATH, so an interrupted write never
+leaves a damaged file behind.
+"""
+import datetime
+import os
+import platform
+
+import h5py
+import numpy as np
+
+from . import __version__
+from .errors import RunError
+from .stats import Counts, Moments
+
+FORMAT = "mcwave-result"
+FORMAT_VERSION = 1
+
+
+def provenance(n_ranks):
+    """Versions and environment stored with every result."""
+    import mpi4py
+    import numba
+    import scipy
+    from mpi4py import MPI
+
+    return {
+        "mcwave_version": __version__,
+        "numpy_version": np.__version__,
+        "numba_version": numba.__version__,
+        "scipy_version": scipy.__version__,
+        "mpi4py_version": mpi4py.__version__,
+        "h5py_version": h5py.__version__,
+        "hdf5_version": h5py.version.hdf5_version,
+        "python_version": platform.python_version(),
+        "mpi_library": MPI.Get_library_version().splitlines()[0].strip(),
+        "n_ranks": n_ranks,
+        "host": platform.node(),
+        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
+def check_writable(path, overwrite=False):
+    """Raise RunError unless `path` can be (over)written; touches nothing on disk."""
+    if os.path.isdir(path):
+        raise RunError(f"output.path: {path} is a directory")
+    if os.path.exists(path) and not overwrite:
+        raise RunError(f"output.path: {path} exists; pass --force to overwrite it or --resume to continue it")
+    parent = os.path.dirname(os.path.abspath(path))
+    probe = parent
+    while not os.path.exists(probe):
+        probe = os.path.dirname(probe)
+    if not os.path.isdir(probe) or not os.access(probe, os.W_OK | os.X_OK):
+        raise RunError(f"output.path: cannot write to {parent} (no permission or not a directory)")
+
+
+def write_result(path, scene, result, sections, status):
+    """Write the whole result file atomically (root only)."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = path + ".tmp"
+    try:
+        with h5py.File(tmp, "w") as f:
+            _write(f, scene, result, sections, status)
+        os.replace(tmp, path)
+    except OSError as e:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise RunError(f"output.path: cannot write {path}: {e.strerror or e}") from None
+
+
+def _write(f, scene, result, sections, status):
+    f.attrs.update({"format": FORMAT, "format_version": FORMAT_VERSION, "status": status,
+                    "stop_reason": result.stop_reason, "title": scene.title, "model": scene.kind,
+                    "seed": scene.ensemble.seed})
+    f.attrs.update(provenance(result.n_ranks))
+    d = f.create_dataset("scene", data=scene.text)
+    d.attrs["source"] = scene.source
+    t = f.create_group("timing")
+    t.attrs.update(result.timings)
+    t.attrs["note"] = "compile_s: numba compilation or cache load (max over ranks); run_s excludes it"
+    e = f.create_group("ensemble")
+    ens = scene.ensemble
+    e.attrs.update({"realisations": ens.realisations, "block": ens.block, "batch": ens.batch,
+                    "n_blocks": ens.n_blocks, "blocks_done": len(result.blocks)})
+    done = np.zeros(ens.n_blocks, dtype=bool)
+    done[list(result.blocks)] = True
+    e.create_dataset("done", data=done)
+    _write_blocks(f.create_group("blocks"), result, ens.n_blocks)
+    rows = []
+    for s in sections:
+        g = f.create_group(s.name)
+        g.attrs.update({k: v for k, v in s.attrs.items()})
+        for name, q in s.quantities.items():
+            ds = g.create_dataset(name, data=np.asarray(q.data))
+            ds.attrs["units"] = q.units
+            ds.attrs["description"] = q.description
+            if q.n_samples is not None:
+                ds.attrs["n_samples"] = q.n_samples
+            if q.stderr is not None:
+                ds.attrs["stderr_method"] = q.method
+                es = g.create_dataset(name + "_stderr", data=np.asarray(q.stderr))
+                es.attrs["units"] = q.units
+                es.attrs["description"] = f"standard error of {name} ({q.method})"
+        rows += [(s.name,) + (r.label, r.value, r.stderr, r.reference, r.note) for r in s.rows]
+    _write_summary(f, rows)
+
+
+def _write_blocks(g, result, n_blocks):
+    ids = sorted(result.blocks)
+    if not ids:
+        return
+    first = result.blocks[ids[0]]
+    for obs, tally in first.items():
+        og = g.create_group(obs)
+        for k, item in tally.items():
+            kg = og.create_group(k)
+            if isinstance(item, Moments):
+                n = np.zeros(n_blocks, dtype=np.int64)
+                mean = np.zeros((n_blocks,) + item.mean.shape)
+                m2 = np.zeros_like(mean)
+                for b in ids:
+                    m = result.blocks[b][obs][k]
+                    n[b], mean[b], m2[b] = m.n, m.mean, m.m2
+                kg.create_dataset("n", data=n)
+                kg.create_dataset("mean", data=mean)
+                kg.create_dataset("m2", data=m2)
+            else:
+                c = np.zeros((n_blocks,) + item.counts.shape, dtype=np.int64)
+                for b in ids:
+                    c[b] = result.blocks[b][obs][k].counts
+                kg.create_dataset("counts", data=c)
+
+
+def _write_summary(f, rows):
+    dt = np.dtype([("observable", h5py.string_dtype()), ("label", h5py.string_dtype()),
+                   ("value", "f8"), ("stderr", "f8"), ("reference", "f8"), ("note", h5py.string_dtype())])
+    f.create_dataset("summary", data=np.array(rows, dtype=dt))
+
+
+# ------------------------------------------------------------------ reading
+
+
+def open_result(path):
+    """Open a result file for reading, checking that it is one."""
+    try:
+        f = h5py.File(path, "r")
+    except (OSError, ValueError) as e:
+        raise RunError(f"{path}: not a readable HDF5 file ({e})") from None
+    if f.attrs.get("format") != FORMAT:
+        f.close()
+        raise RunError(f"{path}: not an mcwave result file")
+    return f
+
+
+def read_blocks(f):
+    """Per-block tallies of a result file: {block id: {obs: {key: Moments|Counts}}}."""
+    done = np.flatnonzero(f["ensemble/done"][()])
+    out = {int(b): {} for b in done}
+    for obs, og in f["blocks"].items():
+        for k, kg in og.items():
+            if "counts" in kg:
+                c = kg["counts"][()]
+                for b in done:
+                    out[int(b)].setdefault(obs, {})[k] = Counts(c[b])
+            else:
+                n, mean, m2 = kg["n"][()], kg["mean"][()], kg["m2"][()]
+                for b in done:
+                    out[int(b)].setdefault(obs, {})[k] = Moments(int(n[b]), mean[b], m2[b])
+    return out
