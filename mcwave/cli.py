@@ -73,7 +73,7 @@ def _show(path):
 
 
 def _run(args, comm):
-    from .ensemble import RunOptions
+    from .ensemble import RunOptions, collective
     from .runner import run_scene
     from .scene import default_scene_path, load_scene
     from .store import check_writable
@@ -91,10 +91,7 @@ def _run(args, comm):
         if o in outputs[:i]:
             raise RunError(f"{scenes[i].source}: output.path {scenes[i].output} is also the output of "
                            f"{scenes[outputs.index(o)].source}")
-    if root:
-        for s in scenes:
-            check_writable(s.output, overwrite=args.force)
-    comm.Barrier()
+    collective(comm, lambda: [check_writable(s.output, overwrite=args.force) for s in scenes] if root else None)
     progress = root and not args.quiet and sys.stderr.isatty()
     for s in scenes:
         opts = RunOptions(progress=progress, max_time=args.max_time,

@@ -78,15 +78,21 @@ def _describe(exc):
 
 
 def collective(comm, fn):
-    """Run fn() on every rank; if it fails anywhere, raise RunError everywhere."""
+    """Run fn() on every rank; if it fails anywhere, raise RunError on every rank.
+
+    A McwaveError keeps its message (it is the user's problem, the same on every
+    rank); anything else is reported with the rank it happened on."""
     try:
         value, err = fn(), None
+    except McwaveError as e:
+        value, err = None, (True, str(e))
     except Exception as e:  # noqa: BLE001 - reported on every rank
-        value, err = None, _describe(e)
+        value, err = None, (False, _describe(e))
     errors = comm.allgather(err)
     for rank, e in enumerate(errors):
         if e:
-            raise RunError(f"rank {rank}: {e.splitlines()[0]}") from None
+            user, msg = e
+            raise RunError(msg if user else f"rank {rank}: {msg.splitlines()[0]}") from None
     return value
 
 
@@ -116,14 +122,17 @@ def run_ensemble(plan, comm, opts=None, done=None, on_checkpoint=None):
             gathered = comm.gather((payload, err, sig.caught), root=0)
             decision = None
             if rank == 0:
-                decision = _decide(gathered, blocks, opts, t_run, r0 + size >= len(pending))
-                if progress:
-                    progress.update(len(blocks))
-                if decision[0] == "go" and opts.checkpoint_every is not None and on_checkpoint \
-                        and time.perf_counter() - last_checkpoint >= opts.checkpoint_every:
-                    _finish_timings(result, plan, compile_s, t_start, t_run)
-                    on_checkpoint(result)
-                    last_checkpoint = time.perf_counter()
+                try:
+                    decision = _decide(gathered, blocks, opts, t_run, r0 + size >= len(pending))
+                    if progress:
+                        progress.update(len(blocks))
+                    if decision[0] == "go" and opts.checkpoint_every is not None and on_checkpoint \
+                            and time.perf_counter() - last_checkpoint >= opts.checkpoint_every:
+                        _finish_timings(result, plan, compile_s, t_start, t_run)
+                        on_checkpoint(result)
+                        last_checkpoint = time.perf_counter()
+                except Exception as e:  # noqa: BLE001 - every rank must hear of it
+                    decision = ("error", _describe(e).splitlines()[0])
             decision = comm.bcast(decision, root=0)
             if decision[0] == "error":
                 if progress:

@@ -1,0 +1,40 @@
+"""The result file describes itself: units and descriptions on every dataset, errors
+and sample counts beside estimates, provenance and timings; block tallies read back."""
+import h5py
+import numpy as np
+
+from mcwave.scene import parse_scene
+from mcwave.stats import merge_all
+from mcwave.store import open_result, read_blocks
+
+from conftest import run_in_process, scene_text
+
+
+def test_layout_and_provenance(tmp_path):
+    s = parse_scene(scene_text('kind = "threeleg"\np = {dist = "uniform", lo = 0.0, hi = 1.0}',
+                               load="point = 1.0\ngravity = 1.0",
+                               observables="depths = [20, 40]\nresponse = true\nnegative = true\nhistogram = true",
+                               ensemble="realisations = 64\nblock = 16\nseed = 3",
+                               output=str(tmp_path / "r.h5")))
+    _, result, _ = run_in_process(s)
+    with open_result(s.output) as f:
+        for k in ("mcwave_version", "numpy_version", "numba_version", "mpi4py_version", "h5py_version",
+                  "n_ranks", "seed", "status"):
+            assert k in f.attrs, k
+        assert f["scene"][()].decode() == s.text
+        for k in ("wall_s", "compile_s", "run_s", "site_updates_per_s"):
+            assert f["timing"].attrs[k] >= 0
+        for group in ("response", "negative", "histogram"):
+            for name, ds in f[group].items():
+                assert ds.attrs["units"] is not None and ds.attrs["description"], (group, name)
+                if not name.endswith("_stderr") and f"{name}_stderr" in f[group]:
+                    assert ds.attrs["n_samples"] == 64
+        assert f["summary"].shape[0] > 0
+        blocks = read_blocks(f)
+    assert sorted(blocks) == sorted(result.blocks)
+    a, b = merge_all(result.ordered()), merge_all([blocks[k] for k in sorted(blocks)])
+    assert np.array_equal(a["response"]["G@1"].mean, b["response"]["G@1"].mean)
+    assert np.array_equal(a["histogram"]["counts@1"].counts, b["histogram"]["counts@1"].counts)
+    with h5py.File(s.output) as f:
+        G = f["response/G"][()]
+    np.testing.assert_allclose(G.sum(axis=1), 1.0, rtol=1e-12)   # E7 on the mean
