@@ -1,59 +1,47 @@
 """Peak positions and widths of averaged responses and correlation functions.
 
-A peak is located by its maximum and measured by local moments: the centroid and rms
-width of the profile inside a window of +-4 widths around it, iterated until the window
-settles. The half-maximum bracket that seeds the width is read off a [1, 2, 1]/4
-smoothed profile, so lattices whose response lives on one sublattice (q-model, leapfrog
-at Courant number 1) are handled like the others. Truncating a Gaussian at +-4 sigma
-lowers its variance by 0.1%, far below the statistical errors of interest.
+A peak is located at its maximum and measured by a Gaussian fitted to its top: a
+quadratic least-squares fit of log g over the contiguous sites where g exceeds half
+the maximum. For a Gaussian peak this is exact; because it uses only the top of the
+peak (+-1.18 sigma), a smooth background such as the coda of back-scattered waves
+between the rays, or the dispersive wake of the leapfrog at Courant number < 1,
+hardly moves it. Peaks narrower than three sites (delta peaks of pure rays, peaks on
+one sublattice) fall back to the centroid and rms width of the five sites around the
+maximum.
 """
 import math
 
 import numpy as np
 
-WINDOW_SIGMAS = 4.0
-_FWHM_PER_SIGMA = 2.0 * math.sqrt(2.0 * math.log(2.0))
-
 
 def local_peak(g, lo, hi):
-    """Centroid and rms width (in sites) of the highest peak of g[lo:hi].
-
-    Returns (position, width) as site indices into g; (nan, nan) if g[lo:hi] has no
-    positive maximum."""
+    """Position and Gaussian width (in sites, as indices into g) of the highest peak of
+    g[lo:hi]; (nan, nan) if g[lo:hi] has no positive maximum."""
     g = np.asarray(g, dtype=np.float64)
     seg = g[lo:hi]
     if seg.size < 3 or not np.isfinite(seg).all():
         return math.nan, math.nan
-    smooth = np.convolve(np.pad(seg, 1, mode="edge"), [0.25, 0.5, 0.25], mode="valid")
-    m = int(np.argmax(smooth))
-    top = smooth[m]
+    m = int(np.argmax(seg))
+    top = seg[m]
     if not top > 0:
         return math.nan, math.nan
-    a = m
-    while a > 0 and smooth[a - 1] > 0.5 * top:
+    a, b = m, m
+    while a > 0 and seg[a - 1] > 0.5 * top:
         a -= 1
-    b = m
-    while b < seg.size - 1 and smooth[b + 1] > 0.5 * top:
+    while b < seg.size - 1 and seg[b + 1] > 0.5 * top:
         b += 1
-    sigma = max(math.sqrt(max(((b - a + 1) / _FWHM_PER_SIGMA) ** 2 - 0.5, 0.0)), 0.5)
-    mu = float(m)
-    sites = np.arange(seg.size, dtype=np.float64)
-    for _ in range(5):
-        half = max(WINDOW_SIGMAS * sigma, 2.0)
-        i0 = max(int(math.floor(mu - half)), 0)
-        i1 = min(int(math.ceil(mu + half)) + 1, seg.size)
-        w = seg[i0:i1]
-        s = w.sum()
-        if not s > 0:
-            return math.nan, math.nan
-        new_mu = float((w * sites[i0:i1]).sum() / s)
-        var = float((w * (sites[i0:i1] - new_mu) ** 2).sum() / s)
-        new_sigma = max(math.sqrt(max(var, 0.0)), 0.5)
-        settled = abs(new_mu - mu) < 1e-9 and abs(new_sigma - sigma) < 1e-9
-        mu, sigma = new_mu, new_sigma
-        if settled:
-            break
-    return lo + mu, math.sqrt(max(var, 0.0))
+    if b - a >= 2:
+        x = np.arange(a, b + 1, dtype=np.float64) - m
+        c2, c1, _ = np.polyfit(x, np.log(seg[a:b + 1]), 2)
+        if c2 < 0:
+            mu = m - c1 / (2.0 * c2)
+            if a - 1 <= mu <= b + 1:
+                return lo + mu, math.sqrt(-1.0 / (2.0 * c2))
+    i0, i1 = max(m - 2, 0), min(m + 3, seg.size)
+    w = np.clip(seg[i0:i1], 0.0, None)
+    x = np.arange(i0, i1, dtype=np.float64)
+    mu = float((w * x).sum() / w.sum())
+    return lo + mu, math.sqrt(max(float((w * (x - mu) ** 2).sum() / w.sum()), 0.0))
 
 
 def two_peaks(g, centre):

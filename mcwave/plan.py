@@ -94,14 +94,24 @@ class Plan:
     def top_row(self, channel, rid0, B):
         L, load = self.model.L, self.scene.load
         if channel == "point":
-            top = np.zeros((L, B))
-            top[self.model.centre] = load.point
-            return top
+            return np.repeat(self.point_profile()[:, None], B, axis=1)
         o = load.overload
         if o is None:
             return np.zeros((L, B))
         shift = o.mean if channel == "fluct" else 0.0
         return overload_rows(self.overload_key, rid0, L, B, _DIST_CODES[o.kind], o.a, o.b, shift)
+
+    def point_profile(self):
+        """The point load on the top row: F at the centre site, or a Gaussian of rms
+        load.point_width sites (cut at 8 widths) normalised to total F."""
+        L, load = self.model.L, self.scene.load
+        top = np.zeros(L)
+        if load.point_width == 0.0:
+            top[self.model.centre] = load.point
+            return top
+        x = np.arange(L) - self.model.centre
+        g = np.where(np.abs(x) <= 8 * load.point_width, np.exp(-0.5 * (x / load.point_width) ** 2), 0.0)
+        return load.point * g / g.sum()
 
     def new_tallies(self):
         return {o.name: o.new_tally() for o in self.observables}

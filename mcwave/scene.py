@@ -97,11 +97,13 @@ class Lattice:
 
 @dataclass(frozen=True)
 class Load:
-    """Point force at x = 0 on the top row, weight per grain, random overload per top site."""
+    """Point force at x = 0 on the top row (spread as a Gaussian of rms `point_width`
+    sites when > 0), weight per grain, random overload per top site."""
 
     point: float
     gravity: float
     overload: Dist | None
+    point_width: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -288,12 +290,13 @@ def _lattice(t):
 
 def _load(t):
     point = t.number("point", 0.0)
+    point_width = t.number("point_width", 0.0, lo=0.0, hi=1e6)
     gravity = t.number("gravity", 0.0, lo=0.0)
     overload = None
     if t.has("overload"):
         overload = _dist(t.sub("overload"), None, None, kinds=("fixed", "uniform", "exponential"))
     t.finish()
-    return Load(point, gravity, overload)
+    return Load(point, gravity, overload, point_width)
 
 
 def _observables(t, lattice):

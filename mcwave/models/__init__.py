@@ -3,11 +3,8 @@
 
 def model_for(scene):
     """The Model object that simulates `scene`."""
+    from .qmodel import QModel
     from .threeleg import ThreeLegModel
+    from .wave import WaveModel
 
-    classes = {"threeleg": ThreeLegModel}
-    if scene.kind not in classes:
-        from ..errors import SceneError
-
-        raise SceneError(f"model.kind: {scene.kind!r} is not implemented yet")
-    return classes[scene.kind](scene)
+    return {"threeleg": ThreeLegModel, "qmodel": QModel, "wave": WaveModel}[scene.kind](scene)

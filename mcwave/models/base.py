@@ -51,8 +51,10 @@ class Model:
         raise NotImplementedError
 
     def reach_cells(self, depth):
-        """How far from its source a load's signal spreads by `depth`, with a margin."""
-        return self.c0_cells * depth + 4.0 * math.sqrt(self.diffusion_cells() * depth) + 2.0
+        """How far from its source a load's signal spreads by `depth`, with a margin
+        (four widths of the spread plus four widths of a smoothed point load)."""
+        return (self.c0_cells * depth + 4.0 * math.sqrt(self.diffusion_cells() * depth)
+                + 4.0 * self.scene.load.point_width + 2.0)
 
     def cone_halfwidth(self, depth):
         """Half-width (sites) of the light cone |x| <= c0 z at `depth`."""

@@ -5,11 +5,13 @@ dict of `stats.Moments` / `stats.Counts`, keys "name@depth_index"), adds a batch
 at each recorded depth, and turns the merged tallies into a `results.Section`.
 """
 from .base import Observable, jackknife_groups
+from .correlation import Correlation
 from .histogram import Histogram
 from .negative import Negative
 from .response import Response
 
-REGISTRY = {"response": Response, "negative": Negative, "histogram": Histogram}
+REGISTRY = {"response": Response, "negative": Negative, "histogram": Histogram,
+            "correlation": Correlation}
 
 
 def observables_for(plan):

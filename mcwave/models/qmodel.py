@@ -1,0 +1,99 @@
+"""Scalar q-model (PHYSICS.md 1.1, seed eq. liudiscret).
+
+    w(i, n+1) = w_g + q+(i-1, n) w(i-1, n) + q-(i+1, n) w(i+1, n),   q+ + q- = 1
+
+q+ belongs to the emitting grain, i.i.d. per grain, so sum_i w is conserved row to row
+(plus w_g per grain). Both sublattices (parities of i + n) are simulated; a point load
+lives on one of them. There are no rays: the averaged response is the unbiased
+binomial walk of variance n when <q+> = 1/2 (E4).
+"""
+import numpy as np
+from numba import njit
+
+from .. import rng
+from .base import Model
+
+
+@njit(inline="always")
+def _split_row(w, q, R, Lg):
+    """Weight sent right (q+ w) and left ((1 - q+) w) by one row."""
+    for b in range(w.shape[0]):
+        R[b] = q[b] * w[b]
+        Lg[b] = w[b] - R[b]
+
+
+@njit(inline="always")
+def _update_row(w, Rprev, Lnext, g):
+    for b in range(w.shape[0]):
+        w[b] = g + Rprev[b] + Lnext[b]
+
+
+@njit(cache=True)
+def _layer(W, Q, g, buf):
+    """One layer for one channel, in place, periodic in i (R of row i-1 is saved before
+    the row is overwritten). buf: scratch (5, B)."""
+    L = W.shape[0]
+    Rprev, Rcur, Rnext, Lnext, Lwrap = buf[0], buf[1], buf[2], buf[3], buf[4]
+    _split_row(W[L - 1], Q[L - 1], Rprev, Lnext)
+    _split_row(W[0], Q[0], Rcur, Lwrap)
+    for i in range(L - 1):
+        _split_row(W[i + 1], Q[i + 1], Rnext, Lnext)
+        _update_row(W[i], Rprev, Lnext, g)
+        Rprev, Rcur, Rnext = Rcur, Rnext, Rprev
+    _update_row(W[L - 1], Rprev, Lwrap, g)
+
+
+@njit(cache=True)
+def _draw_q(Q, key, n, rid0, lo, hi):
+    kn = rng.layer_key(key, n)
+    w = hi - lo
+    for i in range(Q.shape[0]):
+        ki = rng.site_key(kn, i)
+        for b in range(Q.shape[1]):
+            Q[i, b] = lo + w * rng.uniform01(ki, rid0 + b)
+
+
+@njit(cache=True)
+def advance(W, gravity, key, rid0, n_from, n_to, q_lo, q_hi, Q, buf):
+    """Advance W (K, L, B) from layer n_from to n_to; q+ ~ U[q_lo, q_hi] per grain.
+
+    Q (L, B) and buf (5, B) are scratch. Gravity adds gravity[k] to every new layer."""
+    K = W.shape[0]
+    random = q_hi > q_lo
+    if not random:
+        Q[:, :] = q_lo
+    for n in range(n_from, n_to):
+        if random:
+            _draw_q(Q, key, n, rid0, q_lo, q_hi)
+        for k in range(K):
+            _layer(W[k], Q, gravity[k], buf)
+
+
+class QModel(Model):
+    """The scalar q-model on a periodic strip."""
+
+    kind = "qmodel"
+    n_fields = 1
+    has_rays = False
+
+    def __init__(self, scene):
+        super().__init__(scene)
+        q = self.spec.q
+        self.q_lo, self.q_hi = (q.a, q.a) if q.kind == "fixed" else (q.a, q.b)
+
+    @property
+    def c0_cells(self):
+        return 0.0
+
+    def diffusion_cells(self):
+        return 1.0  # E4: the averaged response has variance n after n layers
+
+    def cone_halfwidth(self, depth):
+        return depth  # no light cone: the stencil's reach
+
+    def new_state(self, K, B):
+        return (np.zeros((K, self.L, B)), np.empty((self.L, B)), np.empty((5, B)))
+
+    def advance(self, state, gravity, rid0, n_from, n_to):
+        W, Q, buf = state
+        advance(W, gravity, self.medium_key, rid0, n_from, n_to, self.q_lo, self.q_hi, Q, buf)

@@ -1,0 +1,93 @@
+"""Weight-weight correlation C(D) of the response to the zero-mean part of a random
+overload, without gravity (PHYSICS.md section 3, last bullet; E11, E12).
+
+Per realisation C(D) = (1/L) sum_i y_i y_{i+D} (periodic), computed by FFT one
+realisation at a time so that the numbers do not depend on the batch size. The dataset
+holds the response to the zero-mean part of the overload (the mean load is not run
+through the medium), which is what exposes the side peaks at D = +-2 c_R z."""
+import math
+
+import numpy as np
+
+from .. import peaks
+from ..results import Quantity, Row, Section
+from .base import Moments, Observable, jackknife_groups, key
+
+
+def circular_autocorrelation(y):
+    """(1/L) sum_i y_i y_{i+D} for D = -L//2 .. L - L//2 - 1, for each column of y (L, B)."""
+    L, B = y.shape
+    out = np.empty((L, B))
+    for b in range(B):
+        f = np.fft.rfft(y[:, b])
+        out[:, b] = np.fft.fftshift(np.fft.irfft(f.real**2 + f.imag**2, n=L)) / L
+    return out
+
+
+class Correlation(Observable):
+    name = "correlation"
+    channels = ("fluct",)
+
+    def new_tally(self):
+        return {key("C", di): Moments.empty(self.model.L) for di in range(len(self.depths))}
+
+    def accumulate(self, tally, di, n, batch):
+        y = batch.stress(n)[batch.channel("fluct")]
+        tally[key("C", di)].add(circular_autocorrelation(y))
+
+    def side_region(self, n):
+        """Sites (offsets D > 0, in cells) searched for the side peak at depth n: beyond
+        half the ray separation for models with rays, beyond 4 sqrt(n) otherwise."""
+        m = self.model
+        lo = 0.5 * 2 * m.c0_cells * n if m.has_rays else 4.0 * math.sqrt(max(n, 1))
+        return int(math.ceil(max(lo, 2.0))), m.L - m.centre
+
+    def side_peaks(self, tally):
+        """Per depth: side-peak position D (physical) and height, central height C(0)."""
+        m = self.model
+        out = []
+        for di, n in enumerate(self.depths):
+            C = tally[key("C", di)].mean
+            lo, hi = self.side_region(n)
+            pos, _ = peaks.local_peak(C, m.centre + lo, m.centre + hi)
+            height = C[int(round(pos))] if math.isfinite(pos) else math.nan
+            out.append(((pos - m.centre) * m.dx, height, C[m.centre]))
+        return np.array(out)
+
+    def finalize(self, total, blocks):
+        m = self.model
+        n, mean, err = self.moments(total, "C")
+        table, table_err = jackknife_groups(blocks, self.side_peaks)
+        z = np.asarray(self.depths, dtype=np.float64) * m.dz
+        side_z = []
+        for di, d in enumerate(self.depths):
+            lo, hi = self.side_region(d)
+            sl = slice(m.centre + lo, m.centre + hi)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                side_z.append(np.nanmax(np.where(err[di, sl] > 0, mean[di, sl] / err[di, sl], np.nan)))
+        o = self.scene.load.overload
+        q = {
+            "D": Quantity((np.arange(m.L) - m.centre) * m.dx, "length (dx)", "separation D"),
+            "depth": Quantity(np.asarray(self.depths), "layers", "recorded depths"),
+            "C": Quantity(mean, "stress^2", "C(D) of the response to the zero-mean part of the overload",
+                          err, n, "standard error over realisations"),
+            "central_height": Quantity(table[:, 2], "stress^2", "C(0)", table_err[:, 2], n,
+                                       "jackknife over blocks"),
+            "side_position": Quantity(table[:, 0], "length (dx)", "position of the highest peak at D > 0 "
+                                      "outside the central region", table_err[:, 0], n, "jackknife over blocks"),
+            "side_height": Quantity(table[:, 1], "stress^2", "C at the side-peak position",
+                                    table_err[:, 1], n, "jackknife over blocks"),
+            "side_max_z": Quantity(np.array(side_z), "1", "largest C/stderr in the side region "
+                                   "(a side peak stands out when this is large)"),
+            "side_bare": Quantity(2 * m.c0 * z, "length (dx)", "2 c0 z: side-peak position without disorder"),
+        }
+        rows = [Row(f"C(0) n={self.depths[-1]}", table[-1, 2], table_err[-1, 2],
+                    note=f"overload variance {o.variance:g}")]
+        if m.has_rays:
+            rows.append(Row(f"side peak D n={self.depths[-1]}", table[-1, 0], table_err[-1, 0],
+                            2 * m.c0 * z[-1], "reference: 2 c0 z"))
+        rows.append(Row(f"side region max C/stderr n={self.depths[-1]}", side_z[-1],
+                        note="no side peak expected" if not m.has_rays else ""))
+        attrs = {"channel": "fluct", "part": "zero-mean part of the overload (mean load not run)",
+                 "overload_variance": o.variance}
+        return Section(self.name, q, attrs, rows)
