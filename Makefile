@@ -30,6 +30,15 @@ test-slow: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -m "slow or not slow"
 
+# Throughput of every kernel against plain numpy, 1 and 2 ranks (prints the table).
+bench: $(STAMP)
+	$(BIN)/mcwave bench
+
+# Simulation against theory: the quick suite (a few minutes); CHECK_ARGS= for the full one.
+CHECK_ARGS ?= --quick
+check: $(STAMP)
+	$(BIN)/mpirun -n $(NP) $(BIN)/mcwave check $(CHECK_ARGS)
+
 clean:
 	rm -rf $(VENV) results build *.egg-info .pytest_cache .hypothesis
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

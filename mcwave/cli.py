@@ -1,4 +1,6 @@
-"""Command line: `mcwave [run] [SCENE ...]`, `mcwave show FILE`.
+"""Command line: `mcwave [run] [SCENE ...]`, `mcwave show FILE`, and the tools
+`mcwave bench | check | cost`, each in a module of its own with `configure(parser)`
+and `main(args, comm) -> exit code`.
 
 Only rank 0 prints. Every McwaveError becomes one line on stderr and exit code 2;
 anything else is a bug: its traceback is printed and, under MPI, the job is aborted
@@ -10,7 +12,10 @@ import sys
 
 from .errors import McwaveError, RunError
 
-COMMANDS = ("run", "show")
+TOOLS = {"bench": "throughput of every kernel against plain numpy, and on 2 ranks",
+         "check": "simulation against theory, side by side, with verdicts",
+         "cost": "how the error of a scene's estimates falls with computing time"}
+COMMANDS = ("run", "show") + tuple(TOOLS)
 
 
 def _parser():
@@ -26,7 +31,19 @@ def _parser():
                    help="write the result file every S seconds while running")
     s = sub.add_parser("show", help="print a readable summary of a result file")
     s.add_argument("file")
+    for name, text in TOOLS.items():
+        sub.add_parser(name, help=text, add_help=False)
     return p
+
+
+def _tool_parser(name):
+    """The module and argument parser of a tool command (imported only when used)."""
+    import importlib
+
+    module = importlib.import_module(f"mcwave.{name}")
+    p = argparse.ArgumentParser(prog=f"mcwave {name}", description=TOOLS[name])
+    module.configure(p)
+    return module, p
 
 
 def _normalise(argv):
@@ -39,12 +56,19 @@ def _normalise(argv):
 def main(argv=None):
     """Entry point of the `mcwave` console script; returns the exit code."""
     argv = _normalise(sys.argv[1:] if argv is None else argv)
-    args = _parser().parse_args(argv)
+    tool = None
+    if argv[0] in TOOLS:
+        tool, parser = _tool_parser(argv[0])
+        args = parser.parse_args(argv[1:])
+    else:
+        args = _parser().parse_args(argv)
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD
     root = comm.Get_rank() == 0
     try:
+        if tool is not None:
+            return tool.main(args, comm)
         if args.command == "show":
             if root:
                 _show(args.file)
