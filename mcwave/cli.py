@@ -16,6 +16,7 @@ TOOLS = {"bench": "throughput of every kernel against plain numpy, and on 2 rank
          "check": "simulation against theory, side by side, with verdicts",
          "cost": "how the error of a scene's estimates falls with computing time"}
 COMMANDS = ("run", "show") + tuple(TOOLS)
+EXIT_STOPPED = 3   # stopped cleanly before the end (signal, --max-time): resume later
 
 
 def _parser():
@@ -25,10 +26,15 @@ def _parser():
     r = sub.add_parser("run", help="run scenes in turn (default: the built-in default scene)")
     r.add_argument("scenes", nargs="*", metavar="SCENE.toml")
     r.add_argument("--force", action="store_true", help="overwrite existing result files")
+    r.add_argument("--resume", action="store_true",
+                   help="continue from the checkpoint in each scene's result file (same scene and code)")
+    r.add_argument("--target", metavar="OBS.NAME=SE",
+                   help="stop when that estimate's standard error is below SE (or below P%% of its value)")
     r.add_argument("--quiet", action="store_true", help="no progress line and no summary")
     r.add_argument("--max-time", type=float, metavar="S", help="stop cleanly after S seconds")
     r.add_argument("--checkpoint-every", type=float, metavar="S",
-                   help="write the result file every S seconds while running")
+                   help="write the result file every S seconds while running (default: the scene's "
+                        "run.checkpoint_every, 60 s)")
     s = sub.add_parser("show", help="print a readable summary of a result file")
     s.add_argument("file")
     for name, text in TOOLS.items():
@@ -96,7 +102,48 @@ def _show(path):
         print(describe_file(f))
 
 
+def parse_target(text):
+    """--target OBS.NAME=SE (absolute) or OBS.NAME=P% (relative)."""
+    from .scene import Target
+
+    quantity, sep, bound = text.partition("=")
+    try:
+        if not sep:
+            raise ValueError
+        if bound.endswith("%"):
+            value = float(bound[:-1]) / 100.0
+            target = Target(quantity, relative=value)
+        else:
+            value = float(bound)
+            target = Target(quantity, stderr=value)
+        if not value > 0 or value != value or value == float("inf"):
+            raise ValueError
+    except ValueError:
+        raise RunError(f"--target: expected OBSERVABLE.NAME=STDERR or OBSERVABLE.NAME=PERCENT%, "
+                       f"got {text!r}") from None
+    return target
+
+
+def _with_cli_target(scene, target):
+    """The scene with its run.target replaced, validated like a scene key."""
+    from .errors import SceneError
+    from .plan import Plan
+    from .scene import Run
+
+    if target.observable not in scene.observables.names:
+        raise SceneError(f"{scene.source}: --target: {target.observable!r} is not an observable of this "
+                         f"scene ({', '.join(scene.observables.names)})")
+    s = scene.replace(run=Run(scene.run.checkpoint_every, scene.run.max_time, target))
+    try:
+        Plan(s)
+    except SceneError as e:
+        raise SceneError(f"{scene.source}: {str(e).replace('run.target.quantity', '--target')}") from None
+    return s
+
+
 def _run(args, comm):
+    import time
+
     from .ensemble import RunOptions, collective
     from .runner import run_scene
     from .scene import default_scene_path, load_scene
@@ -104,25 +151,42 @@ def _run(args, comm):
     from .summary import run_header, section_rows, table
 
     root = comm.Get_rank() == 0
-    if args.max_time is not None and not args.max_time > 0:
-        raise RunError(f"--max-time: must be > 0, got {args.max_time:g}")
-    if args.checkpoint_every is not None and not args.checkpoint_every > 0:
-        raise RunError(f"--checkpoint-every: must be > 0, got {args.checkpoint_every:g}")
+    for flag, value in (("--max-time", args.max_time), ("--checkpoint-every", args.checkpoint_every)):
+        if value is not None and not (value > 0 and value < float("inf")):
+            raise RunError(f"{flag}: must be a positive number of seconds, got {value:g}")
+    target = parse_target(args.target) if args.target else None
     paths = args.scenes or [default_scene_path()]
     scenes = [load_scene(p) for p in paths]
+    if target is not None:
+        scenes = [_with_cli_target(s, target) for s in scenes]
     outputs = [os.path.abspath(s.output) for s in scenes]
     for i, o in enumerate(outputs):
         if o in outputs[:i]:
             raise RunError(f"{scenes[i].source}: output.path {scenes[i].output} is also the output of "
                            f"{scenes[outputs.index(o)].source}")
-    collective(comm, lambda: [check_writable(s.output, overwrite=args.force) for s in scenes] if root else None)
+    if not args.resume:
+        collective(comm, lambda: [check_writable(s.output, overwrite=args.force) for s in scenes]
+                   if root else None)
     progress = root and not args.quiet and sys.stderr.isatty()
-    for s in scenes:
-        opts = RunOptions(progress=progress, max_time=args.max_time,
-                          checkpoint_every=args.checkpoint_every, label=os.path.basename(s.source))
-        _, result, sections = run_scene(s, comm, opts, force=args.force)
+    t0 = time.perf_counter()
+    for i, s in enumerate(scenes):
+        left = None if args.max_time is None else args.max_time - (time.perf_counter() - t0)
+        if left is not None and left <= 0:
+            if root:
+                print(f"mcwave: --max-time used up; not started: {', '.join(x.source for x in scenes[i:])}",
+                      file=sys.stderr)
+            return EXIT_STOPPED
+        opts = RunOptions(progress=progress, max_time=left, checkpoint_every=args.checkpoint_every,
+                          label=os.path.basename(s.source))
+        _, result, sections = run_scene(s, comm, opts, force=args.force, resume=args.resume)
+        stopped = comm.bcast(root and not result.complete and "target" not in result.stop_reason, root=0)
         if root and not args.quiet:
             print(run_header(s, result))
             print(table(section_rows(sections)))
             print()
+        if stopped:
+            if root:
+                print(f"mcwave: {s.source}: {result.stop_reason}; partial result in {s.output}, "
+                      f"continue with --resume", file=sys.stderr)
+            return EXIT_STOPPED
     return 0

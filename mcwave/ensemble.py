@@ -25,13 +25,16 @@ class RunOptions:
     progress: bool = False          # rank 0 prints progress on stderr
     max_time: float | None = None   # seconds; stop at a block boundary after this
     checkpoint_every: float | None = None  # seconds between checkpoints (root)
-    stop_rule: object = None        # callable(blocks dict) -> bool, evaluated on root
+    stop_rule: object = None        # callable(blocks dict) -> None | True | prefix length, on root
     label: str = ""
 
 
 @dataclass
 class EnsembleResult:
-    """Root's view of a run: block tallies by id and how the run went."""
+    """Root's view of a run: block tallies by id and how the run went.
+
+    `resumed` holds the ids of blocks taken from a checkpoint; timings count only the
+    blocks computed in this session."""
 
     blocks: dict
     n_blocks: int
@@ -39,6 +42,7 @@ class EnsembleResult:
     stop_reason: str
     n_ranks: int
     timings: dict = field(default_factory=dict)
+    resumed: set = field(default_factory=set)
 
     def ordered(self):
         """Done block tallies in block-id order."""
@@ -105,11 +109,12 @@ def run_ensemble(plan, comm, opts=None, done=None, on_checkpoint=None):
     rank, size = comm.Get_rank(), comm.Get_size()
     n_blocks = plan.scene.ensemble.n_blocks
     blocks = dict(done or {})
+    resumed = set(blocks)
     pending = [b for b in range(n_blocks) if b not in blocks]
     t_start = time.perf_counter()
     compile_s = max(comm.allgather(collective(comm, lambda: _timed(plan.warmup))))
     t_run = time.perf_counter()
-    result = EnsembleResult(blocks, n_blocks, False, "", size)
+    result = EnsembleResult(blocks, n_blocks, False, "", size, resumed=resumed)
     last_checkpoint = time.perf_counter()
     progress = _Progress(plan, opts, len(blocks)) if rank == 0 and opts.progress else None
     with _Signals() as sig:
@@ -175,22 +180,33 @@ def _decide(gathered, blocks, opts, t_run, last_round):
         return ("go", "")
     if opts.max_time is not None and time.perf_counter() - t_run >= opts.max_time:
         return ("stop", f"max_time {opts.max_time:g} s reached")
-    if opts.stop_rule is not None and opts.stop_rule(blocks):
-        return ("stop", "target accuracy reached")
+    if opts.stop_rule is not None:
+        verdict = opts.stop_rule(blocks)
+        if verdict is True:
+            return ("stop", "target accuracy reached")
+        if verdict:
+            for b in [b for b in blocks if b >= verdict]:
+                del blocks[b]
+            return ("stop", f"target accuracy reached after {verdict} blocks")
     return ("go", "")
 
 
 def _finish_timings(result, plan, compile_s, t_start, t_run):
     ens = plan.scene.ensemble
-    n_real = sum(min(ens.block, ens.realisations - b * ens.block) for b in result.blocks)
+
+    def count(ids):
+        return sum(min(ens.block, ens.realisations - b * ens.block) for b in ids)
+
+    n_real = count(result.blocks)
     now = time.perf_counter()
     run_s = now - t_run
-    updates = plan.site_updates(n_real)
+    updates = plan.site_updates(count(b for b in result.blocks if b not in result.resumed))
     result.timings = {
         "wall_s": now - t_start,
         "compile_s": compile_s,
         "run_s": run_s,
         "realisations": n_real,
+        "realisations_resumed": count(result.resumed),
         "site_updates": updates,
         "site_updates_per_s": updates / run_s if run_s > 0 else math.nan,
         "site_updates_per_s_per_rank": updates / run_s / result.n_ranks if run_s > 0 else math.nan,

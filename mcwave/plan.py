@@ -10,15 +10,18 @@ stacked along the kernels' first axis:
 
 The kernels run only down to the deepest recorded depth.
 """
+import os
+
 import numpy as np
 from numba import njit
 
 from . import rng
-from .errors import RunError
+from .errors import RunError, SceneError
 from .models import model_for
 from .observables import observables_for
 
 CHANNELS = ("point", "body", "fluct")
+MEMORY_FRACTION = 0.8   # of the memory available when the scene is validated
 _DIST_CODES = {"fixed": 0, "uniform": 1, "exponential": 2}
 
 
@@ -82,6 +85,27 @@ class Plan:
         self.gravity = np.array([load.gravity if c == "body" else 0.0 for c in self.channel_names])
         self.overload_key = rng.stream_key(scene.ensemble.seed, rng.STREAM_OVERLOAD)
         self.observables = observables_for(self)
+        self.model.check()
+        self._check_target()
+        check_memory(self.memory_estimate())
+
+    def _check_target(self):
+        t = self.scene.run.target
+        if t is None:
+            return
+        obs = next(o for o in self.observables if o.name == t.observable)
+        if t.name not in obs.estimates:
+            raise SceneError(f"run.target.quantity: {t.quantity!r} has no error bar to aim at; "
+                             f"choose one of {', '.join(t.observable + '.' + n for n in obs.estimates)}")
+
+    def memory_estimate(self):
+        """Bytes root needs at most: the batch state and temporaries, plus every block's
+        tally (kept for the jackknife and checkpoints) and the jackknife's merged groups."""
+        ens = self.scene.ensemble
+        K, L, B = len(self.channel_names), self.model.L, ens.batch
+        batch = 8.0 * L * B * (self.model.state_arrays(K) + 3)
+        tally = float(sum(o.tally_bytes() for o in self.observables))
+        return batch + tally * (ens.n_blocks + 2 * min(ens.n_blocks, 100) + 4)
 
     @property
     def n_layers(self):
@@ -164,3 +188,27 @@ class Plan:
             if not np.isfinite(batch.stress(n + 1)).all():
                 return n + 1
         return n_max
+
+
+def available_memory():
+    """Bytes this process may use: MCWAVE_MEMORY_LIMIT if set, else MemAvailable."""
+    limit = os.environ.get("MCWAVE_MEMORY_LIMIT")
+    if limit:
+        return float(limit)
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024.0
+    except OSError:
+        pass
+    return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+
+
+def check_memory(need):
+    """Refuse, before allocating, a scene that would not fit in memory."""
+    have = MEMORY_FRACTION * available_memory()
+    if need > have:
+        raise SceneError(f"ensemble: the run needs about {need / 2**30:.3g} GiB of memory, more than the "
+                         f"{have / 2**30:.3g} GiB available; use a smaller lattice or batch, fewer depths, "
+                         f"or fewer blocks (a larger ensemble.block)")

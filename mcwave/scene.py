@@ -148,6 +148,37 @@ class Ensemble:
 
 
 @dataclass(frozen=True)
+class Target:
+    """Stop when every element of `quantity` ("observable.name") has a standard error
+    below `stderr` (absolute), or below `relative` times its magnitude."""
+
+    quantity: str
+    stderr: float | None = None
+    relative: float | None = None
+
+    @property
+    def observable(self):
+        return self.quantity.split(".", 1)[0]
+
+    @property
+    def name(self):
+        return self.quantity.split(".", 1)[1]
+
+    def describe(self):
+        bound = f"stderr < {self.stderr:g}" if self.stderr is not None else f"stderr < {self.relative:g} x |value|"
+        return f"{self.quantity} {bound}"
+
+
+@dataclass(frozen=True)
+class Run:
+    """How a run is driven: checkpoint interval and stopping rules (seconds)."""
+
+    checkpoint_every: float = 60.0
+    max_time: float | None = None
+    target: Target | None = None
+
+
+@dataclass(frozen=True)
 class Scene:
     title: str
     model: ThreeLeg | QModel | Wave
@@ -158,6 +189,7 @@ class Scene:
     output: str
     text: str = field(repr=False)
     source: str = "<string>"
+    run: Run = Run()
 
     @property
     def kind(self):
@@ -199,10 +231,10 @@ def parse_scene(text, source="<string>"):
         scene = _build(Table(data, ""), text, source)
     except SceneError as e:
         raise SceneError(f"{source}: {e}") from None
-    from .models import model_for
+    from .plan import Plan
 
     try:
-        model_for(scene).check()
+        Plan(scene)    # physics checks of the model, target names, memory estimate
     except SceneError as e:
         raise SceneError(f"{source}: {e}") from None
     return scene
@@ -216,8 +248,9 @@ def _build(top, text, source):
     observables = _observables(top.sub("observables", {}), lattice)
     ensemble = _ensemble(top.sub("ensemble", {}))
     output = _output(top.sub("output", {}), source)
+    run = _run(top.sub("run", {}), observables)
     top.finish()
-    scene = Scene(title, model, lattice, load, observables, ensemble, output, text, source)
+    scene = Scene(title, model, lattice, load, observables, ensemble, output, text, source, run)
     _check_loads(scene)
     return scene
 
@@ -342,6 +375,27 @@ def _ensemble(t):
     seed = t.integer("seed", 0, lo=0, hi=MAX_SEED)
     t.finish()
     return Ensemble(realisations, block, batch, seed)
+
+
+def _run(t, observables):
+    every = t.number("checkpoint_every", 60.0, lo=0.0, lo_open=True)
+    max_time = t.number("max_time", lo=0.0, lo_open=True) if t.has("max_time") else None
+    target = _target(t.sub("target"), observables) if t.has("target") else None
+    t.finish()
+    return Run(every, max_time, target)
+
+
+def _target(t, observables):
+    quantity = t.string("quantity")
+    if quantity.count(".") != 1 or quantity.split(".")[0] not in observables.names:
+        raise SceneError(f"{t.key('quantity')}: {quantity!r} must be 'observable.name' with the observable "
+                         f"one of those requested ({', '.join(observables.names)})")
+    stderr = t.number("stderr", lo=0.0, lo_open=True) if t.has("stderr") else None
+    relative = t.number("relative", lo=0.0, lo_open=True) if t.has("relative") else None
+    if (stderr is None) == (relative is None):
+        raise SceneError(f"{t.key('stderr')}: give exactly one of stderr (absolute) or relative")
+    t.finish()
+    return Target(quantity, stderr, relative)
 
 
 def _output(t, source):

@@ -15,6 +15,8 @@ Every write goes to PATH.tmp and is renamed over PATH, so an interrupted write n
 leaves a damaged file behind.
 """
 import datetime
+import functools
+import hashlib
 import os
 import platform
 
@@ -29,6 +31,22 @@ FORMAT = "mcwave-result"
 FORMAT_VERSION = 1
 
 
+@functools.lru_cache(maxsize=1)
+def code_fingerprint():
+    """sha256 of mcwave's own Python sources: a resume must run the same code."""
+    h = hashlib.sha256()
+    top = os.path.dirname(os.path.abspath(__file__))
+    for folder, dirs, files in sorted(os.walk(top)):
+        dirs.sort()
+        for name in sorted(files):
+            if name.endswith(".py"):
+                path = os.path.join(folder, name)
+                h.update(os.path.relpath(path, top).encode())
+                with open(path, "rb") as f:
+                    h.update(f.read())
+    return h.hexdigest()
+
+
 def provenance(n_ranks):
     """Versions and environment stored with every result."""
     import mpi4py
@@ -38,6 +56,7 @@ def provenance(n_ranks):
 
     return {
         "mcwave_version": __version__,
+        "code_fingerprint": code_fingerprint(),
         "numpy_version": np.__version__,
         "numba_version": numba.__version__,
         "scipy_version": scipy.__version__,

@@ -102,6 +102,10 @@ class Model:
         Returns {name: array (B,)}; every model has 'stress'."""
         return {"stress": negative_fraction(self.stress(state, n)[k], i0, i1)}
 
+    def state_arrays(self, K):
+        """How many (L, B) float64 arrays the state of K channels holds (memory estimate)."""
+        return self.n_fields * K + 1
+
     def site_updates(self, realisations, channels):
         return float(realisations) * channels * self.L * self.depth
 

@@ -124,6 +124,9 @@ class WaveModel(Model):
     def new_state(self, K, B):
         return (np.zeros((2, K, self.L, B)), np.ones((self.L // self.spec.ell, B)), np.empty((3, B)))
 
+    def state_arrays(self, K):
+        return 2 * K + 1
+
     def set_top(self, state, k, top):
         state[0][0, k] = top
 

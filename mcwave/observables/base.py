@@ -16,6 +16,7 @@ class Observable:
 
     name = "?"
     channels = ()
+    estimates = ()     # names of the quantities with error bars (targets may aim at them)
 
     def __init__(self, plan):
         self.plan = plan
@@ -25,6 +26,10 @@ class Observable:
 
     def new_tally(self):
         """An empty block tally: {key: Moments | Counts}."""
+        raise NotImplementedError
+
+    def tally_bytes(self):
+        """Bytes of one block tally (for the memory estimate), computed without allocating."""
         raise NotImplementedError
 
     def accumulate(self, tally, di, n, batch):

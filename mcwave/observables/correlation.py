@@ -28,8 +28,13 @@ class Correlation(Observable):
     name = "correlation"
     channels = ("fluct",)
 
+    estimates = ("C", "central_height", "side_position", "side_height")
+
     def new_tally(self):
         return {key("C", di): Moments.empty(self.model.L) for di in range(len(self.depths))}
+
+    def tally_bytes(self):
+        return 16 * len(self.depths) * self.model.L
 
     def accumulate(self, tally, di, n, batch):
         y = batch.stress(n)[batch.channel("fluct")]

@@ -24,6 +24,11 @@ class Histogram(Observable):
         over = load.overload.mean if load.overload is not None else 0.0
         self.mean_stress = np.array([n * load.gravity + over for n in self.depths])
 
+    estimates = ("P", "below", "above", "beta")
+
+    def tally_bytes(self):
+        return 24 * len(self.depths) * (self.h.bins + 2)
+
     def new_tally(self):
         t = {}
         for di in range(len(self.depths)):

@@ -18,6 +18,13 @@ class Negative(Observable):
         self.channels = tuple(c for c in ("point", "body") if c in plan.channel_names)
         self.quantities = self.model.negative_quantities
 
+    @property
+    def estimates(self):
+        return tuple(f"{c}_{q}" for c in self.channels for q in self.quantities)
+
+    def tally_bytes(self):
+        return 16 * len(self.depths) * len(self.estimates)
+
     def new_tally(self):
         return {key(f"{c}.{q}", di): Moments.empty((1,))
                 for c in self.channels for q in self.quantities for di in range(len(self.depths))}

@@ -12,8 +12,17 @@ class Response(Observable):
     name = "response"
     channels = ("point",)
 
+    @property
+    def estimates(self):
+        if self.model.has_rays:
+            return ("G", "peak_right", "peak_left", "width_right", "width_left", "c_R")
+        return ("G", "peak_centre", "width")
+
     def new_tally(self):
         return {key("G", di): Moments.empty(self.model.L) for di in range(len(self.depths))}
+
+    def tally_bytes(self):
+        return 16 * len(self.depths) * self.model.L
 
     def accumulate(self, tally, di, n, batch):
         field = batch.stress(n)[batch.channel("point")]
