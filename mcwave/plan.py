@@ -19,6 +19,7 @@ from . import rng
 from .errors import RunError, SceneError
 from .models import model_for
 from .observables import observables_for
+from .observables.diagnostics import Diagnostics, site_sums
 
 CHANNELS = ("point", "body", "fluct")
 MEMORY_FRACTION = 0.8   # of the memory available when the scene is validated
@@ -84,7 +85,7 @@ class Plan:
         load = scene.load
         self.gravity = np.array([load.gravity if c == "body" else 0.0 for c in self.channel_names])
         self.overload_key = rng.stream_key(scene.ensemble.seed, rng.STREAM_OVERLOAD)
-        self.observables = observables_for(self)
+        self.observables = observables_for(self) + [Diagnostics(self)]
         self.model.check()
         self._check_target()
         check_memory(self.memory_estimate())
@@ -143,8 +144,7 @@ class Plan:
     def run_batch(self, tallies, rid0, B):
         """Simulate realisations rid0 .. rid0+B-1 and add them to the block tallies."""
         batch = Batch(self, rid0, B)
-        for c, k in self.channel_index.items():
-            self.model.set_top(batch.state, k, self.top_row(c, rid0, B))
+        self.load_top(batch)
         n = 0
         for di, d in enumerate(self.depths):
             if d > n:
@@ -154,8 +154,16 @@ class Plan:
             for o in self.observables:
                 o.accumulate(tallies[o.name], di, n, batch)
 
+    def load_top(self, batch):
+        """Put every channel's load on the top row; remember each realisation's total."""
+        tops = np.stack([self.top_row(c, batch.rid0, batch.B) for c in self.channel_names])
+        batch.top_sums = site_sums(tops)[0]
+        for k in range(len(self.channel_names)):
+            self.model.set_top(batch.state, k, tops[k])
+
     def compute_block(self, block_id):
         """Block tallies {observable: tally} of one block, realisations in id order."""
+        _inject_fault(block_id)
         start, stop = self.scene.ensemble.block_range(block_id)
         tallies = self.new_tallies()
         step = self.scene.ensemble.batch
@@ -181,8 +189,7 @@ class Plan:
     def first_nonfinite_layer(self, rid, n_max):
         """Re-run one realisation layer by layer to find where it first goes non-finite."""
         batch = Batch(self, rid, 1)
-        for c, k in self.channel_index.items():
-            self.model.set_top(batch.state, k, self.top_row(c, rid, 1))
+        self.load_top(batch)
         for n in range(n_max):
             self.model.advance(batch.state, self.gravity, rid, n, n + 1)
             if not np.isfinite(batch.stress(n + 1)).all():
@@ -212,3 +219,16 @@ def check_memory(need):
         raise SceneError(f"ensemble: the run needs about {need / 2**30:.3g} GiB of memory, more than the "
                          f"{have / 2**30:.3g} GiB available; use a smaller lattice or batch, fewer depths, "
                          f"or fewer blocks (a larger ensemble.block)")
+
+
+def _inject_fault(block_id):
+    """Fault injection for the MPI failure tests: MCWAVE_INJECT_FAULT = "raise:B" raises
+    in block B, "exit:B" kills the rank computing it without a word. Unset in real runs."""
+    spec = os.environ.get("MCWAVE_INJECT_FAULT")
+    if not spec:
+        return
+    how, _, where = spec.partition(":")
+    if where and int(where) == block_id:
+        if how == "exit":
+            os._exit(17)
+        raise RuntimeError(f"injected fault in block {block_id}")

@@ -1,8 +1,8 @@
 """Block sums that make every merge exact and order-fixed.
 
 A block tally holds, per quantity, either `Moments` (count, mean and sum of squared
-deviations, updated realisation by realisation with Welford's recurrence) or `Counts`
-(integers). Within a block, realisations are added strictly in id order, so the result
+deviations, updated realisation by realisation with Welford's recurrence), `Counts`
+(integers) or `Extreme` (running maxima). Within a block, realisations are added strictly in id order, so the result
 does not depend on how the block was cut into batches; blocks are merged with Chan's
 formula in block-id order, so it does not depend on the number of ranks either.
 """
@@ -81,6 +81,20 @@ class Counts:
 
     def merged(self, other):
         return Counts(self.counts + other.counts)
+
+
+@dataclass
+class Extreme:
+    """Running maxima (diagnostics such as conservation errors); merged by np.maximum."""
+
+    values: np.ndarray
+
+    @classmethod
+    def empty(cls, shape):
+        return cls(np.zeros(shape))
+
+    def merged(self, other):
+        return Extreme(np.maximum(self.values, other.values))
 
 
 def merge(a, b):

@@ -6,7 +6,7 @@ Layout (README, "Result files"):
     /scene            the scene's TOML text
     /timing           attrs: wall_s, compile_s, run_s, site_updates, site_updates_per_s, ...
     /ensemble         done[n_blocks] (bool); attrs realisations, block, batch, n_blocks
-    /blocks/<obs>/<key>/{n, mean, m2 | counts}   per-block tallies, block id first
+    /blocks/<obs>/<key>/{n, mean, m2 | counts | maximum}   per-block tallies, block id first
     /<obs>/<name>     estimates, attrs units, description, n_samples, stderr_method;
     /<obs>/<name>_stderr  their standard errors
     /summary          the summary table (label, value, stderr, reference, note)
@@ -25,7 +25,7 @@ import numpy as np
 
 from . import __version__
 from .errors import RunError
-from .stats import Counts, Moments
+from .stats import Counts, Extreme, Moments
 
 FORMAT = "mcwave-result"
 FORMAT_VERSION = 1
@@ -155,11 +155,16 @@ def _write_blocks(g, result, n_blocks):
                 kg.create_dataset("n", data=n)
                 kg.create_dataset("mean", data=mean)
                 kg.create_dataset("m2", data=m2)
-            else:
+            elif isinstance(item, Counts):
                 c = np.zeros((n_blocks,) + item.counts.shape, dtype=np.int64)
                 for b in ids:
                     c[b] = result.blocks[b][obs][k].counts
                 kg.create_dataset("counts", data=c)
+            else:
+                m = np.zeros((n_blocks,) + item.values.shape)
+                for b in ids:
+                    m[b] = result.blocks[b][obs][k].values
+                kg.create_dataset("maximum", data=m)
 
 
 def _write_summary(f, rows):
@@ -193,6 +198,10 @@ def read_blocks(f):
                 c = kg["counts"][()]
                 for b in done:
                     out[int(b)].setdefault(obs, {})[k] = Counts(c[b])
+            elif "maximum" in kg:
+                m = kg["maximum"][()]
+                for b in done:
+                    out[int(b)].setdefault(obs, {})[k] = Extreme(m[b])
             else:
                 n, mean, m2 = kg["n"][()], kg["mean"][()], kg["m2"][()]
                 for b in done:

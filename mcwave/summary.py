@@ -6,7 +6,7 @@ def fmt(value, err=math.nan):
     """'value +- err' with the error to two significant digits."""
     if value is None or not math.isfinite(value):
         return "nan"
-    if not math.isfinite(err) or err <= 0:
+    if not math.isfinite(err) or err <= 1e-12 * abs(value):
         return f"{value:.6g}"
     digits = max(0, 1 - int(math.floor(math.log10(err))))
     return f"{value:.{digits}f} +- {err:.2g}"

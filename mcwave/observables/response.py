@@ -1,9 +1,26 @@
-"""Averaged response to the point load, its peaks, and the renormalised ray speed c_R."""
+"""Averaged response to the point load, its peaks, and the renormalised ray speed c_R.
+
+Also how well the mean is resolved: the spread of single responses (sqrt of the summed
+per-site variances), its growth rate per layer (parametric growth under noise that is
+redrawn in time, PHYSICS.md 5.3), and the signal-to-noise ratio of the mean,
+||<G>|| / ||stderr||. Below SNR_BURIED the mean is buried in noise and says so."""
 import numpy as np
 
 from .. import peaks
 from ..results import Quantity, Row, Section
 from .base import Moments, Observable, jackknife_groups, key
+
+
+SNR_BURIED = 3.0
+
+
+def growth_rate(depths, spread):
+    """Least-squares slope of log(spread^2) against layer: the variance growth rate."""
+    n = np.asarray(depths, dtype=np.float64)
+    ok = (n > 0) & np.isfinite(spread) & (spread > 0)
+    if ok.sum() < 2:
+        return np.nan
+    return float(np.polyfit(n[ok], 2.0 * np.log(spread[ok]), 1)[0])
 
 
 class Response(Observable):
@@ -66,7 +83,20 @@ class Response(Observable):
                           "averaged response <G(x, z)> (rows: recorded depths)", err, n,
                           "standard error over realisations"),
         }
-        rows = []
+        spread = np.sqrt(np.nansum(err**2, axis=1) * n)
+        with np.errstate(divide="ignore", invalid="ignore"):   # no noise: infinite SNR
+            snr = np.sqrt((mean**2).sum(axis=1)) / np.sqrt(np.nansum(err**2, axis=1))
+        rate = growth_rate(self.depths, spread)
+        buried = bool(not snr[-1] >= SNR_BURIED)
+        q["spread"] = Quantity(spread, "fraction of the point load", "rms size of single responses' "
+                               "deviation from the mean, sqrt(sum_i var G_i), per depth")
+        q["snr"] = Quantity(snr, "1", "signal to noise of the mean response, ||<G>|| / ||stderr||")
+        q["variance_growth_rate"] = Quantity(np.array([rate]), "1/layer",
+                                             "slope of log(spread^2) against depth (parametric growth)")
+        rows = [Row(f"SNR of <G> n={self.depths[-1]}", snr[-1],
+                    note="BURIED IN NOISE: the mean is not resolved" if buried else "")]
+        if np.isfinite(rate) and rate > 1e-3:
+            rows.append(Row("variance growth rate per layer", rate))
         if m.has_rays:
             q["peak_right"] = _col(table, table_err, 0, n, "position of the right peak")
             q["peak_left"] = _col(table, table_err, 1, n, "position of the left peak")
@@ -76,7 +106,8 @@ class Response(Observable):
             q["c_R"] = Quantity(c, "dx per dz", "renormalised ray speed: slope of the half peak "
                                 "separation against depth", c_err, n, "jackknife over blocks")
             q["c0"] = Quantity(np.array([m.c0]), "dx per dz", "bare ray speed of the model")
-            rows.append(Row("c_R (ray speed)", c[0], c_err[0], m.c0, "reference: bare c0"))
+            rows.append(Row("c_R (ray speed)", c[0], c_err[0], m.c0,
+                            "mean buried in noise" if buried else "reference: bare c0"))
             rows.append(Row(f"peak width at n={self.depths[-1]}", 0.5 * (table[-1, 2] + table[-1, 3]),
                             0.5 * np.hypot(table_err[-1, 2], table_err[-1, 3])))
         else:
@@ -84,7 +115,9 @@ class Response(Observable):
             q["width"] = _col(table, table_err, 1, n, "rms width of the response")
             rows.append(Row(f"response width^2 at n={self.depths[-1]}", table[-1, 1] ** 2,
                             2 * table[-1, 1] * table_err[-1, 1]))
-        return Section(self.name, q, {"channel": "point", "point_load": self.scene.load.point}, rows)
+        attrs = {"channel": "point", "point_load": self.scene.load.point, "point_width": self.scene.load.point_width,
+                 "mean_buried_in_noise": buried, "snr_buried_below": SNR_BURIED}
+        return Section(self.name, q, attrs, rows)
 
 
 def _col(table, err, j, n, description):
