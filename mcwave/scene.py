@@ -324,6 +324,8 @@ def _lattice(t):
 def _load(t):
     point = t.number("point", 0.0)
     point_width = t.number("point_width", 0.0, lo=0.0, hi=1e6)
+    if 0.0 < point_width < 0.1:
+        raise SceneError(f"{t.key('point_width')}: must be 0 (a point) or at least 0.1 sites, got {point_width:g}")
     gravity = t.number("gravity", 0.0, lo=0.0)
     overload = None
     if t.has("overload"):

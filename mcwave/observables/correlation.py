@@ -69,7 +69,8 @@ class Correlation(Observable):
             lo, hi = self.side_region(d)
             sl = slice(m.centre + lo, m.centre + hi)
             with np.errstate(invalid="ignore", divide="ignore"):
-                side_z.append(np.nanmax(np.where(err[di, sl] > 0, mean[di, sl] / err[di, sl], np.nan)))
+                ratio = np.where(err[di, sl] > 0, mean[di, sl] / err[di, sl], np.nan)
+            side_z.append(ratio[np.isfinite(ratio)].max() if np.isfinite(ratio).any() else np.nan)
         o = self.scene.load.overload
         q = {
             "D": Quantity((np.arange(m.L) - m.centre) * m.dx, "length (dx)", "separation D"),
