@@ -10,15 +10,16 @@ from conftest import run_in_process, scene_text
 
 
 def kernel(top, n, r, eps, ell=1, tau=1, gravity=0.0, seed=6, rid0=0, segments=(0,)):
+    """The numba kernel from s[0] = top (zero shear) to layer n, in segments."""
     L, B = top.shape
-    S = np.zeros((2, 1, L, B))
-    S[0, 0] = top
+    P = top[None].copy()
+    S = np.zeros((1, L, B))
     key = rng.stream_key(seed, rng.STREAM_MEDIUM)
-    A, U = np.ones((L // ell, B)), np.empty((3, B))
+    A, U = np.ones((L // ell, B)), np.empty((2, B))
     bounds = list(segments) + [n]
     for a, b in zip(bounds[:-1], bounds[1:]):
-        wave.advance(S, np.array([gravity]), key, rid0, a, b, r * r, eps, ell, tau, A, U)
-    return S[n & 1, 0], key
+        wave.advance(P, S, np.array([gravity]), key, rid0, a, b, r * r, eps, ell, tau, A, U)
+    return P[0], key
 
 
 @pytest.mark.parametrize("eps,ell,tau", [(0.0, 1, 1), (0.4, 1, 1), (0.3, 3, 5), (0.5, 2, 0)])

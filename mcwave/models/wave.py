@@ -1,14 +1,19 @@
-"""Stochastic wave equation d_tt s = d_xx[c0^2 (1 + v) s] (PHYSICS.md 1.3), explicit leapfrog.
+"""Stochastic wave equation d_tt s = d_xx[c0^2 (1 + v) s] (PHYSICS.md 1.3), explicit leapfrog
+in the staggered conservation form.
 
-In grid units (site spacing dx, layer spacing dz = r dx / c0, Courant number r):
+In grid units (site spacing dx, layer spacing dz = r dx / c0, Courant number r), with
+P = sigma_zz on sites and S = sigma_xz (times dz/dx) on the half sites i + 1/2:
 
-    s[n+1] = 2 s[n] - s[n-1] + r^2 (u[i+1] - 2 u[i] + u[i-1]),   u = (1 + v[n]) s[n]
+    S[n+1/2, i+1/2] = S[n-1/2, i+1/2] - r^2 (u[i+1] - u[i]),   u = (1 + v[n]) P[n]
+    P[n+1, i]       = P[n, i] + g - (S[n+1/2, i+1/2] - S[n+1/2, i-1/2])
 
-which is the staggered conservation form d_t P + d_x S = rho, d_t S + d_x[c0^2 (1+v) P] = 0
-eliminated for P: sum_i s is conserved exactly. The first step starts from zero shear,
-s[1] = s[0] + g + r^2/2 (u[i+1] - 2 u[i] + u[i-1]), which at r = 1 sends exactly half
-of a point load along each ray (E8); gravity g enters there and only there, because in
-the conservation form the source cancels from the second difference in time.
+Eliminating S gives the leapfrog of PHYSICS.md, P[n+1] - 2 P[n] + P[n-1] = r^2 D2 u,
+for which mcwave/reference.py is the literal numpy transcription. The staggered form
+is used because sum_i P changes only by the telescoping differences of S plus g L per
+layer: round-off then drifts like a random walk, whereas the two-level leapfrog
+integrates it twice (drift ~ n^(3/2)), which at 10^4 layers breaks E7 at 1e-12. The
+top has zero shear (S = 0 at n = 0), so the first half step uses r^2/2; at r = 1 it
+sends exactly half of a point load along each ray (E8).
 
 Noise: v ~ U[-eps, eps], constant over cells of `ell` sites and `tau` layers (drawn
 with layer counter n // tau and site counter = cell index; tau = 0: frozen, one draw).
@@ -33,61 +38,68 @@ def draw_noise(A, key, layer, rid0, eps):
 
 
 @njit(inline="always")
-def _row(nxt, cur, um, u0, up, a, c, g):
-    for b in range(cur.shape[0]):
-        nxt[b] = a * cur[b] - c[0] * nxt[b] + c[1] * (up[b] - 2.0 * u0[b] + um[b]) + g
-
-
-@njit(cache=True)
-def _step_clean(nxt, cur, a, c, g):
-    """One layer without noise: u = s."""
-    L = cur.shape[0]
-    _row(nxt[0], cur[0], cur[L - 1], cur[0], cur[1], a, c, g)
-    for i in range(1, L - 1):
-        _row(nxt[i], cur[i], cur[i - 1], cur[i], cur[i + 1], a, c, g)
-    _row(nxt[L - 1], cur[L - 1], cur[L - 2], cur[L - 1], cur[0], a, c, g)
+def _u_row(out, P, A):
+    for b in range(P.shape[0]):
+        out[b] = A[b] * P[b]
 
 
 @njit(inline="always")
-def _u_row(out, cur, A):
-    for b in range(cur.shape[0]):
-        out[b] = A[b] * cur[b]
+def _s_row(S, u0, u1, c):
+    for b in range(S.shape[0]):
+        S[b] -= c * (u1[b] - u0[b])
+
+
+@njit(inline="always")
+def _p_row(P, S, Sm, g):
+    for b in range(P.shape[0]):
+        P[b] += g - (S[b] - Sm[b])
 
 
 @njit(cache=True)
-def _step_noisy(nxt, cur, A, ell, a, c, g, U):
-    """One layer with u = (1 + v) s; U (3, B) holds u of rows i-1, i, i+1 in rotation."""
-    L = cur.shape[0]
-    um, u0, up = U[0], U[1], U[2]
-    _u_row(um, cur[L - 1], A[(L - 1) // ell])
-    _u_row(u0, cur[0], A[0])
+def _layer_noisy(P, S, A, ell, c, g, U):
+    """One layer with u = (1 + v) P. S[i] is updated from u of old rows i and i+1, then
+    P[i] from the new S[i], S[i-1]; P[0] waits for S[L-1]. U: scratch (2, B)."""
+    L = P.shape[0]
+    u0, u1 = U[0], U[1]
+    _u_row(u0, P[0], A[0])
     for i in range(L):
         j = i + 1 if i + 1 < L else 0
-        _u_row(up, cur[j], A[j // ell])
-        _row(nxt[i], cur[i], um, u0, up, a, c, g)
-        um, u0, up = u0, up, um
+        _u_row(u1, P[j], A[j // ell])
+        _s_row(S[i], u0, u1, c)
+        if i > 0:
+            _p_row(P[i], S[i], S[i - 1], g)
+        u0, u1 = u1, u0
+    _p_row(P[0], S[0], S[L - 1], g)
 
 
 @njit(cache=True)
-def advance(S, gravity, key, rid0, n_from, n_to, r2, eps, ell, tau, A, U):
-    """Advance the leapfrog state S (2, K, L, B), S[n & 1] = s[n], from layer n_from to n_to.
+def _layer_clean(P, S, c, g):
+    """One layer without noise: u = P."""
+    L = P.shape[0]
+    for i in range(L):
+        j = i + 1 if i + 1 < L else 0
+        _s_row(S[i], P[i], P[j], c)
+        if i > 0:
+            _p_row(P[i], S[i], S[i - 1], g)
+    _p_row(P[0], S[0], S[L - 1], g)
 
-    A (L // ell, B) holds 1 + v of the current noise layer; U (3, B) is scratch."""
-    K = S.shape[1]
+
+@njit(cache=True)
+def advance(P, S, gravity, key, rid0, n_from, n_to, r2, eps, ell, tau, A, U):
+    """Advance P, S (K, L, B) from layer n_from to n_to (S = 0 before the first step).
+
+    A (L // ell, B) holds 1 + v of the current noise layer; U (2, B) is scratch."""
+    K = P.shape[0]
     noisy = eps > 0.0
-    first = np.array([0.0, 0.5 * r2])   # s[1] = s[0] + g + r^2/2 D2 u
-    later = np.array([1.0, r2])         # s[n+1] = 2 s[n] - s[n-1] + r^2 D2 u
     for n in range(n_from, n_to):
         if noisy and (n == n_from or (tau > 0 and n % tau == 0)):
             draw_noise(A, key, n // tau if tau > 0 else 0, rid0, eps)
-        cur, nxt = S[n & 1], S[(n + 1) & 1]
-        a, c = (1.0, first) if n == 0 else (2.0, later)
+        c = 0.5 * r2 if n == 0 else r2
         for k in range(K):
-            g = gravity[k] if n == 0 else 0.0
             if noisy:
-                _step_noisy(nxt[k], cur[k], A, ell, a, c, g, U)
+                _layer_noisy(P[k], S[k], A, ell, c, gravity[k], U)
             else:
-                _step_clean(nxt[k], cur[k], a, c, g)
+                _layer_clean(P[k], S[k], c, gravity[k])
 
 
 class WaveModel(Model):
@@ -122,22 +134,17 @@ class WaveModel(Model):
         super().check()
 
     def new_state(self, K, B):
-        return (np.zeros((2, K, self.L, B)), np.ones((self.L // self.spec.ell, B)), np.empty((3, B)))
+        L = self.L
+        return (np.zeros((K, L, B)), np.zeros((K, L, B)), np.ones((L // self.spec.ell, B)), np.empty((2, B)))
 
     def state_arrays(self, K):
         return 2 * K + 1
 
-    def set_top(self, state, k, top):
-        state[0][0, k] = top
-
     def advance(self, state, gravity, rid0, n_from, n_to):
-        S, A, U = state
+        P, S, A, U = state
         s = self.spec
-        advance(S, gravity, self.medium_key, rid0, n_from, n_to, self.r * self.r, s.noise,
+        advance(P, S, gravity, self.medium_key, rid0, n_from, n_to, self.r * self.r, s.noise,
                 s.ell, s.tau, A, U)
-
-    def stress(self, state, n):
-        return state[0][n & 1]
 
     def noise_layer(self, n):
         """The noise-redraw counter of layer n (0 for frozen noise)."""
