@@ -162,3 +162,28 @@ def test_target_accuracy_stops_reproducibly(tmp_path):
     assert r.returncode == 0, r.stderr
     with h5py.File(d / "out.h5") as f:
         assert f["ensemble"].attrs["blocks_done"] > done and f["response/c_R_stderr"][0] < 0.0008
+
+
+@pytest.mark.parametrize("how,block", [("raise", 21), ("exit", 30)])
+def test_failing_rank_aborts_the_job_and_keeps_the_checkpoint(tmp_path, how, block):
+    """An exception (or a silent death) on one rank stops every rank with the error shown,
+    promptly; the last checkpoint stays readable and resumes to the uninterrupted result."""
+    ref = reference_file(tmp_path)
+    d = tmp_path / how
+    d.mkdir()
+    (d / "scene.toml").write_text(SLOW_SCENE)
+    env = dict(os.environ, MCWAVE_INJECT_FAULT=f"{how}:{block}")
+    t0 = time.time()
+    r = subprocess.run([MPIRUN, "-n", "2", os.path.join(BIN, "mcwave"), "run", "--quiet",
+                        "--checkpoint-every", "0.05", "scene.toml"],
+                       cwd=d, env=env, capture_output=True, text=True, timeout=120)
+    assert time.time() - t0 < 60
+    assert r.returncode != 0
+    if how == "raise":
+        assert r.returncode == 2 and f"injected fault in block {block}" in r.stderr
+        assert "block 21" in r.stderr and r.stderr.count("mcwave: error") == 1
+    st, done = status(d / "out.h5")
+    assert st == "partial" and 0 < done <= block
+    r = mcwave(["run", "--quiet", "--resume", "scene.toml"], cwd=d, np_=2)
+    assert r.returncode == 0, r.stderr
+    assert_files_identical(ref, d / "out.h5")
