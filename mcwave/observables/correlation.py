@@ -47,22 +47,33 @@ class Correlation(Observable):
         lo = 0.5 * 2 * m.c0_cells * n if m.has_rays else 4.0 * math.sqrt(max(n, 1))
         return int(math.ceil(max(lo, 2.0))), m.L - m.centre
 
-    def side_peaks(self, tally):
-        """Per depth: side-peak position D (physical) and height, central height C(0)."""
+    def side_windows(self, tally):
+        """Per depth, the fit window of the side peak, found on this tally's mean."""
         m = self.model
         out = []
         for di, n in enumerate(self.depths):
-            C = tally[key("C", di)].mean
             lo, hi = self.side_region(n)
-            pos, _ = peaks.local_peak(C, m.centre + lo, m.centre + hi)
-            height = C[int(round(pos))] if math.isfinite(pos) else math.nan
+            out.append(peaks.peak_window(tally[key("C", di)].mean, m.centre + lo, m.centre + hi))
+        return out
+
+    def side_peaks(self, tally, windows=None):
+        """Per depth: side-peak position D (physical) and height, central height C(0),
+        the side peak fitted in `windows` (default: found on this tally)."""
+        m = self.model
+        windows = windows if windows is not None else self.side_windows(tally)
+        out = []
+        for di, n in enumerate(self.depths):
+            C = tally[key("C", di)].mean
+            pos, _ = peaks.fit_peak(C, windows[di])
+            height = float(np.interp(pos, np.arange(C.size), C)) if math.isfinite(pos) else math.nan
             out.append(((pos - m.centre) * m.dx, height, C[m.centre]))
         return np.array(out)
 
     def finalize(self, total, blocks):
         m = self.model
         n, mean, err = self.moments(total, "C")
-        table, table_err = jackknife_groups(blocks, self.side_peaks)
+        windows = self.side_windows(total)          # fixed for every jackknife replicate
+        table, table_err = jackknife_groups(blocks, lambda t: self.side_peaks(t, windows))
         z = np.asarray(self.depths, dtype=np.float64) * m.dz
         side_z = []
         for di, d in enumerate(self.depths):

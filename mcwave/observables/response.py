@@ -49,20 +49,30 @@ class Response(Observable):
     def _profiles(self, tally):
         return np.stack([tally[key("G", di)].mean for di in range(len(self.depths))])
 
-    def peak_table(self, tally):
-        """Per depth: right and left peak positions and widths (physical units); for
-        models without rays, the centroid and width of the single peak."""
+    def peak_windows(self, tally):
+        """Per depth, the fit windows of the two peaks, found on this tally's mean (None
+        for models without rays)."""
+        if not self.model.has_rays:
+            return None
+        return [peaks.two_peak_windows(g, self.model.centre) for g in self._profiles(tally)]
+
+    def peak_table(self, tally, windows=None):
+        """Per depth: right and left peak positions and widths (physical units), fitted in
+        `windows` (default: found on this tally); for models without rays, the centroid
+        and width of the single peak."""
         m = self.model
+        if m.has_rays and windows is None:
+            windows = self.peak_windows(tally)
         out = []
-        for g in self._profiles(tally):
+        for di, g in enumerate(self._profiles(tally)):
             if m.has_rays:
-                out.append(peaks.two_peaks(g, m.centre))
+                out.append(peaks.two_peaks(g, m.centre, windows[di]))
             else:
                 out.append(peaks.central_peak(g, m.centre))
         return np.asarray(out) * m.dx
 
-    def ray_speed(self, tally):
-        table = self.peak_table(tally)
+    def ray_speed(self, tally, windows=None):
+        table = self.peak_table(tally, windows)
         z = np.asarray(self.depths, dtype=np.float64) * self.model.dz
         use = z > 0
         if not use.any():
@@ -74,7 +84,8 @@ class Response(Observable):
         n, mean, err = self.moments(total, "G")
         x = (np.arange(m.L) - m.centre) * m.dx
         z = np.asarray(self.depths, dtype=np.float64) * m.dz
-        table, table_err = jackknife_groups(blocks, self.peak_table)
+        windows = self.peak_windows(total)         # fixed for every jackknife replicate
+        table, table_err = jackknife_groups(blocks, lambda t: self.peak_table(t, windows))
         q = {
             "x": Quantity(x, "length (dx)", "horizontal position of each site"),
             "depth": Quantity(np.asarray(self.depths), "layers", "recorded depths (layer index n)"),
@@ -102,7 +113,7 @@ class Response(Observable):
             q["peak_left"] = _col(table, table_err, 1, n, "position of the left peak")
             q["width_right"] = _col(table, table_err, 2, n, "rms width of the right peak")
             q["width_left"] = _col(table, table_err, 3, n, "rms width of the left peak")
-            c, c_err = jackknife_groups(blocks, lambda t: np.array([self.ray_speed(t)]))
+            c, c_err = jackknife_groups(blocks, lambda t: np.array([self.ray_speed(t, windows)]))
             q["c_R"] = Quantity(c, "dx per dz", "renormalised ray speed: slope of the half peak "
                                 "separation against depth", c_err, n, "jackknife over blocks")
             q["c0"] = Quantity(np.array([m.c0]), "dx per dz", "bare ray speed of the model")

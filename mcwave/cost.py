@@ -1,0 +1,367 @@
+"""`mcwave cost SCENE`: what accuracy costs in time, measured on the scene itself.
+
+1. Statistical error against realisations and core-seconds: the scene runs once; its
+   blocks, cut into disjoint groups of 1, 2, 4, ... blocks, give independent estimates
+   whose scatter is the error at that number of realisations; it is fitted to N^rate
+   (rate = -1/2 for a healthy estimator) and converted to core-seconds with the
+   measured time per realisation (compile time excluded).
+2. Discretisation error (wave equation): the scene is rerun with the grid refined by
+   f = 1, 2, 4 at fixed physics: dx/f, and width, depth, recorded depths, noise cells
+   `ell`, noise time `tau` and the point load's width all times f. Noise is drawn per
+   (cell, noise layer), so every grid sees the *same* medium realisation by
+   realisation, and the differences between grids, which share that medium's
+   fluctuations, are measured more precisely than the estimates themselves (a paired
+   jackknife over blocks). Richardson's rule gives
+   the order p, the continuum value and each grid's error.
+3. The table: for a range of target errors eps, the grid needed (discretisation error
+   below eps/sqrt 2) and the realisations needed (standard error below eps/sqrt 2),
+   and so the core-seconds an answer to eps costs.
+
+Everything is stored in an HDF5 file that analysis/plot_cost.py draws.
+"""
+import math
+import os
+import time
+import tomllib
+
+import h5py
+import numpy as np
+
+from . import tomlw
+from .ensemble import RunOptions, collective
+from .errors import RunError
+from .observables.base import MAX_JACKKNIFE_GROUPS, jackknife_groups
+from .runner import run_scene
+from .scene import load_scene, parse_scene
+from .store import check_writable, provenance
+
+LEVELS = (1, 2, 4)
+DEFAULT_EPS = (1e-2, 1e-3, 1e-4)     # relative errors
+
+
+def configure(p):
+    p.add_argument("scene", help="the scene whose estimates to cost")
+    p.add_argument("--quick", action="store_true",
+                   help="a quarter of the realisations and two grids: a rough answer in a fraction of the time")
+    p.add_argument("--output", help="result file (default results/cost-<scene>.h5)")
+    p.add_argument("--force", action="store_true", help="overwrite existing cost files")
+    p.add_argument("--eps", type=float, nargs="+", help="target errors for the table (default 3e-2 ... 1e-4)")
+
+
+def scalar_quantities(plan):
+    """The scalar estimates a scene offers, as (observable, name, index): ray speed,
+    widths, tail exponent, negative-force fractions and correlation peaks at the
+    deepest recorded depth."""
+    out = []
+    for o in plan.observables:
+        if o.name == "response":
+            out += [("response", "c_R", 0), ("response", "width_right", -1)] if plan.model.has_rays \
+                else [("response", "width", -1)]
+        elif o.name == "histogram":
+            out.append(("histogram", "beta", -1))
+        elif o.name == "negative":
+            out += [("negative", n, -1) for n in o.estimates]
+        elif o.name == "correlation":
+            out += [("correlation", "side_position", -1)] if plan.model.has_rays else []
+            out.append(("correlation", "central_height", -1))
+    return out
+
+
+def label(q):
+    return f"{q[0]}.{q[1]}" + ("" if q[2] == 0 and q[1] == "c_R" else "[bottom]")
+
+
+def pick(sections, q):
+    """(value, stderr) of quantity q from a list of Sections."""
+    s = next(x for x in sections if x.name == q[0]).quantities[q[1]]
+    return float(np.atleast_1d(s.data)[q[2]]), float(np.atleast_1d(s.stderr)[q[2]])
+
+
+# ------------------------------------------------------------------ statistics
+
+
+def statistical_curves(plan, result, quantities):
+    """The error of each quantity as a function of the number of realisations, measured
+    as the scatter of independent estimates: the blocks are cut into disjoint groups of
+    k = 1, 2, 4, ... blocks (at least 4 groups), each group gives an estimate, and their
+    standard deviation is the error at N = k blocks' realisations. Returns
+    (N[k], error[q, k], m[k]) with m the number of independent estimates behind each
+    error (the full run's own jackknife error, over its groups, is the last column)."""
+    from .runner import finalize
+
+    ens = plan.scene.ensemble
+    blocks = result.ordered()
+    full = type(result)(dict(enumerate(blocks)), len(blocks), True, "", result.n_ranks)
+    ns, cols, ms = [], [], []
+    k = 1
+    while len(blocks) // k >= 4:
+        groups = [blocks[g * k:(g + 1) * k] for g in range(len(blocks) // k)]
+        est = np.array([[pick(finalize(plan, type(result)(dict(enumerate(grp)), k, True, "", 1)), q)[0]
+                         for grp in groups] for q in quantities])
+        ns.append(k * ens.block)
+        cols.append(est.std(axis=1, ddof=1))
+        ms.append(len(groups))
+        k *= 2
+    secs = finalize(plan, full)
+    ns.append(float(sum(np.subtract(*ens.block_range(b)[::-1]) for b in range(len(blocks)))))
+    cols.append(np.array([pick(secs, q)[1] for q in quantities]))
+    ms.append(min(len(blocks), MAX_JACKKNIFE_GROUPS))
+    return np.array(ns, dtype=float), np.stack(cols, axis=1), np.array(ms)
+
+
+def fit_rate(n, err, m=None):
+    """Slope of log error against log N, weighted by how well each error is known (an
+    error estimated from m independent estimates has relative uncertainty
+    1/sqrt(2 (m - 1))), with its standard error. Without m, unweighted."""
+    n, err = np.asarray(n, float), np.asarray(err, float)
+    m = np.full(n.shape, 1e6) if m is None else np.asarray(m, float)
+    ok = np.isfinite(err) & (err > 0) & (m >= 2)
+    if ok.sum() < 3:
+        return math.nan, math.nan
+    x, y = np.log(n[ok]), np.log(err[ok])
+    w = 2.0 * (m[ok] - 1.0)                    # 1 / var(log error)
+    A = np.vstack([x, np.ones_like(x)]).T
+    cov = np.linalg.inv(A.T @ (A * w[:, None]))
+    coef = cov @ (A.T @ (w * y))
+    return float(coef[0]), float(math.sqrt(cov[0, 0]))
+
+
+# ------------------------------------------------------------------ refinement
+
+
+def refined_text(scene, f, realisations, output):
+    """Scene text with the grid refined f times at fixed physics (wave equation; f = 1
+    leaves the scene as it is), `realisations` and the result written to `output`."""
+    d = tomllib.loads(scene.text)
+    lat, model = d["lattice"], d["model"]
+    if f == 1:
+        pass
+    elif scene.kind != "wave":
+        raise RunError(f"{scene.source}: only the wave equation has a grid to refine")
+    lat["width"] = int(lat["width"]) * f
+    lat["depth"] = int(lat["depth"]) * f
+    if f > 1:
+        model["dx"] = float(model.get("dx", 1.0)) / f
+    noise = model.get("noise")
+    if isinstance(noise, dict):
+        noise["ell"] = int(noise.get("ell", 1)) * f
+        if noise.get("tau", 1) != "frozen":
+            noise["tau"] = int(noise.get("tau", 1)) * f
+    load = d.setdefault("load", {})
+    if "point_width" in load:
+        load["point_width"] = float(load["point_width"]) * f
+    obs = d.setdefault("observables", {})
+    if "depths" in obs:
+        obs["depths"] = [int(n) * f for n in obs["depths"]]
+    d.setdefault("ensemble", {})["realisations"] = realisations
+    d["output"] = {"path": output}
+    d.pop("run", None)
+    return tomlw.dumps(d, header=f"{scene.source} refined x{f} by mcwave cost (same physics, dx/{f})")
+
+
+def paired_differences(plans, results, q):
+    """Q(f) and Q(f) - Q(2f) with jackknife errors over the blocks the grids share."""
+    ids = sorted(set.intersection(*[set(r.blocks) for r in results]))
+    obs = q[0]
+
+    def estimator(merged_blocks):
+        vals = []
+        for plan, tallies in zip(plans, merged_blocks):
+            o = next(x for x in plan.observables if x.name == obs)
+            s = o.finalize(tallies, [tallies])
+            vals.append(float(np.atleast_1d(s.quantities[q[1]].data)[q[2]]))
+        return np.array(vals + [a - b for a, b in zip(vals[:-1], vals[1:])])
+
+    joined = [{level: r.blocks[i][obs] for level, r in enumerate(results)} for i in ids]
+    return jackknife_groups(joined, lambda merged: estimator([merged[level] for level in range(len(results))]))
+
+
+SCHEME_ORDER = 2   # the leapfrog's formal order, assumed when only two grids were run
+
+
+def richardson(values, diffs, diff_err):
+    """Order p, continuum value and each grid's error from successive differences
+    d_f = Q(f) - Q(2f) (grids refined by 2). Three or more grids measure p from d1/d2;
+    with two, p = SCHEME_ORDER is assumed. None where a difference is not resolved
+    (|d| < 2 stderr) or the differences do not shrink."""
+    if not diffs or not all(abs(d) > 2 * e for d, e in zip(diffs, diff_err)):
+        return None
+    if len(diffs) >= 2:
+        ratio = diffs[0] / diffs[1]
+        if ratio <= 1.0:
+            return None
+        p, measured = math.log(ratio) / math.log(2.0), True
+    else:
+        p, measured = float(SCHEME_ORDER), False
+    q_inf = values[-1] - diffs[-1] / (2.0**p - 1.0)
+    return p, q_inf, [v - q_inf for v in values], measured
+
+
+# ------------------------------------------------------------------ driver
+
+
+def main(args, comm):
+    root = comm.Get_rank() == 0
+    scene = load_scene(args.scene)
+    name = os.path.splitext(os.path.basename(args.scene))[0]
+    out = args.output or os.path.join("results", f"cost-{name}.h5")
+    work = os.path.splitext(out)[0]
+    eps_list = tuple(args.eps) if args.eps else DEFAULT_EPS
+    if any(not e > 0 for e in eps_list):
+        raise RunError("--eps: target errors must be positive")
+    collective(comm, lambda: check_writable(out, overwrite=args.force) if root else None)
+    quick = args.quick
+    ens = scene.ensemble
+    n_stat = max(ens.realisations // 4, 8 * ens.block) if quick else ens.realisations
+    base = parse_scene(refined_text(scene, 1, n_stat, os.path.join(work, "stat.h5")), source=scene.source)
+    opts = RunOptions(checkpoint_every=1e9, label="cost")
+    t0 = time.perf_counter()
+    plan, result, sections = run_scene(base, comm, opts, force=True)
+    rep = None
+    if root:
+        rep = _statistics(plan, result, sections)
+    if scene.kind == "wave":
+        levels = LEVELS[:2] if quick else LEVELS
+        n_disc = max(min(n_stat // 2, 64 * ens.block), 16 * ens.block)
+        runs = []
+        for f in levels:
+            s = parse_scene(refined_text(scene, f, n_disc, os.path.join(work, f"grid{f}.h5")),
+                            source=f"{scene.source} x{f}")
+            runs.append(run_scene(s, comm, opts, force=True))
+        if root:
+            rep["disc"] = _discretisation(runs, levels, rep["quantities"])
+    if root:
+        rep["eps"] = eps_list
+        rep["table"] = _table(rep, eps_list)
+        rep["wall_s"] = time.perf_counter() - t0
+        _write(out, scene, rep, comm.Get_size())
+        print(report_text(scene, rep))
+        print(f"\n-> {out}")
+    return 0
+
+
+def _statistics(plan, result, sections):
+    t = result.timings
+    core_s = t["run_s"] * result.n_ranks / max(t["realisations"] - t.get("realisations_resumed", 0), 1)
+    qs = scalar_quantities(plan)
+    n, errs, m = statistical_curves(plan, result, qs)
+    rates = [fit_rate(n, errs[i], m) for i in range(len(qs))]
+    vals = [pick(sections, q) for q in qs]
+    return {"quantities": qs, "n": n, "errs": errs, "rates": rates, "values": vals,
+            "core_s_per_realisation": core_s, "realisations": t["realisations"], "n_ranks": result.n_ranks}
+
+
+def _discretisation(runs, levels, quantities):
+    plans = [r[0] for r in runs]
+    results = [r[1] for r in runs]
+    costs = [r[1].timings["run_s"] * r[1].n_ranks / r[1].timings["realisations"] for r in runs]
+    out = {"levels": list(levels), "core_s_per_realisation": costs, "quantities": {}}
+    for q in quantities:
+        if q[0] != "response":
+            continue
+        est, err = paired_differences(plans, results, q)
+        k = len(levels)
+        values, diffs, diff_err = list(est[:k]), list(est[k:]), list(err[k:])
+        out["quantities"][label(q)] = {"values": values, "stderr": list(err[:k]), "diffs": diffs,
+                                       "diff_stderr": diff_err, "richardson": richardson(values, diffs, diff_err)}
+    return out
+
+
+def _table(rep, eps_list):
+    """For each scalar quantity and relative target error eps (error eps |value|): the
+    grid factor, the realisations and the core-seconds it takes. With a grid, the error
+    budget is split evenly: discretisation and statistics each eps/sqrt 2."""
+    rows = []
+    c1 = rep["core_s_per_realisation"]
+    disc = rep.get("disc")
+    for i, q in enumerate(rep["quantities"]):
+        value, err = rep["values"][i]
+        sigma = err * math.sqrt(rep["realisations"])          # spread of one realisation
+        if not (math.isfinite(sigma) and sigma > 0):
+            continue
+        d = disc["quantities"].get(label(q)) if disc else None
+        for eps in eps_list:
+            eps_abs = eps * abs(value)
+            f, cost_per = 1.0, c1
+            note = ""
+            if d is not None:
+                rich = d["richardson"]
+                if rich is not None:
+                    p, _, errors, measured = rich
+                    e1 = abs(errors[0])
+                    f = max(1.0, (e1 / (eps_abs / math.sqrt(2))) ** (1.0 / p))
+                    note = f"grid error {e1:.2g} h^{p:.2f}" + ("" if measured else " (order assumed)")
+                else:
+                    bound = 2 * max(d["diff_stderr"])
+                    note = f"grid error < {bound:.2g} (not resolved)"
+                cost_per = c1 * f**2
+            n = (sigma / (eps_abs / math.sqrt(2) if d is not None else eps_abs)) ** 2
+            rows.append((label(q), eps, f, n, n * cost_per, note))
+    return rows
+
+
+def report_text(scene, rep):
+    lines = [f"what accuracy costs: {scene.source} ({scene.kind}), {rep['realisations']} realisations "
+             f"on {rep['n_ranks']} rank(s), {rep['core_s_per_realisation']:.3g} core-s per realisation",
+             "", "statistical error against realisations (scatter of independent estimates from groups of blocks)"]
+    lines.append(f"  {'quantity':34s} {'value':>12s} {'stderr':>10s} {'rate (N^r)':>14s}")
+    for i, q in enumerate(rep["quantities"]):
+        (v, e), (r, re) = rep["values"][i], rep["rates"][i]
+        lines.append(f"  {label(q):34s} {v:12.6g} {e:10.3g} {r:8.3f} +- {re:.2f}")
+    disc = rep.get("disc")
+    if disc:
+        lines += ["", f"discretisation error (grid x{disc['levels']}, same medium, paired jackknife)"]
+        for name, d in disc["quantities"].items():
+            vals = ", ".join(f"{v:.6g} +- {e:.2g}" for v, e in zip(d["values"], d["stderr"]))
+            diffs = ", ".join(f"{v:.3g} +- {e:.2g}" for v, e in zip(d["diffs"], d["diff_stderr"]))
+            lines.append(f"  {name}: {vals}")
+            lines.append(f"    successive differences {diffs}")
+            if d["richardson"]:
+                p, qi, errs, measured = d["richardson"]
+                lines.append(f"    order p = {p:.2f}{'' if measured else ' (assumed: two grids)'}, continuum "
+                             f"{qi:.6g}, grid errors " + ", ".join(f"{x:.2g}" for x in errs))
+            else:
+                lines.append("    differences not resolved: grid error below the statistical resolution")
+        lines.append("  core-s per realisation by grid: " + ", ".join(f"x{f}: {c:.3g}" for f, c in
+                                                                     zip(disc["levels"], disc["core_s_per_realisation"])))
+    lines += ["", "relative error eps costs T core-seconds (grid: refinement factor needed)"]
+    lines.append(f"  {'quantity':34s} {'eps':>8s} {'grid':>6s} {'realisations':>13s} {'core-s':>11s}  note")
+    for name, eps, f, n, t, note in rep["table"]:
+        lines.append(f"  {name:34s} {eps:8.1e} {f:6.2f} {n:13.3g} {t:11.3g}  {note}")
+    return "\n".join(lines)
+
+
+def _write(path, scene, rep, n_ranks):
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = path + ".tmp"
+    with h5py.File(tmp, "w") as f:
+        f.attrs.update({"format": "mcwave-cost", "scene_source": scene.source, "model": scene.kind,
+                        "core_s_per_realisation": rep["core_s_per_realisation"], "wall_s": rep["wall_s"]})
+        f.attrs.update(provenance(n_ranks))
+        f.create_dataset("scene", data=scene.text)
+        g = f.create_group("statistical")
+        g.create_dataset("realisations", data=rep["n"])
+        g.create_dataset("core_seconds", data=rep["n"] * rep["core_s_per_realisation"])
+        names = [label(q) for q in rep["quantities"]]
+        g.create_dataset("quantities", data=np.array(names, dtype=h5py.string_dtype()))
+        g.create_dataset("stderr", data=rep["errs"])
+        g.create_dataset("rate", data=np.array([r for r, _ in rep["rates"]]))
+        g.create_dataset("rate_stderr", data=np.array([e for _, e in rep["rates"]]))
+        g.create_dataset("value", data=np.array([v for v, _ in rep["values"]]))
+        disc = rep.get("disc")
+        if disc:
+            d = f.create_group("discretisation")
+            d.create_dataset("levels", data=np.array(disc["levels"]))
+            d.create_dataset("core_s_per_realisation", data=np.array(disc["core_s_per_realisation"]))
+            for name, x in disc["quantities"].items():
+                qg = d.create_group(name)
+                for k in ("values", "stderr", "diffs", "diff_stderr"):
+                    qg.create_dataset(k, data=np.array(x[k]))
+                if x["richardson"]:
+                    p, qi, errs, measured = x["richardson"]
+                    qg.attrs.update({"order": p, "order_measured": measured, "continuum": qi})
+                    qg.create_dataset("grid_error", data=np.array(errs))
+        dt = np.dtype([("quantity", h5py.string_dtype()), ("eps", "f8"), ("grid", "f8"),
+                       ("realisations", "f8"), ("core_seconds", "f8"), ("note", h5py.string_dtype())])
+        f.create_dataset("table", data=np.array(rep["table"], dtype=dt))
+    os.replace(tmp, path)
