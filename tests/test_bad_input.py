@@ -2,14 +2,13 @@
 Each input either runs or gets one line naming the problem and exit code 2 - never a
 traceback - and nothing is written for a refused scene."""
 import glob
-import math
 import os
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mcwave import cli
+from mcwave import cli, tomlw
 from mcwave.errors import SceneError
 from mcwave.scene import parse_scene
 
@@ -62,29 +61,8 @@ def test_bad_scenes_under_mpirun(tmp_path):
 # ------------------------------------------------------------------ property test
 
 
-def toml_value(v):
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return "nan" if math.isnan(v) else ("inf" if v == math.inf else "-inf" if v == -math.inf else repr(v))
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, list):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    return "{" + ", ".join(f'"{k}" = {toml_value(x)}' for k, x in v.items()) + "}"
-
-
-def toml_text(tables):
-    out = []
-    for name, body in tables.items():
-        if isinstance(body, dict):
-            out.append(f"[{name}]")
-            out += [f'"{k}" = {toml_value(v)}' for k, v in body.items()]
-        else:
-            out.insert(0, f'"{name}" = {toml_value(body)}')
-    return "\n".join(out) + "\n"
+def toml_text(d):
+    return tomlw.dumps(d)
 
 
 junk = st.one_of(st.integers(-10**20, 10**20), st.floats(allow_nan=True, allow_infinity=True),
