@@ -6,7 +6,7 @@ BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed
 NP     ?= 2
 
-.PHONY: install run test test-slow test-all bench check clean
+.PHONY: install run test test-slow test-all bench check cost clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -38,6 +38,12 @@ bench: $(STAMP)
 CHECK_ARGS ?= --quick
 check: $(STAMP)
 	$(BIN)/mpirun -n $(NP) $(BIN)/mcwave check $(CHECK_ARGS)
+
+# What accuracy costs for one scene: make cost SCENE=jobs/wave_frozen.toml
+SCENE ?= jobs/default.toml
+cost: $(STAMP)
+	$(BIN)/mpirun -n $(NP) $(BIN)/mcwave cost --force $(SCENE)
+	$(BIN)/python analysis/plot_cost.py results/cost-$(basename $(notdir $(SCENE))).h5
 
 clean:
 	rm -rf $(VENV) results build *.egg-info .pytest_cache .hypothesis
