@@ -361,3 +361,191 @@ def test_invalid_vbar2_is_refused():
         T.cR_frozen(-0.1)
     with pytest.raises(ValueError):
         T.spectrum_cells(1.5, 2.0)
+
+
+# ---- the leapfrog on the grid (second order, discrete time) and the Bourret mean response
+
+
+def _leapfrog(s0, n, r, L, v=None):
+    """Direct leapfrog s[n+1] = 2 s[n] - s[n-1] + r^2 D2((1+v[n]) s[n]), half first step."""
+    lap = lambda u: np.roll(u, 1) - 2 * u + np.roll(u, -1)  # noqa: E731
+    prev, cur = None, np.asarray(s0, float)
+    out = [cur]
+    for k in range(n):
+        u = cur * (1 + (v[k] if v is not None else 0.0))
+        nxt = cur + 0.5 * r * r * lap(u) if prev is None else 2 * cur - prev + r * r * lap(u)
+        prev, cur = cur, nxt
+        out.append(cur)
+    return np.array(out)
+
+
+def test_leapfrog_kick_response_is_the_leapfrog():
+    r, T_, L = 0.6, 25, 101
+    c = L // 2
+    kick = np.zeros(L)
+    kick[c - 1:c + 2] = (1.0, -2.0, 1.0)
+    prev, cur, direct = np.zeros(L), kick, [np.zeros(L), kick]
+    lap = lambda u: np.roll(u, 1) - 2 * u + np.roll(u, -1)  # noqa: E731
+    for _ in range(T_ - 1):
+        prev, cur = cur, 2 * cur - prev + r * r * lap(cur)
+        direct.append(cur)
+    Q = T.leapfrog_kick_response(r, T_, 6)
+    assert np.allclose(Q, np.array(direct)[:, c:c + 7], atol=1e-13)
+
+
+def test_e10_shift_frozen_tends_to_vbar2_and_white_is_zero():
+    # odd ell leaves the grid-scale mode q = pi (zero group velocity) in the spectrum: the
+    # per-layer shift then oscillates about vbar2 with an amplitude ~ n^-1/2, which a
+    # window of layers averages away; even ell converges fast
+    for r, ell in ((0.5, 4), (0.3, 1), (0.9, 7)):
+        s = T.e10_shift_lattice(0.04, r, ell, 0, 3000)
+        assert T.e10_window(s, 1000, 3000) == pytest.approx(0.04, rel=1e-3)
+        if ell % 2 == 0:
+            assert s[3000] == pytest.approx(0.04, rel=1e-4)
+        assert T.e10_shift_stationary(0.04, r, ell, math.inf) == 0.04
+        assert np.all(T.e10_shift_lattice(0.04, r, ell, 1, 50) == 0.0)    # E9
+        assert T.e10_shift_stationary(0.04, r, ell, 1) == 0.0
+
+
+def test_e10_shift_cyclostationary_average_is_the_stationary_one():
+    # averaged over whole redraw periods, the engine's fixed redraw layers give (1 - t/tau)
+    for tau in (2, 4, 7):
+        s = T.e10_shift_lattice(0.03, 0.5, 4, tau, 1000 + 10 * tau)
+        assert T.e10_window(s, 1000, 1000 + 10 * tau) == pytest.approx(T.e10_shift_stationary(0.03, 0.5, 4, tau), rel=1e-10)
+    assert T.e10_shift_stationary(1.0, 0.5, 4, 2) == pytest.approx(1 / 16)   # r^2 (1/2) (2 - 2 C(1))
+
+
+def test_e10_shift_continuum_limit_is_the_cells_formula():
+    # r -> 0 and ell -> inf at fixed B = r tau / ell: the continuum cells result B/2 (B <= 1)
+    vb, B = 0.03, 0.5
+    errs = []
+    for r, ell in ((0.5, 4), (0.25, 8), (0.125, 16), (0.0625, 32)):
+        tau = int(B * ell / r)
+        errs.append(abs(T.e10_shift_stationary(vb, r, ell, tau) / vb - 0.5 * B))
+    assert errs[-1] < 1e-3 and np.all(np.diff(errs) < 0)
+    # not the continuum-time formula on the lattice spectrum, which uses omega = c0 q
+    c = 1 - T.cR_bourret(0.0625, T.spectrum_lattice_cells(vb, 4), T.time_block(32)) ** 2
+    assert T.e10_shift_stationary(vb, 0.0625, 4, 32) == pytest.approx(c, rel=0.1)
+    assert abs(T.e10_shift_stationary(vb, 0.0625, 4, 32) / c - 1) > 0.03
+
+
+def test_e10_shift_is_second_order_of_the_leapfrog():
+    # brute force: <sum v s>/F at second order is the v-quadratic part of the identity,
+    # checked on explicit noise realisations by expanding in a small amplitude
+    rs = np.random.default_rng(3)
+    L, r, ell, tau, n, R = 64, 0.5, 4, 3, 12, 4000
+    s0 = np.zeros(L)
+    s0[L // 2 - 3:L // 2 + 3] = 1 / 6
+    acc = np.zeros(n + 1)
+    a = 1e-3
+    for _ in range(R):
+        cells = rs.uniform(-1, 1, size=(n // tau + 2, L // ell))
+        v = np.stack([np.repeat(cells[k // tau], ell) for k in range(n + 1)])
+        off = rs.integers(ell)     # random cell offset: the stationary cells of the theory
+        v = np.roll(v, off, axis=1)
+        sp, sm = _leapfrog(s0, n, r, L, a * v), _leapfrog(s0, n, r, L, -a * v)
+        # sum v s is odd in v at first order; its quadratic part is (f(a) + f(-a))/2 / a^2 ...
+        fp = (a * v * sp).sum(axis=1)
+        fm = (-a * v * sm).sum(axis=1)
+        acc += 0.5 * (fp + fm) / a**2
+    mean = acc / R                 # = <sum v s2-term> per unit vbar2 * 3 (v ~ U[-1, 1])
+    pred = -T.e10_shift_lattice(1.0 / 3.0, r, ell, tau, n)
+    assert np.allclose(mean[1:], pred[1:], atol=0.05 * np.abs(pred).max())
+
+
+def test_bourret_noiseless_is_the_leapfrog():
+    L, r = 96, 0.5
+    x = np.arange(L) - L // 2
+    load = np.exp(-0.5 * (x / 3.0) ** 2)
+    G = T.bourret_mean_response(r, load, [0, 1, 7, 30])
+    direct = _leapfrog(load, 30, r, L)
+    assert np.allclose(G, direct[[0, 1, 7, 30]], atol=1e-13)
+
+
+@pytest.mark.parametrize("tau", [0, 1, 3])
+@pytest.mark.parametrize("cells", ["random", "fixed"])
+def test_bourret_conserves_and_gives_the_e10_shift(tau, cells):
+    L, r, ell, vb = 256, 0.5, 4, 0.03
+    x = np.arange(L) - L // 2
+    load = np.exp(-0.5 * (x / 12.0) ** 2)
+    load /= load.sum()
+    G = T.bourret_mean_response(r, load, [40, 41, 80, 81], vb, ell, tau, cells=cells)
+    assert np.allclose(G.sum(axis=1), 1.0, atol=1e-12)
+    M2 = (G * x**2).sum(axis=1)
+    shift = 1 - ((M2[3] - M2[2]) - (M2[1] - M2[0])) / (2 * r * r * 40)
+    # random offset: exactly the k = 0 theory; engine cells: the same for a load >> ell
+    ref = T.e10_window(T.e10_shift_lattice(vb, r, ell, tau, 81), 40, 80)
+    assert shift == pytest.approx(ref, abs=1e-9 if cells == "random" else 2e-5)
+
+
+def test_bourret_fixed_cells_with_one_site_cells_is_the_random_one():
+    L, r = 128, 0.5
+    load = np.zeros(L)
+    load[L // 2] = 1.0
+    a = T.bourret_mean_response(r, load, [20, 50], 0.02, 1, 0)
+    b = T.bourret_mean_response(r, load, [20, 50], 0.02, 1, 0, cells="fixed")
+    assert np.allclose(a, b, atol=1e-13)
+    with pytest.raises(ValueError):
+        T.bourret_mean_response(r, load, [5], 0.02, 2, 0, cells="sometimes")
+
+
+def test_bourret_frozen_peak_shift_is_the_second_order_speed():
+    # a load much wider than the cells moves at c0 sqrt(1 - vbar2) (k -> 0, frozen)
+    L, r, vb = 2048, 0.5, 0.02
+    x = np.arange(L) - L // 2
+    load = np.exp(-0.5 * (x / 24.0) ** 2)
+    G = T.bourret_mean_response(r, load / load.sum(), [600], vb, 1, 0)[0]
+    G0 = T.bourret_mean_response(r, load / load.sum(), [600])[0]
+    right = x > 0
+    pos = np.dot(x[right], G[right]) / G[right].sum()
+    pos0 = np.dot(x[right], G0[right]) / G0[right].sum()
+    assert pos / pos0 == pytest.approx(T.cR_frozen(vb), rel=1e-3)
+
+
+# ---- q-model two-point function
+
+
+def test_qmodel_two_point_first_layers_by_hand():
+    qv = 1 / 12
+    W = T.qmodel_two_point(2, 16, qv)
+    assert np.allclose(W[1], 1.0)
+    assert W[2][0] == pytest.approx(4 + 2 * qv)
+    assert W[2][2] == pytest.approx(4 - qv) and W[2][-2] == pytest.approx(4 - qv)
+    assert W[2][1] == pytest.approx(4.0) and W[2][4] == pytest.approx(4.0)
+
+
+def test_qmodel_two_point_conservation_and_sublattices():
+    W = T.qmodel_two_point(60, 40, 0.05)
+    j = np.arange(61)
+    assert np.allclose(W.mean(axis=1), j**2, rtol=1e-12)   # sum_d W(d) = L m^2
+    assert np.allclose(W[:, 1::2], (j**2)[:, None], rtol=1e-12)   # odd d: independent sublattices
+
+
+def test_qmodel_two_point_against_simulation():
+    rs = np.random.default_rng(5)
+    L, J, R = 24, 30, 40000
+    w = np.zeros((R, L))
+    for _ in range(J):
+        q = rs.random((R, L))
+        w = 1.0 + np.roll(q * w, 1, axis=1) + np.roll((1 - q) * w, -1, axis=1)
+    est = np.array([(w * np.roll(w, -d, axis=1)).mean() for d in range(L)])
+    err = np.array([(w * np.roll(w, -d, axis=1)).mean(axis=1).std() / np.sqrt(R) for d in range(L)])
+    W = T.qmodel_two_point(J, L)[J]
+    assert np.all(np.abs(est - W) < 5 * err + 1e-9)
+
+
+def test_qmodel_v2_tends_to_E1_like_inverse_sqrt():
+    d = [1.5 - T.qmodel_v2(j, 8192) for j in (400, 1600, 6400)]
+    assert 0.02 < d[0] < 0.07
+    assert d[1] / d[0] == pytest.approx(0.5, abs=0.03) and d[2] / d[1] == pytest.approx(0.5, abs=0.03)
+    assert T.qmodel_v2(6400, 8192) < 1.5
+
+
+def test_qmodel_correlation_without_gravity():
+    # zero-mean overload of variance s2: sum_d C(d) = 0 for every depth (the total is conserved)
+    s2, L = 0.25, 64
+    init = np.zeros(L)
+    init[0] = s2
+    W = T.qmodel_two_point(40, L, 1 / 12, w_g=0.0, initial=init)
+    assert np.allclose(W.sum(axis=1), s2, atol=1e-12)     # sum_d <y_i y_{i+d}> = <y_i sum y> = s2
+    assert W[40][0] > 0 and W[40][0] < s2

@@ -1,0 +1,224 @@
+"""Pictures of an `mcwave check` file: measured against predicted, as PNG.
+
+    python analysis/plot_check.py results/check.h5 [--outdir DIR]
+
+Writes into DIR (default: beside the check file, <stem>_plots/) one PNG per check that the
+file holds:
+
+    cR_sweep.png     1 - c_R^2/c0^2 over vbar2 against eps: frozen noise (homogenised and
+                     second order) and block noise (second order on the grid, per tau, with
+                     PHYSICS.md's Si formula for comparison)
+    broadening.png   w^2 - w0^2 of the ray peaks against depth, with the lattice Bourret
+                     prediction and PHYSICS.md's 2 Gamma n
+    correlation.png  C(D) near the side peak with the predicted C and peak positions; the
+                     q-model's C(D) against the exact one
+    qmodel.png       P(v) at two depths with 4 v exp(-2v); <v^2> against depth, exact curve
+    negative.png     negative-force frequencies against disorder
+Prints the paths it wrote.
+"""
+import argparse
+import os
+import sys
+
+import h5py
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def _g(group, name, default=None):
+    return group[name][()] if name in group else default
+
+
+def plot_cR(g, out):
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    if "cR_frozen" in g:
+        f = g["cR_frozen"]
+        eps = _g(f, "eps")
+        vb = eps**2 / 3
+        ax = axes[0]
+        ax.errorbar(eps, _g(f, "shift") / vb, _g(f, "shift_se") / vb, fmt="o", color="k", label="measured (E10)")
+        ce = _g(f, "curve_eps")[1:]
+        ax.plot(ce, _g(f, "curve_hom")[1:] / (ce**2 / 3), "-", label="homogenised (exact, k->0)")
+        ax.plot(ce, _g(f, "curve_second")[1:] / (ce**2 / 3), "--", label="second order: vbar2")
+        ax.set_xlabel("noise amplitude eps")
+        ax.set_ylabel("(1 - c_R^2/c0^2) / vbar2")
+        ax.set_title("frozen noise, cells of 4 sites")
+        ax.legend(fontsize=8)
+    if "cR_block" in g:
+        b = g["cR_block"]
+        ax = axes[1]
+        eps, tau = _g(b, "eps"), _g(b, "tau")
+        ce = _g(b, "curve_eps")[1:]
+        for k, t in enumerate(_g(b, "curve_tau")):
+            sel = tau == t
+            vb = eps[sel] ** 2 / 3
+            line = ax.plot(ce, _g(b, "curve_second")[k][1:] / (ce**2 / 3), "-", label=f"grid second order, tau={t}")
+            ax.plot(ce, _g(b, "curve_si")[k][1:] / (ce**2 / 3), ":", color=line[0].get_color(),
+                    label=f"PHYSICS.md Si formula, tau={t}")
+            if "curve_cells" in b:
+                ax.plot(ce, _g(b, "curve_cells")[k][1:] / (ce**2 / 3), "--", color=line[0].get_color(),
+                        label=f"continuum cells formula, tau={t}")
+            ax.errorbar(eps[sel], _g(b, "shift")[sel] / vb, _g(b, "shift_se")[sel] / vb, fmt="o",
+                        color=line[0].get_color())
+        ax.set_xlabel("noise amplitude eps")
+        ax.set_ylabel("(1 - c_R^2/c0^2) / vbar2")
+        ax.set_yscale("log")
+        ax.set_title("block noise, cells of 4 sites, redrawn every tau layers")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def plot_broadening(g, out):
+    p = g["peaks"]
+    names = [n for n in ("peaks", "broadening") if n in p]
+    fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4.2), squeeze=False)
+    for ax, n in zip(axes[0], names):
+        d = p[n]
+        depth = _g(d, "depth")
+        ax.errorbar(depth, _g(d, "dw2"), _g(d, "dw2_se"), fmt="o", color="k", label="measured - same scheme, no noise")
+        ax.plot(depth, _g(d, "dw2_bourret"), "-s", label="lattice Bourret (engine cells)")
+        ax.plot(np.r_[0, depth], np.r_[0, _g(d, "dw2_formula")], "--", label="PHYSICS.md 2 Gamma n")
+        ax.set_xlabel("depth n (layers)")
+        ax.set_ylabel("w^2 - w0^2 (sites^2)")
+        ax.set_title(d.attrs.get("title", n))
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def plot_correlation(g, out):
+    c = g["correlation"]
+    names = [n for n in ("corr_wave", "corr_threeleg", "corr_qmodel") if n in c]
+    fig, axes = plt.subplots(1, len(names), figsize=(5.2 * len(names), 4.2), squeeze=False)
+    for ax, n in zip(axes[0], names):
+        d = c[n]
+        D, C, Ce, P = _g(d, "D"), _g(d, "C")[-1], _g(d, "C_se")[-1], _g(d, "C_pred")[-1]
+        depth = _g(d, "depth")[-1]
+        if n == "corr_qmodel":
+            # even separations only: odd ones join independent sublattices, C = 0 exactly
+            sel = (D >= -3 * _g(d, "side_lo")) & (D <= 3 * _g(d, "side_lo")) & (D % 2 == 0)
+            ax.errorbar(D[sel], C[sel], Ce[sel], fmt=".", color="k", label="measured (even D)")
+            ax.plot(D[sel], P[sel], "-", label="exact two-point recursion")
+            ax.axvspan(_g(d, "side_lo"), D[sel].max(), alpha=0.15, label="side region")
+            ax.set_title(f"q-model, n={depth}: no side peak (E12)")
+        else:
+            side, pred = _g(d, "side")[-1], _g(d, "side_pred")[-1]
+            sel = np.abs(D - pred) <= 40
+            ax.errorbar(D[sel], C[sel], Ce[sel], fmt=".", color="k", label="measured")
+            ax.plot(D[sel], P[sel], "-", label="s2 <G>*<G> (predicted)")
+            ax.axvline(pred, ls="--", label=f"predicted peak {pred:.2f}")
+            ax.axvline(side, ls=":", color="k", label=f"measured peak {side:.2f}")
+            ax.axvline(_g(d, "side_bare")[-1], ls="-.", color="gray", label="2 c0 n")
+            ax.set_title(f"{n[5:]}, n={depth}")
+        ax.set_xlabel("separation D")
+        ax.set_ylabel("C(D)")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def plot_qmodel(g, out):
+    q = g["qmodel"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    if "qmodel_uniform" in q:
+        d = q["qmodel_uniform"]
+        e = _g(d, "edges")
+        c = 0.5 * (e[1:] + e[:-1])
+        for k, n in enumerate(_g(d, "depth")):
+            axes[0].errorbar(c, _g(d, "P")[k], _g(d, "P_se")[k], fmt=".", ms=3, label=f"measured n={n}")
+        if "P_richardson" in d:
+            use = _g(d, "bins_used").astype(bool)
+            axes[0].errorbar(c[use], _g(d, "P_richardson")[use], _g(d, "P_richardson_se")[use], fmt="x", ms=3,
+                             color="C3", label="Richardson 2 P(4j) - P(j)")
+        axes[0].plot(c, _g(d, "P_limit"), "-k", label="E1: 4 v exp(-2v)")
+        axes[0].set_yscale("log")
+        axes[0].set_ylim(1e-6, 2)
+        axes[0].set_xlabel("v = w/<w>")
+        axes[0].set_ylabel("P(v)")
+        axes[0].set_title("q-model, uniform q")
+        axes[0].legend(fontsize=8)
+        ax = axes[1]
+        ax.plot(_g(d, "curve_depth"), _g(d, "curve_v2"), "-", label="exact recursion, uniform q")
+        ax.errorbar(_g(d, "depth"), _g(d, "v2"), _g(d, "v2_se"), fmt="o", color="k", label="measured")
+        ax.axhline(1.5, ls="--", color="gray", label="E1 limit 3/2")
+    if "qmodel_bounded" in q:
+        d = q["qmodel_bounded"]
+        axes[1].errorbar(_g(d, "depth"), _g(d, "v2"), _g(d, "v2_se"), fmt="s", color="C3",
+                         label="measured, q_M = 0.8")
+        axes[1].plot(_g(d, "depth"), _g(d, "v2_exact"), "x", color="C3", ms=10, label="exact, q_M = 0.8")
+    axes[1].set_xscale("log")
+    axes[1].set_xlabel("depth j")
+    axes[1].set_ylabel("<v^2>")
+    axes[1].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def plot_negative(g, out):
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    if "negative" in g:
+        d = g["negative"]
+        pM = _g(d, "p_M")
+        for k, lab in (("point_legs", "tensile legs, point load (light cone)"),
+                       ("body_legs", "tensile legs, gravity"), ("body_stress", "grains pulled up, gravity")):
+            axes[0].errorbar(pM, _g(d, k), _g(d, k + "_se"), fmt="o-", label=lab)
+        axes[0].set_xlabel("p_M (p ~ U[0, p_M])")
+        axes[0].set_ylabel("fraction")
+        axes[0].set_title("three-leg lattice (no theory)")
+        axes[0].legend(fontsize=8)
+    if "cR_frozen" in g:
+        f = g["cR_frozen"]
+        axes[1].errorbar(_g(f, "eps"), _g(f, "negative"), _g(f, "negative_se"), fmt="o-")
+        axes[1].set_xlabel("noise amplitude eps (frozen, cells of 4)")
+        axes[1].set_ylabel("fraction of negative stress in the light cone")
+        axes[1].set_title("wave equation (no theory)")
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def make_plots(path, outdir=None):
+    """All plots the check file has data for; returns the paths written."""
+    outdir = outdir or os.path.splitext(path)[0] + "_plots"
+    os.makedirs(outdir, exist_ok=True)
+    written = []
+    with h5py.File(path, "r") as f:
+        if f.attrs.get("format") != "mcwave-check":
+            raise SystemExit(f"{path}: not an mcwave check file")
+        g = f["checks"]
+        todo = [("cR_sweep.png", plot_cR, ("cR_frozen", "cR_block")),
+                ("broadening.png", plot_broadening, ("peaks",)),
+                ("correlation.png", plot_correlation, ("correlation",)),
+                ("qmodel.png", plot_qmodel, ("qmodel",)),
+                ("negative.png", plot_negative, ("negative", "cR_frozen"))]
+        for name, fn, need in todo:
+            if any(n in g for n in need):
+                written.append(fn(g, os.path.join(outdir, name)))
+    return written
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("check_file")
+    p.add_argument("--outdir", help="folder for the PNGs (default: beside the check file)")
+    args = p.parse_args(argv)
+    for w in make_plots(args.check_file, args.outdir):
+        print(w)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
