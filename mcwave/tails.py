@@ -37,17 +37,19 @@ def _model(v, c, a, beta):
     return c - a * v**beta
 
 
-def tail_exponent(centres, counts, total, width, lo, hi):
-    """Fit log P(v) = c - a v^beta to the bins with centres in [lo, hi] holding at least
-    MIN_TAIL_COUNT samples (P = counts / (total * width)), weighted by Poisson errors.
-    Returns beta (nan if fewer than 4 bins qualify or the fit fails)."""
+def tail_exponent(centres, counts, total, width, lo, hi, prefactor=0.0):
+    """Fit log(P(v) / v^prefactor) = c - a v^beta to the bins with centres in [lo, hi]
+    holding at least MIN_TAIL_COUNT samples (P = counts / (total * width)), weighted by
+    Poisson errors. A known power-law prefactor (v^1 in the q-model's 4 v e^-2v, E1)
+    would otherwise bend the fit and bias beta. Returns beta (nan if fewer than 4 bins
+    qualify or the fit fails)."""
     centres = np.asarray(centres, dtype=np.float64)
     counts = np.asarray(counts, dtype=np.float64)
     sel = (centres >= lo) & (centres <= hi) & (counts >= MIN_TAIL_COUNT) & (centres > 0)
     if sel.sum() < 4 or total <= 0:
         return math.nan
     v = centres[sel]
-    y = np.log(counts[sel] / (total * width))
+    y = np.log(counts[sel] / (total * width)) - prefactor * np.log(v)
     sigma = 1.0 / np.sqrt(counts[sel])
     slope, icpt = np.polyfit(v, y, 1, w=1.0 / sigma)
     p0 = (icpt, max(-slope, 1e-3), 1.0)
