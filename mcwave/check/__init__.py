@@ -35,22 +35,24 @@ histogram observables, errors by the delete-a-group jackknife over blocks):
 * correlation side peak: the engine's Correlation.side_peaks on the predicted C(D).
 * q-model moments and tail exponent: from the stored integer histogram counts.
 """
-import math
-import os
 import os
 import sys
 import time
 import traceback
 
 from ..errors import McwaveError, RunError
-from .core import (AGREES, DISAGREES, FORMAT, FULL_FACTOR, MEASURED, OUTSIDE, TRUNCATION_FRACTION, Z_AGREE,
-                   Check, Row, Run, _fake, clean_changes, dump_scene, e10_estimator, load_template, look_elsewhere_z,
-                   make_scene, template_names, templates_dir, verdict, z_score)
-from .lattice import (_analyse_correlation, _analyse_negative, _analyse_qmodel, _analyse_threeleg, _binned_E1,
-                      _scenes_correlation, _scenes_negative, _scenes_qmodel, _scenes_threeleg, beta_fit)
-from .report import read_table, report, write_check
+# the public names of the submodules, for scripts and tests: mcwave.check.Row, ...
+from .core import (AGREES, DISAGREES, FORMAT, FULL_FACTOR, MEASURED, OUTSIDE, TRUNCATION_FRACTION,  # noqa: F401
+                   Z_AGREE, Check, Row, Run, clean_changes, dump_scene, e10_estimator, load_template,
+                   look_elsewhere_z, make_scene, template_names, templates_dir, verdict, z_score)
+from .core import _fake  # noqa: F401
+from .lattice import (_analyse_correlation, _analyse_negative, _analyse_qmodel, _analyse_threeleg,
+                      _scenes_correlation, _scenes_negative, _scenes_qmodel, _scenes_threeleg)
+from .lattice import _binned_E1, beta_fit  # noqa: F401
+from .report import read_table, report, write_check  # noqa: F401
 from .wave import (_analyse_cR_block, _analyse_cR_frozen, _analyse_peaks, _analyse_white, _scenes_cR_block,
-                   _scenes_cR_frozen, _scenes_peaks, _scenes_white, block_truncation)
+                   _scenes_cR_frozen, _scenes_peaks, _scenes_white)
+from .wave import block_truncation  # noqa: F401
 
 EXIT_DISAGREES = 4   # a check row disagrees with its theory
 

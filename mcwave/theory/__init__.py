@@ -1,0 +1,77 @@
+"""Theory the Monte Carlo runs are compared with: exact results and perturbation theory.
+
+Pure functions of numpy and scipy. Section numbers refer to PHYSICS.md, E-numbers to its
+table of exact results. Grid units throughout: x in sites (cells), depth in layers, so a
+speed that mixes the two, like c0, is in cells per layer; ratios c_R/c0 are dimensionless.
+
+Noise model of the wave equation (PHYSICS.md 1.3, 3): v(x, t) with <v^2> = vbar2 and
+Dhat(q, t) = Shat(q) g(t), where Shat is a spatial spectrum normalised so that
+int dq/(2 pi) Shat = vbar2 and g(0) = 1 a time correlation. Second-order (Bourret) theory:
+
+    c_R^2 / c0^2 = 1 - int dq/(2 pi) Shat(q) K(q),   K(q) = c0 q int_0^inf g(t) sin(c0 q t) dt
+    Gamma        = (c0 / 2) int dq/(2 pi) Shat(q) M(q),   M(q) = c0^2 q int_0^inf t g(t) sin(c0 q t) dt
+
+Gamma is the diffusive broadening of each ray peak, variance 2 Gamma H after depth H. It
+comes from the O(k^2) imaginary part of the Bourret dispersion relation taken on shell
+(omega = c0 k); see the derivation note in `gamma_bourret`.
+"""
+from .continuum import (  # noqa: F401
+    a_parameter,
+    arctan_ratio,
+    broadening_F,
+    broadening_F_block,
+    cR_block,
+    cR_cells_block,
+    cR_cells_exponential,
+    cR_exponential,
+    cR_frozen,
+    cR_homogenised,
+    gamma_broadening,
+    gamma_cells_block,
+    gamma_cells_exponential,
+    in_range_cfl,
+    in_range_wraparound,
+    localisation_depth,
+    mean_inverse_uniform,
+    peak_variance_growth,
+    second_order_valid,
+    si_ratio,
+    vbar2_uniform,
+)
+from .bourret import (  # noqa: F401
+    Spectrum,
+    TimeCorrelation,
+    bourret_gamma_kernel,
+    bourret_speed_kernel,
+    cR_bourret,
+    gamma_bourret,
+    spectrum_bandlimited,
+    spectrum_cells,
+    spectrum_lattice_cells,
+    time_block,
+    time_exponential,
+    time_frozen,
+    time_white,
+)
+from .grid import (  # noqa: F401
+    bourret_mean_response,
+    cells_correlation,
+    e10_shift_lattice,
+    e10_shift_stationary,
+    e10_window,
+    leapfrog_kick_response,
+)
+from .exact import (  # noqa: F401
+    correlation_no_disorder,
+    qmodel_P,
+    qmodel_beta,
+    qmodel_mean,
+    qmodel_response,
+    qmodel_two_point,
+    qmodel_v2,
+    side_peak_position,
+    threeleg_c0,
+    threeleg_pure_response,
+    threeleg_second_moment,
+    wave_noiseless_r1,
+)
