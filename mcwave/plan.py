@@ -18,8 +18,8 @@ from numba import njit
 from . import rng
 from .errors import RunError, SceneError
 from .models import model_for
-from .observables import observables_for
-from .observables.diagnostics import Diagnostics, site_sums
+from .observables import diagnostics_for, observables_for
+from .observables.diagnostics import site_sums
 
 CHANNELS = ("point", "body", "fluct")
 MEMORY_FRACTION = 0.8   # of the memory available when the scene is validated
@@ -51,7 +51,7 @@ def channel_names(scene):
     body_load = load.gravity > 0 or load.overload is not None
     need = {
         "point": obs.response or (obs.negative and load.point != 0.0),
-        "body": obs.histogram is not None or (obs.negative and body_load),
+        "body": obs.histogram is not None or (obs.negative and body_load) or obs.profile,
         "fluct": obs.correlation,
     }
     return tuple(c for c in CHANNELS if need[c])
@@ -85,7 +85,7 @@ class Plan:
         load = scene.load
         self.gravity = np.array([load.gravity if c == "body" else 0.0 for c in self.channel_names])
         self.overload_key = rng.stream_key(scene.ensemble.seed, rng.STREAM_OVERLOAD)
-        self.observables = observables_for(self) + [Diagnostics(self)]
+        self.observables = observables_for(self) + [diagnostics_for(self)]
         self.model.check()
         self._check_target()
         check_memory(self.memory_estimate())

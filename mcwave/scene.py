@@ -18,8 +18,10 @@ except ImportError:  # Python 3.10
 from .errors import SceneError
 from .schema import Table
 
-MODEL_KINDS = ("threeleg", "qmodel", "wave")
-OBSERVABLES = ("response", "negative", "histogram", "correlation")
+MODEL_KINDS = ("threeleg", "qmodel", "wave", "pile")
+OBSERVABLES = ("response", "negative", "histogram", "correlation", "profile")
+PILE_CLOSURES = ("bcc", "osl", "fpa")
+PILE_LIMITERS = ("none", "minmod", "superbee", "mc", "vanleer")
 MAX_SEED = 2**63 - 1
 
 
@@ -89,6 +91,33 @@ class Wave:
 
 
 @dataclass(frozen=True)
+class Pile:
+    """A 2D sandpile (wedge) under its own weight (PHYSICS.md section 4), marched in depth.
+
+    Free surfaces x = +-c z, c = cot(phi); closure sxx = c0sq szz + mu sign(x) sxz
+    (bcc: mu = 0; fpa: c0sq = 1, mu = -2 tan(phi)). `noise` is the half-width eps of
+    c0^2 -> c0sq (1 + v), v ~ U[-eps, eps] on cells of `ell` sites and `tau` layers
+    (tau = 0: frozen). Layers are dz = courant dx / max(l+, |l-|) apart (bare closure)."""
+
+    closure: str
+    phi: float          # repose angle, radians
+    c: float            # cot(phi)
+    c0sq: float
+    mu: float
+    slip_plane: bool
+    courant: float
+    dx: float
+    limiter: str
+    noise: float
+    ell: int
+    tau: int
+
+    @property
+    def frozen(self):
+        return self.tau == 0
+
+
+@dataclass(frozen=True)
 class Lattice:
     width: int
     depth: int
@@ -122,11 +151,13 @@ class Observables:
     negative: bool
     histogram: Histogram | None
     correlation: bool
+    profile: bool = False
 
     @property
     def names(self):
         on = {"response": self.response, "negative": self.negative,
-              "histogram": self.histogram is not None, "correlation": self.correlation}
+              "histogram": self.histogram is not None, "correlation": self.correlation,
+              "profile": self.profile}
         return tuple(n for n in OBSERVABLES if on[n])
 
 
@@ -181,7 +212,7 @@ class Run:
 @dataclass(frozen=True)
 class Scene:
     title: str
-    model: ThreeLeg | QModel | Wave
+    model: ThreeLeg | QModel | Wave | Pile
     lattice: Lattice
     load: Load
     observables: Observables
@@ -193,7 +224,7 @@ class Scene:
 
     @property
     def kind(self):
-        return {ThreeLeg: "threeleg", QModel: "qmodel", Wave: "wave"}[type(self.model)]
+        return {ThreeLeg: "threeleg", QModel: "qmodel", Wave: "wave", Pile: "pile"}[type(self.model)]
 
     def replace(self, **changes):
         return dataclasses.replace(self, **changes)
@@ -282,6 +313,8 @@ def _model(t):
     elif kind == "qmodel":
         q = _dist(t.sub("q", {"dist": "uniform", "lo": 0.0, "hi": 1.0}), 0.0, 1.0)
         m = QModel(q=q)
+    elif kind == "pile":
+        m = _pile(t)
     else:
         m = _wave(t)
     t.finish()
@@ -292,7 +325,16 @@ def _wave(t):
     c0 = t.number("c0", 1.0, lo=0.0, lo_open=True, hi=1e6)
     r = t.number("courant", 0.5, lo=0.0, lo_open=True, hi=1.0)
     dx = t.number("dx", 1.0, lo=0.0, lo_open=True, hi=1e6)
-    n = t.sub("noise", {})
+    eps, ell, tau = _noise(t.sub("noise", {}))
+    if r * r * (1.0 + eps) > 1.0 + 1e-12:
+        raise SceneError(f"model.courant: CFL violated: courant^2 * (1 + noise.amplitude) = "
+                         f"{r * r * (1 + eps):.6g} > 1 (leapfrog is unstable)")
+    return Wave(c0=c0, courant=r, dx=dx, noise=eps, ell=ell, tau=tau)
+
+
+def _noise(n):
+    """The noise table {amplitude = eps, ell = sites, tau = layers | "frozen"}: (eps, ell, tau),
+    tau = 0 for frozen noise."""
     eps = n.number("amplitude", 0.0, lo=0.0)
     if eps >= 1.0:
         raise SceneError(f"{n.key('amplitude')}: must be < 1 so that 1 + v > 0 everywhere "
@@ -307,10 +349,78 @@ def _wave(t):
         raise SceneError(f"{n.key('tau')}: expected a positive integer (layers) or \"frozen\", "
                          f"got {tau_raw!r}")
     n.finish()
-    if r * r * (1.0 + eps) > 1.0 + 1e-12:
-        raise SceneError(f"model.courant: CFL violated: courant^2 * (1 + noise.amplitude) = "
-                         f"{r * r * (1 + eps):.6g} > 1 (leapfrog is unstable)")
-    return Wave(c0=c0, courant=r, dx=dx, noise=eps, ell=ell, tau=tau)
+    return eps, ell, tau
+
+
+def _pile(t):
+    """model.kind = "pile": geometry, closure, grid and noise of a 2D sandpile."""
+    import math
+
+    from .pile.closed_form import characteristic_slopes, fpa_params, slip_plane_c0sq
+
+    if t.has("phi") == t.has("c"):
+        raise SceneError(f"{t.key('phi')}: give the repose angle phi (degrees) or c = cot(phi), "
+                         f"exactly one of them")
+    if t.has("phi"):
+        deg = t.number("phi", lo=0.0, lo_open=True, hi=90.0)
+        if deg >= 90.0:
+            raise SceneError(f"{t.key('phi')}: must be < 90 degrees, got {deg:g}")
+        phi = math.radians(deg)
+        c = 1.0 / math.tan(phi)
+    else:
+        c = t.number("c", lo=0.0, lo_open=True, hi=1e6)
+        phi = math.atan(1.0 / c)
+    closure = t.string("closure", choices=PILE_CLOSURES)
+    given = [k for k in ("c0", "c0sq", "slip_plane") if t.has(k)]
+    slip_plane = False
+    if closure == "fpa":
+        for k in given + (["mu"] if t.has("mu") else []):
+            raise SceneError(f"{t.key(k)}: closure \"fpa\" fixes c0^2 = 1 and mu = -2 tan(phi); "
+                             f"remove {k}")
+        c0sq, mu = fpa_params(phi)
+        c0_key = "closure"
+    else:
+        if closure == "osl":
+            mu = t.number("mu", lo=-1e6, hi=1e6)
+        elif t.has("mu"):
+            raise SceneError(f"{t.key('mu')}: only for closure = \"osl\" (bcc has mu = 0)")
+        else:
+            mu = 0.0
+        if len(given) != 1:
+            raise SceneError(f"{t.key('c0')}: give exactly one of c0, c0sq or slip_plane = true "
+                             f"(got {', '.join(given) or 'none'})")
+        c0_key = given[0]
+        if c0_key == "c0":
+            c0sq = t.number("c0", lo=0.0, lo_open=True, hi=1e6) ** 2
+        elif c0_key == "c0sq":
+            c0sq = t.number("c0sq", lo=0.0, lo_open=True, hi=1e12)
+        else:
+            slip_plane = t.boolean("slip_plane")
+            if not slip_plane:
+                raise SceneError(f"{t.key('slip_plane')}: false leaves c0^2 unset; give c0 or c0sq "
+                                 f"instead, or slip_plane = true")
+            if mu * math.tan(phi) >= 1.0:
+                raise SceneError(f"{t.key('mu')}: no slip-plane closure for mu tan(phi) = "
+                                 f"{mu * math.tan(phi):.6g} >= 1 (c0^2 would be <= 0)")
+            c0sq = slip_plane_c0sq(phi, mu)
+    courant = t.number("courant", 0.9, lo=0.0, lo_open=True, hi=1.0)
+    dx = t.number("dx", 1.0, lo=0.0, lo_open=True, hi=1e6)
+    limiter = t.string("limiter", "mc", choices=PILE_LIMITERS)
+    eps, ell, tau = _noise(t.sub("noise", {}))
+    lp, lm = characteristic_slopes(math.sqrt(c0sq), mu)
+    if not c > lp * (1.0 + 1e-12):
+        raise SceneError(f"{t.key(c0_key)}: the wedge is ill-posed: the characteristic through the apex "
+                         f"(slope l+ = {lp:.6g}) leaves the pile (c = cot(phi) = {c:.6g} must exceed it)")
+    lp_e, lm_e = characteristic_slopes(math.sqrt(c0sq * (1.0 + eps)), mu)
+    if not c > lp_e * (1.0 + 1e-12):
+        raise SceneError(f"model.noise.amplitude: where c0^2 (1 + eps) the fastest ray (slope "
+                         f"{lp_e:.6g}) would leave the pile through its free surface (c = {c:.6g}); "
+                         f"use a smaller amplitude, got {eps:g}")
+    speed, speed_e = max(lp, -lm), max(lp_e, -lm_e)
+    if courant * speed_e / speed > 1.0 + 1e-12:
+        raise SceneError(f"model.courant: CFL violated: courant * (fastest noisy ray / bare ray) = "
+                         f"{courant * speed_e / speed:.6g} > 1; use courant <= {speed / speed_e:.6g}")
+    return Pile(closure, phi, c, c0sq, mu, slip_plane, courant, dx, limiter, eps, ell, tau)
 
 
 def _lattice(t):
@@ -341,6 +451,7 @@ def _observables(t, lattice):
     response = _switch(t, "response")
     negative = _switch(t, "negative")
     correlation = _switch(t, "correlation")
+    profile = _switch(t, "profile")
     histogram = None
     if t.has("histogram"):
         h = t.raw("histogram")
@@ -349,9 +460,10 @@ def _observables(t, lattice):
         else:
             histogram = _histogram(t.sub("histogram"))
     t.finish()
-    obs = Observables(tuple(depths), response, negative, histogram, correlation)
+    obs = Observables(tuple(depths), response, negative, histogram, correlation, profile)
     if not obs.names:
-        raise SceneError("observables: none requested (set response, negative, histogram or correlation)")
+        raise SceneError("observables: none requested (set response, negative, histogram, correlation "
+                         "or profile)")
     return obs
 
 
@@ -419,5 +531,7 @@ def _check_loads(scene):
         raise SceneError("observables.histogram: needs gravity (set load.gravity > 0)")
     if obs.correlation and (load.overload is None or not load.overload.random):
         raise SceneError("observables.correlation: needs a random overload (set load.overload)")
+    if obs.profile and load.gravity == 0.0:
+        raise SceneError("observables.profile: needs the pile's weight (set load.gravity = rho > 0)")
     if obs.negative and load.point == 0.0 and not body:
         raise SceneError("observables.negative: needs a load (load.point, load.gravity or load.overload)")

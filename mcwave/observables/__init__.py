@@ -6,12 +6,14 @@ at each recorded depth, and turns the merged tallies into a `results.Section`.
 """
 from .base import Observable, jackknife_groups
 from .correlation import Correlation
+from .diagnostics import Diagnostics
 from .histogram import Histogram
 from .negative import Negative
+from .profile import PileDiagnostics, Profile
 from .response import Response
 
 REGISTRY = {"response": Response, "negative": Negative, "histogram": Histogram,
-            "correlation": Correlation}
+            "correlation": Correlation, "profile": Profile}
 
 
 def observables_for(plan):
@@ -26,4 +28,10 @@ def observables_for(plan):
     return out
 
 
-__all__ = ["Observable", "observables_for", "jackknife_groups"]
+def diagnostics_for(plan):
+    """The run diagnostics every scene gets: load conservation (E7), for a pile with the
+    pile's weight and its surface loss."""
+    return PileDiagnostics(plan) if plan.scene.kind == "pile" else Diagnostics(plan)
+
+
+__all__ = ["Observable", "observables_for", "diagnostics_for", "jackknife_groups"]

@@ -35,6 +35,10 @@ each kink over ``~sqrt(dx z)``) and 1.4-1.75 with the MC limiter, which clips th
 local extrema (the FPA / ``mu < 0`` maximum at ``x = l+ z``); see ``convergence_study`` and
 tests/test_pile.py for the measured values.
 
+Random media. ``march_wedge`` is the same march on an explicit grid, with an optional
+``c0^2`` per cell and step (the stochastic wave equation in the pile, issue 8): it is the numpy
+twin of the engine's numba kernel (mcwave/models/pile.py), and ``solve_wedge`` calls it.
+
 Stretch: the active IFE (Mohr-Coulomb everywhere, seed eq. ife) wedge solution, which is
 nonlinear, is found by shooting the similarity ODE from the axis (``ife_active_similarity``).
 """
@@ -48,8 +52,9 @@ import numpy as np
 from .closed_form import (_check_phi, _check_rho, _finite, base_load, check_wedge,
                           osl_cell_averages)
 
-__all__ = ["solve_wedge", "l1_error", "convergence_study", "fit_order", "LIMITERS",
-           "ife_sxx", "ife_active_similarity", "ife_active_profile"]
+__all__ = ["solve_wedge", "march_wedge", "wedge_edges", "cell_slopes", "l1_error",
+           "convergence_study", "fit_order", "LIMITERS", "ife_sxx", "ife_active_similarity",
+           "ife_active_profile"]
 
 
 def _minmod(t):
@@ -87,6 +92,127 @@ def _pile_area(a, b, z0, z1, c):
     return (H(c * z1 - lo) - H(c * z0 - lo)) / c
 
 
+def wedge_edges(ntot: int, dx: float) -> np.ndarray:
+    """Cell edges of the marching grid: ``ntot`` (even) cells of width ``dx``, ``x = 0`` an edge."""
+    return (np.arange(ntot + 1) - ntot / 2) * dx  # edges[ntot/2] == 0 exactly
+
+
+def cell_slopes(c0sq, mu: float):
+    """Characteristic slopes ``(l+, l-)`` of the right-side matrix for each cell's ``c0^2``.
+
+    ``l+ = (mu + sqrt(mu^2 + 4 c0^2))/2``, ``l- = -c0^2/l+`` (no cancellation), elementwise."""
+    lp = 0.5 * (mu + np.sqrt(mu * mu + 4.0 * c0sq))
+    return lp, -c0sq / lp
+
+
+def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nsteps: int,
+                ntot: int, *, limiter: str | None = "mc", enforce_surface: bool = True,
+                z_end: float | None = None, c0sq_at=None):
+    """The depth march of ``solve_wedge`` on an explicit grid; returns ``(P, S, surface_loss)``.
+
+    ``ntot`` (even) cells of width ``dx`` centred on the axis (``wedge_edges``), ``nsteps``
+    steps of ``dz`` from the apex; step ``n`` goes from ``n dz`` to ``(n + 1) dz`` (the last one
+    to ``z_end`` if given). ``P, S`` (``szz, sxz`` cell averages) have shape ``(ntot, B)`` and
+    ``surface_loss`` shape ``(B,)``. The closure is ``sxx = c0^2 szz + mu sign(x) sxz`` with
+    ``c0^2 = c0sq`` (a number, B = 1), or, for a random medium, ``c0^2 = c0sq_at(n)``, an array
+    ``(ntot, B)`` of each cell's ``c0^2`` during step ``n`` (B realisations at once). With a
+    varying ``c0^2`` the f-wave split still uses the left cell's left-going and the right
+    cell's right-going eigenvector, so the scheme stays exactly conservative. This is the
+    numpy twin of the engine's kernel (mcwave/models/pile.py). No validation: callers check.
+    """
+    edges = wedge_edges(ntot, dx)
+    xc = 0.5 * (edges[1:] + edges[:-1])
+    left, right = edges[:-1], edges[1:]
+    inner_edge = np.where(xc > 0.0, left, -right)  # edge nearest the axis, as |x|
+    side = np.where(xc > 0.0, 1.0, -1.0)
+    nu = dz / dx
+    limit = LIMITERS[limiter] if limiter is not None else None
+    mu_cell = (mu * side)[:, None]
+    sl = side[:-1, None]
+    sr = side[1:, None]
+
+    def waves_geometry(c0sq_cells):
+        lp, lm = cell_slopes(c0sq_cells, mu)
+        # interface j sits between cells j and j+1: the left-going wave takes the negative
+        # slope of the left cell's matrix, the right-going one the positive slope of the right's
+        s1 = np.where(sl > 0, lm[:-1], -lp[:-1])  # < 0
+        s2 = np.where(sr > 0, lp[1:], -lm[1:])  # > 0
+        k1 = 0.5 * (-1.0) * (1.0 - nu * np.abs(s1))  # sign(s1) (1 - nu|s1|)/2
+        k2 = 0.5 * (1.0 - nu * np.abs(s2))
+        return s1, s2, 1.0 / (s2 - s1), k1, k2
+
+    if c0sq_at is None:
+        c0sq_cells = np.full((ntot, 1), float(c0sq))
+        geometry = waves_geometry(c0sq_cells)
+        B = 1
+    else:
+        B = np.shape(c0sq_at(0))[1]
+    P = np.zeros((ntot, B))
+    S = np.zeros((ntot, B))
+    surface_loss = np.zeros(B)
+    zero_row = np.zeros((1, B))
+
+    def add_source(za, zb):
+        P[:] += (rho * _pile_area(left, right, za, zb, c) / dx)[:, None]
+
+    for n in range(nsteps):
+        if c0sq_at is not None:
+            c0sq_cells = np.asarray(c0sq_at(n), dtype=float)
+            geometry = waves_geometry(c0sq_cells)
+        s1, s2, inv_ds, k1, k2 = geometry
+        z0 = n * dz
+        z1 = (n + 1) * dz if (z_end is None or n + 1 < nsteps) else z_end
+        zm = 0.5 * (z0 + z1)
+        add_source(z0, zm)
+
+        f0 = S
+        f1 = c0sq_cells * P + mu_cell * S
+        d0 = f0[1:] - f0[:-1]
+        d1 = f1[1:] - f1[:-1]
+        b2 = (d1 - s1 * d0) * inv_ds
+        b1 = d0 - b2
+        # first-order fluctuations: Z1 = b1 (1, s1) into cell j, Z2 = b2 (1, s2) into cell j+1
+        dP = np.zeros((ntot, B))
+        dS = np.zeros((ntot, B))
+        dP[:-1] += b1
+        dS[:-1] += b1 * s1
+        dP[1:] += b2
+        dS[1:] += b2 * s2
+        if limit is not None:
+            # limit each wave against the same family at the upwind interface (projection)
+            z1a, z1b = b1, b1 * s1
+            z2a, z2b = b2, b2 * s2
+            n1 = z1a * z1a + z1b * z1b
+            n2 = z2a * z2a + z2b * z2b
+            # family 1 (left-going): upwind interface is j+1
+            up1a = np.concatenate([z1a[1:], zero_row])
+            up1b = np.concatenate([z1b[1:], zero_row])
+            th1 = np.divide(up1a * z1a + up1b * z1b, n1, out=np.zeros_like(n1), where=n1 > 0)
+            # family 2 (right-going): upwind interface is j-1
+            up2a = np.concatenate([zero_row, z2a[:-1]])
+            up2b = np.concatenate([zero_row, z2b[:-1]])
+            th2 = np.divide(up2a * z2a + up2b * z2b, n2, out=np.zeros_like(n2), where=n2 > 0)
+            l1 = limit(th1) * k1
+            l2 = limit(th2) * k2
+            ftP = l1 * z1a + l2 * z2a
+            ftS = l1 * z1b + l2 * z2b
+            # correction flux at interface j: cell j loses, cell j+1 gains
+            dP[:-1] += ftP
+            dS[:-1] += ftS
+            dP[1:] -= ftP
+            dS[1:] -= ftS
+        P -= nu * dP
+        S -= nu * dS
+
+        add_source(zm, z1)
+        if enforce_surface:
+            out = inner_edge >= c * z1
+            surface_loss += np.sum(P[out], axis=0) * dx
+            P[out] = 0.0
+            S[out] = 0.0
+    return P, S, surface_loss
+
+
 def solve_wedge(c: float, c0: float, mu: float, rho: float, z: float, nx: int, *,
                 cfl: float = 0.9, limiter: str | None = "mc", pad: int = 3,
                 enforce_surface: bool = True, return_info: bool = False):
@@ -121,88 +247,14 @@ def solve_wedge(c: float, c0: float, mu: float, rho: float, z: float, nx: int, *
 
     dx = 2.0 * c * z / nx
     ntot = nx + 2 * pad
-    edges = (np.arange(ntot + 1) - ntot / 2) * dx  # edges[ntot/2] == 0 exactly
+    edges = wedge_edges(ntot, dx)
     xc = 0.5 * (edges[1:] + edges[:-1])
-    left, right = edges[:-1], edges[1:]
-    inner_edge = np.where(xc > 0.0, left, -right)  # edge nearest the axis, as |x|
-    side = np.where(xc > 0.0, 1.0, -1.0)
-
     smax = max(lp, -lm)
     nsteps = max(1, math.ceil(z * smax / (cfl * dx)))
     dz = z / nsteps
-    nu = dz / dx
-
-    # Interface j sits between cells j and j+1 (j = 0 .. ntot-2). Left-going wave: the
-    # negative slope of the left cell's matrix; right-going: the positive slope of the right's.
-    sl = side[:-1]
-    sr = side[1:]
-    s1 = np.where(sl > 0, lm, -lp)  # < 0
-    s2 = np.where(sr > 0, lp, -lm)  # > 0
-    inv_ds = 1.0 / (s2 - s1)
-    mu_cell = mu * side
-    c0sq = c0 * c0
-    limit = LIMITERS[limiter] if limiter is not None else None
-    k1 = 0.5 * (-1.0) * (1.0 - nu * np.abs(s1))  # sign(s1) (1 - nu|s1|)/2
-    k2 = 0.5 * (1.0 - nu * np.abs(s2))
-
-    P = np.zeros(ntot)
-    S = np.zeros(ntot)
-    surface_loss = 0.0
-
-    def add_source(za, zb):
-        P[:] += rho * _pile_area(left, right, za, zb, c) / dx
-
-    for n in range(nsteps):
-        z0 = n * dz
-        z1 = (n + 1) * dz if n + 1 < nsteps else z
-        zm = 0.5 * (z0 + z1)
-        add_source(z0, zm)
-
-        f0 = S
-        f1 = c0sq * P + mu_cell * S
-        d0 = f0[1:] - f0[:-1]
-        d1 = f1[1:] - f1[:-1]
-        b2 = (d1 - s1 * d0) * inv_ds
-        b1 = d0 - b2
-        # first-order fluctuations: Z1 = b1 (1, s1) into cell j, Z2 = b2 (1, s2) into cell j+1
-        dP = np.zeros(ntot)
-        dS = np.zeros(ntot)
-        dP[:-1] += b1
-        dS[:-1] += b1 * s1
-        dP[1:] += b2
-        dS[1:] += b2 * s2
-        if limit is not None:
-            # limit each wave against the same family at the upwind interface (projection)
-            z1a, z1b = b1, b1 * s1
-            z2a, z2b = b2, b2 * s2
-            n1 = z1a * z1a + z1b * z1b
-            n2 = z2a * z2a + z2b * z2b
-            # family 1 (left-going): upwind interface is j+1
-            up1a = np.append(z1a[1:], 0.0)
-            up1b = np.append(z1b[1:], 0.0)
-            th1 = np.divide(up1a * z1a + up1b * z1b, n1, out=np.zeros_like(n1), where=n1 > 0)
-            # family 2 (right-going): upwind interface is j-1
-            up2a = np.insert(z2a[:-1], 0, 0.0)
-            up2b = np.insert(z2b[:-1], 0, 0.0)
-            th2 = np.divide(up2a * z2a + up2b * z2b, n2, out=np.zeros_like(n2), where=n2 > 0)
-            l1 = limit(th1) * k1
-            l2 = limit(th2) * k2
-            ftP = l1 * z1a + l2 * z2a
-            ftS = l1 * z1b + l2 * z2b
-            # correction flux at interface j: cell j loses, cell j+1 gains
-            dP[:-1] += ftP
-            dS[:-1] += ftS
-            dP[1:] -= ftP
-            dS[1:] -= ftS
-        P -= nu * dP
-        S -= nu * dS
-
-        add_source(zm, z1)
-        if enforce_surface:
-            out = inner_edge >= c * z1
-            surface_loss += float(np.sum(P[out])) * dx
-            P[out] = 0.0
-            S[out] = 0.0
+    P, S, loss = march_wedge(c, c0 * c0, mu, rho, dx, dz, nsteps, ntot, limiter=limiter,
+                             enforce_surface=enforce_surface, z_end=z)
+    P, S, surface_loss = P[:, 0], S[:, 0], float(loss[0])
 
     sl_ = slice(pad, pad + nx)
     x = xc[sl_]
@@ -213,7 +265,8 @@ def solve_wedge(c: float, c0: float, mu: float, rho: float, z: float, nx: int, *
     if return_info:
         info = {
             "edges": edges[pad:pad + nx + 1].copy(), "dx": dx, "dz": dz, "steps": nsteps,
-            "cfl": nu * smax, "load": float(np.sum(P)) * dx, "exact_load": base_load(c, z, rho),
+            "cfl": dz / dx * smax, "load": float(np.sum(P)) * dx,
+            "exact_load": base_load(c, z, rho),
             "surface_loss": surface_loss, "l_plus": lp, "l_minus": lm,
         }
         return x, szz, sxz, info

@@ -1,0 +1,156 @@
+"""Base profiles of sandpile result files over the closed forms, like the seed's figure "comp".
+
+    python analysis/plot_pile.py results/pile_bcc.h5 results/pile_fpa.h5 [-o comp.png]
+           [--depth N] [--ife]
+
+Upper panel: the reduced normal stress szz/(rho z) at the base against x/(c z); lower panel:
+the reduced shear sxz/(rho z). Each file is drawn as points (every few cells) with its
+closed form (PHYSICS.md section 4, for the scene's closure, c0^2 and mu) as a line of the
+same colour. A file with disorder also shows the standard error of the mean (error bars),
+the fluctuations (a band of +-1 standard deviation over realisations), the same scheme
+without noise (dashed), and, in a third panel, the frequency of negative szz per cell.
+`--depth N` picks the recorded depth (layers; default: the deepest); `--ife` adds the active
+IFE (Mohr-Coulomb) hump for the first file's repose angle. Prints the path it wrote.
+"""
+import argparse
+import math
+import os
+import sys
+
+import h5py
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from mcwave.pile import ife_active_profile, osl_profile  # noqa: E402
+
+MARKERS = "osD^v<>p"
+
+
+def read_profile(path, depth=None):
+    """The profile section of a result file at one recorded depth, as a dict."""
+    with h5py.File(path, "r") as f:
+        if "profile" not in f:
+            raise SystemExit(f"{path}: no /profile section (not a pile result file)")
+        g = f["profile"]
+        depths = list(g["depth"][()])
+        if depth is None:
+            di = len(depths) - 1
+        elif depth in depths:
+            di = depths.index(depth)
+        else:
+            raise SystemExit(f"{path}: depth {depth} not recorded (have {depths})")
+        out = {k: g[k][()][di] for k in ("xi", "szz", "sxz", "szz_std", "sxz_std", "szz_stderr",
+                                          "sxz_stderr", "negative_frequency",
+                                          "negative_frequency_stderr", "z", "depth")}
+        for k in ("szz_clean", "sxz_clean"):
+            out[k] = g[k][()][di] if k in g else None
+        out["attrs"] = dict(g.attrs)
+        out["title"] = str(f.attrs.get("title", ""))
+        out["realisations"] = int(f["timing"].attrs.get("realisations", 0))
+    return out
+
+
+def label_of(p):
+    a = p["attrs"]
+    text = {"bcc": "BCC", "fpa": "FPA", "osl": f"OSL mu = {a['mu']:+.2g}"}[str(a["closure"])]
+    text += f", c0^2 = {a['c0sq']:.3g}"
+    if a["noise_amplitude"] > 0:
+        text += f", random c0^2 eps = {a['noise_amplitude']:g} ({p['realisations']} piles)"
+    return text
+
+
+def closed_form(p, xi):
+    a = p["attrs"]
+    z = float(p["z"])
+    x = xi * a["c"] * z
+    szz, sxz = osl_profile(x, z, a["c"], math.sqrt(a["c0sq"]), a["mu"], a["rho"])
+    return szz / (a["rho"] * z), sxz / (a["rho"] * z)
+
+
+def plot(profiles, out, ife=False):
+    noisy = any(p["attrs"]["noise_amplitude"] > 0 for p in profiles)
+    rows = 3 if noisy else 2
+    fig, axes = plt.subplots(rows, 1, figsize=(7.5, 3.3 * rows), sharex=True)
+    xi_line = np.linspace(-1.08, 1.08, 2161)
+    for k, p in enumerate(profiles):
+        a = p["attrs"]
+        rz = a["rho"] * float(p["z"])
+        inside = np.abs(p["xi"]) <= 1.08
+        xi = p["xi"][inside]
+        step = max(1, int(len(xi) / 60))
+        pick = slice(step // 2, None, step)
+        ezz, exz = closed_form(p, xi_line)
+        colour = f"C{k}"
+        marker = MARKERS[k % len(MARKERS)]
+        axes[0].plot(xi_line, ezz, "-", color=colour, lw=1.3, label=f"{label_of(p)}: closed form")
+        axes[1].plot(xi_line, exz, "-", color=colour, lw=1.3)
+        for ax, name in ((axes[0], "szz"), (axes[1], "sxz")):
+            v = p[name][inside] / rz
+            err = p[name + "_stderr"][inside] / rz
+            if a["noise_amplitude"] > 0:
+                sd = p[name + "_std"][inside] / rz
+                ax.fill_between(xi, v - sd, v + sd, color=colour, alpha=0.15, lw=0,
+                                label="+-1 std over piles" if name == "szz" else None)
+                clean = p[name + "_clean"][inside] / rz
+                ax.plot(xi, clean, "--", color="k", lw=0.9, zorder=3,
+                        label="same scheme, no noise" if name == "szz" else None)
+                ax.errorbar(xi[pick], v[pick], err[pick], fmt=marker, ms=3.5, color=colour,
+                            mfc="none", capsize=1.5, lw=0.8,
+                            label="mean +- stderr" if name == "szz" else None)
+            else:
+                ax.plot(xi[pick], v[pick], marker, ms=3.5, color=colour, mfc="none",
+                        label=f"mcwave, n = {int(p['depth'])} layers" if name == "szz" else None)
+        if noisy and a["noise_amplitude"] > 0:
+            f = p["negative_frequency"][inside]
+            fe = p["negative_frequency_stderr"][inside]
+            axes[2].fill_between(xi, f - fe, f + fe, color=colour, alpha=0.3, lw=0)
+            axes[2].plot(xi, f, "-", color=colour, lw=1.0, label=label_of(p))
+    if ife:
+        a = profiles[0]["attrs"]
+        phi = math.radians(a["phi_deg"])
+        xs = xi_line * a["c"]
+        szz, sxz = ife_active_profile(xs, 1.0, phi, 1.0)
+        axes[0].plot(xi_line, szz, ":", color="k", lw=1.3, label="IFE active (Mohr-Coulomb): hump")
+        axes[1].plot(xi_line, sxz, ":", color="k", lw=1.3)
+    axes[0].set_ylabel("szz / (rho z)")
+    axes[1].set_ylabel("sxz / (rho z)")
+    axes[0].set_title("base stresses of a 2D sandpile against x/(c z)")
+    axes[0].legend(fontsize=7, loc="upper right" if noisy else "lower center")
+    axes[0].set_ylim(bottom=min(0.0, axes[0].get_ylim()[0]))
+    for ax in axes:
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.axvline(0.0, color="0.8", lw=0.5)
+        ax.grid(alpha=0.25)
+    if noisy:
+        axes[2].set_ylabel("frequency of szz < 0")
+        axes[2].set_ylim(bottom=0.0)
+        axes[2].legend(fontsize=7)
+    axes[-1].set_xlabel("x / (c z)   (free surfaces at +-1)")
+    axes[-1].set_xlim(-1.08, 1.08)
+    fig.tight_layout()
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("files", nargs="+", help="pile result files (HDF5)")
+    ap.add_argument("-o", "--out", help="output PNG (default: beside the first file, "
+                    "<stem>_profile.png)")
+    ap.add_argument("--depth", type=int, help="recorded depth in layers (default: the deepest)")
+    ap.add_argument("--ife", action="store_true", help="add the active IFE hump")
+    args = ap.parse_args(argv)
+    profiles = [read_profile(p, args.depth) for p in args.files]
+    out = args.out or os.path.splitext(args.files[0])[0] + "_profile.png"
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    print(plot(profiles, out, ife=args.ife))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

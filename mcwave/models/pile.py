@@ -1,0 +1,371 @@
+"""A 2D sandpile (wedge) under its own weight, with a random c0^2 (PHYSICS.md section 4).
+
+    d_z szz + d_x sxz = rho chi(x, z),     d_z sxz + d_x sxx = 0,
+    sxx = c0^2 (1 + v) szz + mu sign(x) sxz,            chi: the pile |x| < c z,
+
+marched in depth from the apex (z = 0, no stress) with the f-wave finite-volume scheme of
+mcwave/pile/solver.py (``march_wedge`` is this kernel's numpy twin, and the tests hold them
+to round-off): x = 0 is a cell interface, where sign(x) jumps; at every interface the flux
+jump is split into a left-going wave along the left cell's eigenvector and a right-going one
+along the right cell's, the exact Riemann solution of the spatially varying linear flux, so
+the scheme is exactly conservative with any c0^2(x, z). ``limiter`` adds the wave-propagation
+high-resolution correction. The weight enters as the exact space-depth integral of chi over
+each cell and step (half before the flux update, half after); cells lying wholly outside the
+pile are reset to zero stress after each step, and what that removes is kept per realisation
+(``surface_loss``, O(dx) of the load). So, per realisation and to round-off,
+
+    sum_i szz_i dx + surface_loss = rho c z^2             (the weight of the pile, E7).
+
+Why not the staggered leapfrog of models/wave.py for mu = 0: it is non-dissipative, and at
+r < 1 it disperses the kinks of the exact profile (axis, apex rays, surfaces) into
+oscillations that make spurious negative stresses near the free surface, the very quantity a
+disordered pile should measure. The upwind-based scheme has no such ringing without noise.
+
+Grid: L (even) sites of width dx, site j centred at x = (j - L/2 + 1/2) dx; layer n at depth
+z = n dz, dz = courant dx / max(l+, |l-|) of the bare closure, so the noise does not change the
+grid (the scene checks the CFL condition with c0^2 (1 + eps)). Only the cells the pile can
+have reached (|x| < c z plus four cells) are computed, which gives the same numbers as the
+whole row. Noise: v ~ U[-eps, eps] on cells of ``ell`` sites and ``tau`` layers (tau = 0:
+frozen), drawn as in models/wave.py (medium stream, layer counter n // tau, one site counter
+per noise cell), so a realisation is the same on any rank and in any batch. The cells are
+counted from the axis, which is always a cell boundary (the two halves of a pile have their
+own histories), and the medium at a given x does not depend on the width of the grid. The
+cell lattice is the same for every realisation (as in the wave model), so the ensemble is not
+translation invariant: the mean profile carries structure on the scale of the cells, and at
+a fixed x it depends on the depth modulo tau.
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+from .. import rng
+from ..errors import SceneError
+from .base import Model, negative_fraction
+
+LIMITER_CODES = {"none": 0, "minmod": 1, "superbee": 2, "mc": 3, "vanleer": 4}
+PAD = 3                     # empty cells the grid must keep beyond each side of the base
+MARGIN = 4                  # cells computed beyond the pile's reach at each step
+CELL_COUNTER0 = 2**32       # site counter of the first noise cell right of the axis
+
+
+def cells_left(L, ell):
+    """Noise cells left of the axis on a row of L sites (cells are counted from the axis)."""
+    return -(-(L // 2) // ell)
+
+
+@njit(cache=True)
+def draw_noise(A, key, layer, rid0, eps, q0):
+    """A[q, b] = 1 + v for noise cell q (q0 cells left of the axis), v ~ U[-eps, eps].
+
+    models/wave.py's convention (layer key, site key, realisation), with the site counter of
+    cell q being CELL_COUNTER0 + q - q0: the medium at a given x does not depend on the width."""
+    kn = rng.layer_key(key, layer)
+    for q in range(A.shape[0]):
+        kc = rng.site_key(kn, CELL_COUNTER0 + q - q0)
+        for b in range(A.shape[1]):
+            A[q, b] = 1.0 + eps * (2.0 * rng.uniform01(kc, rid0 + b) - 1.0)
+
+
+def noise_np(key, layer, L, ell, rid0, B, eps):
+    """numpy twin of the medium: 1 + v on every site of a row, shape (L, B)."""
+    q = (np.arange(L) - L // 2) // ell
+    return 1.0 + eps * (2.0 * rng.uniform01_np(key, layer, (CELL_COUNTER0 + q)[:, None],
+                                                rid0 + np.arange(B)[None, :]) - 1.0)
+
+
+@njit(inline="always")
+def _limiter(code, t):
+    if code == 1:                                   # minmod
+        return max(0.0, min(1.0, t))
+    if code == 2:                                   # superbee
+        return max(0.0, max(min(1.0, 2.0 * t), min(2.0, t)))
+    if code == 3:                                   # MC
+        return max(0.0, min(min(0.5 * (1.0 + t), 2.0), 2.0 * t))
+    return (t + abs(t)) / (1.0 + abs(t))            # van Leer
+
+
+@njit(inline="always")
+def _antiderivative(y, w):
+    """Integral of clip(y', 0, w) dy' from 0 to y."""
+    if y <= 0.0:
+        return 0.0
+    if y < w:
+        return 0.5 * y * y
+    return 0.5 * w * w + w * (y - w)
+
+
+@njit(inline="always")
+def _pile_area(a, b, z0, z1, c):
+    """Area of {a < x < b, z0 < z < z1, |x| < c z} for a cell not straddling x = 0
+    (the numba twin of pile/solver.py's _pile_area)."""
+    lo = a if a >= 0.0 else -b
+    w = b - a
+    return (_antiderivative(c * z1 - lo, w) - _antiderivative(c * z0 - lo, w)) / c
+
+
+@njit(inline="always")
+def _add_source(P, a, e, half, dx, za, zb, c, rho):
+    for j in range(a, e):
+        g = rho * _pile_area((j - half) * dx, (j + 1 - half) * dx, za, zb, c) / dx
+        if g != 0.0:
+            for b in range(P.shape[1]):
+                P[j, b] += g
+
+
+@njit(cache=True)
+def _step(P, S, loss, rho, a, e, half, dx, nu, c, mu, z0, z1, ell, q0, C2, LP, LM, limiter, W):
+    """One depth step of one channel on cells [a, e) (zero stress outside them); site j
+    lies in noise cell (j - half) // ell + q0."""
+    B = P.shape[1]
+    zm = 0.5 * (z0 + z1)
+    _add_source(P, a, e, half, dx, z0, zm, c, rho)
+    # waves at interface j (between cells j and j+1): W[0:2] = b1 (1, s1), W[2:4] = b2 (1, s2)
+    for j in range(a, e - 1):
+        ql, qr = (j - half) // ell + q0, (j + 1 - half) // ell + q0
+        right_l, right_r = j >= half, j + 1 >= half
+        mul = mu if right_l else -mu
+        mur = mu if right_r else -mu
+        for b in range(B):
+            s1 = LM[ql, b] if right_l else -LP[ql, b]
+            s2 = LP[qr, b] if right_r else -LM[qr, b]
+            d0 = S[j + 1, b] - S[j, b]
+            d1 = (C2[qr, b] * P[j + 1, b] + mur * S[j + 1, b]) - (C2[ql, b] * P[j, b] + mul * S[j, b])
+            b2 = (d1 - s1 * d0) * (1.0 / (s2 - s1))
+            b1 = d0 - b2
+            W[0, j, b] = b1
+            W[1, j, b] = b1 * s1
+            W[2, j, b] = b2
+            W[3, j, b] = b2 * s2
+            W[4, j, b] = s1
+            W[5, j, b] = s2
+    if limiter > 0:
+        # correction flux at interface j from each wave limited against the same family
+        # at its upwind interface (j+1 for the left-going, j-1 for the right-going one)
+        for j in range(a, e - 1):
+            up1 = j + 1 < e - 1
+            up2 = j - 1 >= a
+            for b in range(B):
+                z1a, z1b, z2a, z2b = W[0, j, b], W[1, j, b], W[2, j, b], W[3, j, b]
+                n1 = z1a * z1a + z1b * z1b
+                n2 = z2a * z2a + z2b * z2b
+                th1 = 0.0
+                th2 = 0.0
+                if n1 > 0.0 and up1:
+                    th1 = (W[0, j + 1, b] * z1a + W[1, j + 1, b] * z1b) / n1
+                if n2 > 0.0 and up2:
+                    th2 = (W[2, j - 1, b] * z2a + W[3, j - 1, b] * z2b) / n2
+                k1 = -0.5 * (1.0 - nu * abs(W[4, j, b]))
+                k2 = 0.5 * (1.0 - nu * abs(W[5, j, b]))
+                l1 = _limiter(limiter, th1) * k1
+                l2 = _limiter(limiter, th2) * k2
+                W[6, j, b] = l1 * z1a + l2 * z2a
+                W[7, j, b] = l1 * z1b + l2 * z2b
+    for j in range(a, e):
+        has_r = j < e - 1
+        has_l = j > a
+        for b in range(B):
+            dp = 0.0
+            ds = 0.0
+            if has_r:
+                dp = W[0, j, b]
+                ds = W[1, j, b]
+            if has_l:
+                dp += W[2, j - 1, b]
+                ds += W[3, j - 1, b]
+            if limiter > 0:
+                if has_r:
+                    dp += W[6, j, b]
+                    ds += W[7, j, b]
+                if has_l:
+                    dp -= W[6, j - 1, b]
+                    ds -= W[7, j - 1, b]
+            P[j, b] -= nu * dp
+            S[j, b] -= nu * ds
+    _add_source(P, a, e, half, dx, zm, z1, c, rho)
+    # free surfaces: cells wholly outside the pile hold zero stress
+    for b in range(B):
+        W[0, 0, b] = 0.0
+    for j in range(a, e):
+        inner = (j - half) * dx if j >= half else -((j + 1 - half) * dx)
+        if inner >= c * z1:
+            for b in range(B):
+                W[0, 0, b] += P[j, b]
+                P[j, b] = 0.0
+                S[j, b] = 0.0
+    for b in range(B):
+        loss[b] += W[0, 0, b] * dx
+
+
+@njit(cache=True)
+def _set_medium(C2, LP, LM, c0sq, mu, A):
+    """Each noise cell's c0^2 = c0sq (1 + v) and its slopes l+ and l- = -c0^2 / l+."""
+    for q in range(C2.shape[0]):
+        for b in range(C2.shape[1]):
+            c2 = c0sq * A[q, b]
+            lp = 0.5 * (mu + math.sqrt(mu * mu + 4.0 * c2))
+            C2[q, b] = c2
+            LP[q, b] = lp
+            LM[q, b] = -c2 / lp
+
+
+@njit(cache=True)
+def advance(P, S, loss, rho, key, rid0, n_from, n_to, c, c0sq, mu, dx, dz, eps, ell, tau,
+            limiter, A, C2, LP, LM, W):
+    """Advance P = szz, S = sxz (K, L, B) and the surface loss (K, B) from layer n_from to n_to.
+
+    rho[k]: weight density of channel k. A, C2, LP, LM (2 cells_left(L, ell), B): 1 + v,
+    c0^2 and the slopes of each noise cell, counted from the axis (cells of width L, i.e.
+    one each side, when eps = 0); W (8, L, B): scratch."""
+    K, L, B = P.shape
+    half = L // 2
+    q0 = (half + ell - 1) // ell
+    nu = dz / dx
+    noisy = eps > 0.0
+    if not noisy:
+        A[:, :] = 1.0
+        _set_medium(C2, LP, LM, c0sq, mu, A)
+    for n in range(n_from, n_to):
+        if noisy and (n == n_from or (tau > 0 and n % tau == 0)):
+            draw_noise(A, key, n // tau if tau > 0 else 0, rid0, eps, q0)
+            _set_medium(C2, LP, LM, c0sq, mu, A)
+        z0 = n * dz
+        z1 = (n + 1) * dz
+        reach = int(math.ceil(c * z1 / dx)) + MARGIN
+        a = max(0, half - reach)
+        e = min(L, half + reach)
+        for k in range(K):
+            _step(P[k], S[k], loss[k], rho[k], a, e, half, dx, nu, c, mu, z0, z1, ell, q0,
+                  C2, LP, LM, limiter, W)
+
+
+class PileModel(Model):
+    """The sandpile: szz, sxz on a fixed x-grid covering the base, marched in depth."""
+
+    kind = "pile"
+    n_fields = 2
+    has_rays = True
+
+    def __init__(self, scene):
+        super().__init__(scene)
+        s = self.spec
+        self.dx = s.dx
+        self.lp = 0.5 * (s.mu + math.sqrt(s.mu * s.mu + 4.0 * s.c0sq))
+        self.lm = -s.c0sq / self.lp
+        self.speed = max(self.lp, -self.lm)
+        self.dz = s.courant * s.dx / self.speed
+        self.limiter = LIMITER_CODES[s.limiter]
+        self.rho = scene.load.gravity
+
+    # ---- geometry
+    @property
+    def c0_cells(self):
+        return self.lp * self.dz / self.dx
+
+    def diffusion_cells(self):
+        return 0.0
+
+    @property
+    def height(self):
+        """Physical height H of the pile (lattice.depth layers)."""
+        return self.depth * self.dz
+
+    def x(self):
+        """Cell centres (physical units)."""
+        return (np.arange(self.L) - self.L // 2 + 0.5) * self.dx
+
+    def edges(self):
+        return (np.arange(self.L + 1) - self.L // 2) * self.dx
+
+    def pile_cells(self, n):
+        """Sites [i0, i1) whose centres lie inside the pile, |x| < c z, at layer n."""
+        h = self.spec.c * n * self.dz / self.dx - 0.5
+        m = max(0, int(math.ceil(h))) if h > 0 else 0
+        return self.centre - m, self.centre + m
+
+    def check(self):
+        s, scene = self.spec, self.scene
+        load, obs = scene.load, scene.observables
+        if load.point != 0.0:
+            raise SceneError("load.point: a pile carries only its own weight (load.gravity = rho); "
+                             "set load.point = 0")
+        if load.overload is not None:
+            raise SceneError("load.overload: a pile carries only its own weight (load.gravity = rho); "
+                             "remove load.overload")
+        if not load.gravity > 0.0:
+            raise SceneError("load.gravity: a pile needs its weight density rho > 0 (e.g. gravity = 1.0)")
+        for name in ("response", "histogram", "correlation"):
+            if name in obs.names:
+                raise SceneError(f"observables.{name}: not available for a pile; use profile "
+                                 f"(and negative)")
+        if self.L % 2:
+            raise SceneError(f"lattice.width: {self.L} must be even for a pile (the axis x = 0 is a "
+                             f"cell interface)")
+        half_base = int(math.ceil(s.c * self.height / self.dx - 1e-9))
+        need = 2 * (half_base + PAD)
+        if self.L < need:
+            raise SceneError(
+                f"lattice.width: {self.L} does not cover the pile's base 2 c H = "
+                f"{2 * s.c * self.height / self.dx:.1f} sites (H = depth * dz = {self.height:.6g}) "
+                f"plus {PAD} empty cells each side: need width >= {need}")
+
+    # ---- state and kernels
+    def noise_cells(self):
+        """(cell width, number of cells) of the medium, counted from the axis: one cell each
+        side without noise."""
+        ell = self.spec.ell if self.spec.noise > 0 else self.L
+        return ell, 2 * cells_left(self.L, ell)
+
+    def new_state(self, K, B):
+        L = self.L
+        _, nq = self.noise_cells()
+        return (np.zeros((K, L, B)), np.zeros((K, L, B)), np.zeros((K, B)),
+                np.ones((nq, B)), np.empty((nq, B)), np.empty((nq, B)), np.empty((nq, B)),
+                np.zeros((8, L, B)))
+
+    def state_arrays(self, K):
+        return 2 * K + 8 + 4
+
+    def advance(self, state, gravity, rid0, n_from, n_to):
+        P, S, loss, A, C2, LP, LM, W = state
+        s = self.spec
+        ell, _ = self.noise_cells()
+        advance(P, S, loss, np.asarray(gravity, dtype=np.float64), self.medium_key, rid0, n_from,
+                n_to, s.c, s.c0sq, s.mu, self.dx, self.dz, s.noise, ell, s.tau, self.limiter,
+                A, C2, LP, LM, W)
+
+    def shear(self, state):
+        """sxz at the current layer, shape (K, L, B)."""
+        return state[1]
+
+    def surface_loss(self, state):
+        """Weight removed at the free surfaces so far, per channel and realisation (K, B)."""
+        return state[2]
+
+    def negative_fractions(self, state, rid0, n, k, i0, i1):
+        """Negative szz among the sites [i0, i1) that lie inside the pile at layer n."""
+        p0, p1 = self.pile_cells(n)
+        i0, i1 = max(i0, p0), min(i1, p1)
+        if i1 <= i0:
+            return {"stress": np.zeros(state[0].shape[2])}
+        return {"stress": negative_fraction(self.stress(state, n)[k], i0, i1)}
+
+    def clean_profiles(self, depths):
+        """The same scheme without noise, one realisation: (szz, sxz, surface loss) at each
+        depth in `depths` (layers), arrays (len(depths), L) and (len(depths),)."""
+        P, S, loss, A, C2, LP, LM, W = self.new_state(1, 1)
+        s = self.spec
+        out_p, out_s, out_l = [], [], []
+        n = 0
+        for d in depths:
+            advance(P, S, loss, np.array([self.rho]), self.medium_key, 0, n, d, s.c, s.c0sq,
+                    s.mu, self.dx, self.dz, 0.0, self.L, s.tau, self.limiter, A[:2], C2[:2],
+                    LP[:2], LM[:2], W)
+            n = d
+            out_p.append(P[0, :, 0].copy())
+            out_s.append(S[0, :, 0].copy())
+            out_l.append(loss[0, 0])
+        return np.array(out_p), np.array(out_s), np.array(out_l)
+
+    def site_updates(self, realisations, channels):
+        return float(realisations) * channels * self.L * self.depth

@@ -1,0 +1,313 @@
+"""Base profiles of a sandpile: szz and sxz against x/(c z) at the recorded depths, with the
+closed forms of PHYSICS.md section 4 beside them (the seed's figure "comp").
+
+Per realisation, at each recorded depth: the cell averages szz(x), sxz(x) (their mean,
+standard error and spread over realisations), which cells carry negative szz (below
+-1e-12 times the mean |szz| over the pile, the convention of models/base.py), the fraction of
+the pile's cells that do, the centre value szz(0) (linear extrapolation to the axis from the
+two cells on each side, exact on the linear pieces of the closed form), and the base load
+sum_i szz_i dx. The dip depth 1 - szz(0)/max_x szz and the position of the maximum are
+nonlinear in the mean profile: jackknife over blocks. With noise, the section also holds the
+same scheme without noise on the same grid (one realisation), the baseline of the mean.
+
+`PileDiagnostics` replaces the strip models' conservation check: per realisation,
+sum_i szz_i dx + surface_loss = rho c z^2 (the weight of the pile above depth z) to round-off.
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+from ..errors import SceneError
+from ..pile.closed_form import osl_cell_averages, osl_profile
+from ..results import Quantity, Row, Section
+from .base import Moments, Observable, jackknife_groups, key
+from .diagnostics import Diagnostics, site_sums
+from ..models.base import NEGATIVE_RTOL, negative_fraction
+from ..stats import Extreme
+
+
+@njit(cache=True)
+def negative_cells(field, i0, i1):
+    """1.0 where field[i, b] < -NEGATIVE_RTOL * mean_{i0 <= i < i1} |field[., b]|, for sites
+    i0 <= i < i1 (0.0 elsewhere): shape (L, B)."""
+    L, B = field.shape
+    scale = np.zeros(B)
+    for i in range(i0, i1):
+        for b in range(B):
+            scale[b] += abs(field[i, b])
+    n = max(i1 - i0, 1)
+    for b in range(B):
+        scale[b] *= NEGATIVE_RTOL / n
+    out = np.zeros((L, B))
+    for i in range(i0, i1):
+        for b in range(B):
+            if field[i, b] < -scale[b]:
+                out[i, b] = 1.0
+    return out
+
+
+def centre_value(szz, h):
+    """szz on the axis from cell averages (..., L): the mean of the linear extrapolations from
+    the cells at +-dx/2 and +-3dx/2 (exact for a profile linear on [0, 2 dx])."""
+    right = 1.5 * szz[..., h] - 0.5 * szz[..., h + 1]
+    left = 1.5 * szz[..., h - 1] - 0.5 * szz[..., h - 2]
+    return 0.5 * (right + left)
+
+
+class Profile(Observable):
+    """szz, sxz at the base against x/(c z); load, centre value, dip, negative stresses."""
+
+    name = "profile"
+    channels = ("body",)
+    estimates = ("szz", "sxz", "centre", "load", "dip", "peak_xi", "negative_fraction",
+                 "negative_frequency")
+    PER_SITE = ("szz", "sxz", "negative")
+    PER_REALISATION = ("negative_fraction", "centre", "load", "surface_loss")
+
+    def __init__(self, plan):
+        super().__init__(plan)
+        if self.scene.kind != "pile":
+            raise SceneError('observables.profile: only for model.kind = "pile" (a sandpile)')
+        if self.depths[0] < 3:
+            raise SceneError(f"observables.depths: a pile profile needs depths >= 3 layers (the "
+                             f"centre value uses two cells each side), got {self.depths[0]}")
+        m = self.model
+        self.spec = m.spec
+        self.rho = self.scene.load.gravity
+        self.z = np.asarray(self.depths, dtype=np.float64) * m.dz
+        self._clean = None
+
+    def new_tally(self):
+        t = {}
+        for di in range(len(self.depths)):
+            for name in self.PER_SITE:
+                t[key(name, di)] = Moments.empty(self.model.L)
+            for name in self.PER_REALISATION:
+                t[key(name, di)] = Moments.empty(1)
+        return t
+
+    def tally_bytes(self):
+        return 16 * len(self.depths) * (len(self.PER_SITE) * self.model.L + len(self.PER_REALISATION))
+
+    def accumulate(self, tally, di, n, batch):
+        m, k = self.model, batch.channel("body")
+        P = batch.stress(n)[k]
+        S = m.shear(batch.state)[k]
+        i0, i1 = m.pile_cells(n)
+        tally[key("szz", di)].add(P)
+        tally[key("sxz", di)].add(S)
+        tally[key("negative", di)].add(negative_cells(P, i0, i1))
+        tally[key("negative_fraction", di)].add(negative_fraction(P, i0, i1)[None, :])
+        tally[key("centre", di)].add(centre_value(P.T, m.centre)[None, :])
+        tally[key("load", di)].add(site_sums(P[None])[0] * m.dx)
+        tally[key("surface_loss", di)].add(m.surface_loss(batch.state)[k][None, :])
+
+    # ---- references and estimators
+    def exact(self):
+        """Closed-form cell averages (szz, sxz) of the bare closure at each depth, (nd, L)."""
+        s, edges = self.spec, self.model.edges()
+        zz, xz = zip(*(osl_cell_averages(edges, z, s.c, math.sqrt(s.c0sq), s.mu, self.rho)
+                       for z in self.z))
+        return np.array(zz), np.array(xz)
+
+    def exact_centre(self):
+        s = self.spec
+        return np.array([float(osl_profile(0.0, z, s.c, math.sqrt(s.c0sq), s.mu, self.rho)[0])
+                         for z in self.z])
+
+    def exact_dip(self):
+        """1 - szz(0)/max szz of the closed form (the maximum is on the apex ray x = l+ z
+        when mu < 0, on the axis otherwise), and the position of the maximum in x/(c z)
+        (NaN for the flat top of bcc)."""
+        s, m = self.spec, self.model
+        if s.mu < 0:
+            c0 = math.sqrt(s.c0sq)
+            top = float(osl_profile(m.lp, 1.0, s.c, c0, s.mu, 1.0)[0])
+            centre = float(osl_profile(0.0, 1.0, s.c, c0, s.mu, 1.0)[0])
+            return 1.0 - centre / top, m.lp / s.c
+        return 0.0, (0.0 if s.mu > 0 else math.nan)
+
+    def clean(self):
+        """The scheme without noise on the same grid (cached): (szz, sxz, loss) per depth."""
+        if self._clean is None:
+            self._clean = self.model.clean_profiles(self.depths)
+        return self._clean
+
+    def dip_table(self, tally):
+        """Per depth: dip 1 - szz(0)/max szz and position x/(c z) of the maximum of <szz>."""
+        m = self.model
+        x = m.x()
+        out = []
+        for di, z in enumerate(self.z):
+            szz = tally[key("szz", di)].mean
+            centre = centre_value(szz, m.centre)
+            j = m.centre + int(np.argmax(szz[m.centre:]))
+            top = max(szz[j], centre)
+            dip = 1.0 - centre / top if top > 0 else math.nan
+            xi = 0.0 if centre >= szz[j] else x[j] / (self.spec.c * z)
+            out.append((dip, xi))
+        return np.array(out)
+
+    def finalize(self, total, blocks):
+        m, s = self.model, self.spec
+        nd = len(self.depths)
+        n, szz, szz_err = self.moments(total, "szz")
+        _, sxz, sxz_err = self.moments(total, "sxz")
+        _, neg, neg_err = self.moments(total, "negative")
+        szz_std = np.stack([np.sqrt(total[key("szz", di)].variance) for di in range(nd)])
+        sxz_std = np.stack([np.sqrt(total[key("sxz", di)].variance) for di in range(nd)])
+        per = {name: self.moments(total, name) for name in self.PER_REALISATION}
+        x = m.x()
+        xi = x[None, :] / (s.c * self.z[:, None])
+        weight = self.rho * s.c * self.z ** 2               # rho c z^2, the pile's weight
+        ezz, exz = self.exact()
+        l1_zz = np.abs(szz - ezz).sum(axis=1) * m.dx / weight
+        l1_xz = np.abs(sxz - exz).sum(axis=1) * m.dx / weight
+        table, table_err = jackknife_groups(blocks, self.dip_table)
+        dip_ref, peak_ref = self.exact_dip()
+        centre_ref = self.exact_centre()
+        reduce = "per unit rho z"
+        q = {
+            "depth": Quantity(np.asarray(self.depths), "layers", "recorded depths (layer index n)"),
+            "z": Quantity(self.z, "length (dz)", "recorded depths below the apex, z = n dz"),
+            "x": Quantity(x, "length (dx)", "cell centres"),
+            "xi": Quantity(xi, "1", "x/(c z) of each cell at each depth (the free surfaces are "
+                           "at +-1)"),
+            "szz": Quantity(szz, "stress", "mean vertical normal stress szz per cell (rows: "
+                            "depths)", szz_err, n, "standard error over realisations"),
+            "sxz": Quantity(sxz, "stress", "mean shear stress sxz per cell", sxz_err, n,
+                            "standard error over realisations"),
+            "szz_std": Quantity(szz_std, "stress", "fluctuations: standard deviation of szz "
+                                "over realisations"),
+            "sxz_std": Quantity(sxz_std, "stress", "fluctuations: standard deviation of sxz "
+                                "over realisations"),
+            "szz_exact": Quantity(ezz, "stress", f"closed form ({s.closure}, bare c0^2, mu) "
+                                  f"averaged over each cell"),
+            "sxz_exact": Quantity(exz, "stress", "closed-form sxz averaged over each cell"),
+            "l1_szz": Quantity(l1_zz, "1", "sum |<szz> - closed form| dx / (rho c z^2)"),
+            "l1_sxz": Quantity(l1_xz, "1", "sum |<sxz> - closed form| dx / (rho c z^2)"),
+            "centre": Quantity(per["centre"][1][:, 0], "stress", "szz(0, z): extrapolated to "
+                               "the axis from two cells each side", per["centre"][2][:, 0], n,
+                               "standard error over realisations"),
+            "centre_exact": Quantity(centre_ref, "stress", "closed-form szz(0, z)"),
+            "load": Quantity(per["load"][1][:, 0], "force per length", "base load sum_i szz_i "
+                             "dx", per["load"][2][:, 0], n, "standard error over realisations"),
+            "load_exact": Quantity(weight, "force per length", "rho c z^2, the weight of the "
+                                   "pile above depth z"),
+            "surface_loss": Quantity(per["surface_loss"][1][:, 0], "force per length",
+                                     "weight removed at the free surfaces by the scheme (load + "
+                                     "surface_loss = rho c z^2)", per["surface_loss"][2][:, 0],
+                                     n, "standard error over realisations"),
+            "dip": Quantity(table[:, 0], "1", "dip depth 1 - szz(0)/max_x <szz> (0: the "
+                            "maximum is on the axis)", table_err[:, 0], n, "jackknife over blocks"),
+            "dip_exact": Quantity(np.full(nd, dip_ref), "1", "closed-form dip depth"),
+            "peak_xi": Quantity(table[:, 1], "1", "x/(c z) of the maximum of <szz> on x > 0 "
+                                "(a cell centre: the jackknife error is 0 when every "
+                                "leave-one-out mean peaks in the same cell)",
+                                table_err[:, 1], n, "jackknife over blocks"),
+            "peak_xi_exact": Quantity(np.full(nd, peak_ref), "1", "closed form: l+/c for mu < 0, "
+                                      "0 for mu > 0, NaN for the flat top (mu = 0)"),
+            "negative_frequency": Quantity(neg, "fraction", "frequency of negative szz in each "
+                                           "cell over realisations", neg_err, n,
+                                           "standard error over realisations"),
+            "negative_fraction": Quantity(per["negative_fraction"][1][:, 0], "fraction",
+                                          "fraction of the pile's base cells (|x| < c z) with "
+                                          "negative szz", per["negative_fraction"][2][:, 0], n,
+                                          "standard error over realisations"),
+        }
+        rows = []
+        H = self.depths[-1]
+        rz = self.rho * self.z[-1]
+        rows.append(Row(f"szz(0)/(rho z) n={H}", q["centre"].data[-1] / rz,
+                        q["centre"].stderr[-1] / rz, centre_ref[-1] / rz,
+                        f"{s.closure}: closed form szz(0)"))
+        rows.append(Row(f"base load/(rho c z^2) n={H}", q["load"].data[-1] / weight[-1],
+                        q["load"].stderr[-1] / weight[-1], 1.0,
+                        f"surface loss {q['surface_loss'].data[-1] / weight[-1]:.1e}"))
+        rows.append(Row(f"dip 1 - szz(0)/max szz n={H}", table[-1, 0], table_err[-1, 0], dip_ref,
+                        "closed form"))
+        if s.mu < 0:
+            rows.append(Row(f"maximum at x/(c z) n={H}", table[-1, 1], table_err[-1, 1], peak_ref,
+                            "closed form: apex ray l+/c"))
+        rows.append(Row(f"L1 |<szz> - closed form|/(rho c z^2) n={H}", l1_zz[-1],
+                        note="discretisation (and disorder) error"))
+        attrs = {"channel": "body", "closure": s.closure, "phi_deg": math.degrees(s.phi),
+                 "c": s.c, "c0sq": s.c0sq, "mu": s.mu, "slip_plane": s.slip_plane,
+                 "rho": self.rho, "l_plus": m.lp, "l_minus": m.lm, "dx": m.dx, "dz": m.dz,
+                 "courant": s.courant, "limiter": s.limiter, "noise_amplitude": s.noise,
+                 "noise_ell": s.ell, "noise_tau": s.tau, "height": m.height,
+                 "negative_rtol": NEGATIVE_RTOL}
+        if s.noise > 0:
+            czz, cxz, closs = self.clean()
+            q["szz_clean"] = Quantity(czz, "stress", "the same scheme and grid without noise")
+            q["sxz_clean"] = Quantity(cxz, "stress", "sxz of the same scheme without noise")
+            diff = np.abs(szz - czz).sum(axis=1) * m.dx / weight
+            with np.errstate(divide="ignore", invalid="ignore"):
+                zscore = np.where(szz_err > 0, np.abs(szz - czz) / szz_err, np.nan)
+            zmax = np.array([np.nanmax(r) if np.isfinite(r).any() else np.nan for r in zscore])
+            q["l1_szz_clean"] = Quantity(diff, "1", "sum |<szz> - szz_clean| dx / (rho c z^2)")
+            q["clean_max_z"] = Quantity(zmax, "1", "largest |<szz> - szz_clean| / stderr over "
+                                        "the cells")
+            centre_clean = centre_value(czz, m.centre)
+            q["centre_clean"] = Quantity(centre_clean, "stress", "szz(0) without noise")
+            rows.append(Row(f"szz(0)/(rho z) without noise n={H}", centre_clean[-1] / rz,
+                            note="same scheme and grid, noise off"))
+            rows.append(Row(f"L1 |<szz> - no-noise|/(rho c z^2) n={H}", diff[-1],
+                            note=f"largest |difference|/stderr {zmax[-1]:.3g}"))
+            mid = slice(m.centre - 2, m.centre + 2)
+            rows.append(Row(f"szz fluctuation std/mean near the axis n={H}",
+                            float(np.mean(szz_std[-1, mid]) / np.mean(szz[-1, mid]))))
+            rows.append(Row(f"negative szz fraction in the pile n={H}", q["negative_fraction"].data[-1],
+                            q["negative_fraction"].stderr[-1]))
+            axis = slice(m.centre - 1, m.centre + 1)
+            rows.append(Row(f"negative szz frequency on the axis n={H}", float(neg[-1, axis].mean()),
+                            float(np.sqrt((neg_err[-1, axis] ** 2).mean())),
+                            note="the two cells at x = +-dx/2"))
+        return Section(self.name, q, attrs, rows)
+
+
+class PileDiagnostics(Diagnostics):
+    """E7 for a pile: sum_i szz_i dx + surface_loss = rho c z^2 per realisation, to round-off."""
+
+    def new_tally(self):
+        t = {}
+        for di in range(len(self.depths)):
+            t[key("conservation", di)] = Extreme.empty(len(self.channels))
+            t[key("surface_loss", di)] = Extreme.empty(len(self.channels))
+        return t
+
+    def tally_bytes(self):
+        return 16 * len(self.depths) * len(self.channels)
+
+    def accumulate(self, tally, di, n, batch):
+        m = self.model
+        s = batch.stress(n)
+        z = n * m.dz
+        weight = self.plan.gravity[:, None] * m.spec.c * z * z
+        loss = m.surface_loss(batch.state)
+        total, _ = site_sums(s)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rel = np.where(weight > 0, np.abs(total * m.dx + loss - weight) / weight, 0.0)
+            lost = np.where(weight > 0, np.abs(loss) / weight, 0.0)
+        t = tally[key("conservation", di)]
+        t.values = np.maximum(t.values, rel.max(axis=1))
+        u = tally[key("surface_loss", di)]
+        u.values = np.maximum(u.values, lost.max(axis=1))
+
+    def finalize(self, total, blocks):
+        nd = len(self.depths)
+        worst = np.stack([total[key("conservation", di)].values for di in range(nd)])
+        lost = np.stack([total[key("surface_loss", di)].values for di in range(nd)])
+        cols = ", ".join(self.channels)
+        q = {"depth": Quantity(np.asarray(self.depths), "layers", "recorded depths"),
+             "conservation": Quantity(worst, "1", "worst relative error of sum_i szz_i dx + "
+                                      "surface_loss = rho c z^2 over realisations (rows: depths, "
+                                      f"columns: channels {cols})"),
+             "surface_loss": Quantity(lost, "1", "largest weight removed at the free surfaces, "
+                                      "relative to rho c z^2, over realisations")}
+        rows = [Row("conservation (E7): worst relative error", float(worst.max()),
+                    note="load + surface loss = rho c z^2; round-off ~1e-15"),
+                Row("surface loss / (rho c z^2): worst", float(lost.max()),
+                    note="O(dx): the scheme's smearing past the free surfaces")]
+        return Section(self.name, q, {"channels": list(self.channels)}, rows)
