@@ -36,6 +36,16 @@ def start(d, *extra, np_=2):
                             start_new_session=True)
 
 
+def wait_for(path, timeout=30, poll=0.005):
+    """Wait until `path` exists; False on timeout."""
+    t_end = time.time() + timeout
+    while not path.exists():
+        if time.time() > t_end:
+            return False
+        time.sleep(poll)
+    return True
+
+
 def kill9(proc):
     os.killpg(proc.pid, signal.SIGKILL)
     proc.communicate(timeout=30)
@@ -56,12 +66,11 @@ def test_kill9_at_random_moments_then_resume(tmp_path):
         d.mkdir()
         (d / "scene.toml").write_text(SLOW_SCENE)
         proc = start(d, "--checkpoint-every", "0.05")
+        assert wait_for(d / "out.h5"), "no first checkpoint"
         if kind == "random":
-            time.sleep(rs.uniform(1.5, 3.0))
-        else:   # kill while root is writing a checkpoint: the .tmp file exists
-            t_end = time.time() + 20
-            while not (d / "out.h5.tmp").exists() and time.time() < t_end:
-                time.sleep(0.001)
+            time.sleep(rs.uniform(0.0, 1.5))
+        else:   # kill while root is writing a later checkpoint: its .tmp file exists
+            wait_for(d / "out.h5.tmp", poll=0.0005)
             time.sleep(rs.uniform(0.0, 0.004))
         kill9(proc)
         out = d / "out.h5"
@@ -72,7 +81,7 @@ def test_kill9_at_random_moments_then_resume(tmp_path):
         assert r.returncode == 0, r.stderr
         assert status(out)[0] == "complete"
         assert_files_identical(ref, out)
-    assert partials >= 2    # the kills did interrupt runs that had checkpointed
+    assert partials >= 3    # the kills did interrupt runs that had checkpointed
 
 
 def test_sigterm_stops_cleanly_with_a_checkpoint(tmp_path):
@@ -81,9 +90,7 @@ def test_sigterm_stops_cleanly_with_a_checkpoint(tmp_path):
     d.mkdir()
     (d / "scene.toml").write_text(SLOW_SCENE)
     proc = start(d, "--checkpoint-every", "0.2")
-    t_end = time.time() + 20
-    while not (d / "out.h5").exists() and time.time() < t_end:
-        time.sleep(0.01)
+    assert wait_for(d / "out.h5")
     os.killpg(proc.pid, signal.SIGTERM)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 3, err
