@@ -31,6 +31,8 @@ def _parser():
     r.add_argument("--target", metavar="OBS.NAME=SE",
                    help="stop when that estimate's standard error is below SE (or below P%% of its value)")
     r.add_argument("--quiet", action="store_true", help="no progress line and no summary")
+    r.add_argument("--progress", action="store_true",
+                   help="show the progress line even when stderr is not a terminal")
     r.add_argument("--max-time", type=float, metavar="S", help="stop cleanly after S seconds")
     r.add_argument("--checkpoint-every", type=float, metavar="S",
                    help="write the result file every S seconds while running (default: the scene's "
@@ -102,6 +104,31 @@ def _show(path):
         print(describe_file(f))
 
 
+MPI_LAUNCHERS = ("mpiexec", "mpirun", "orterun", "prterun")
+
+
+def stderr_is_terminal():
+    """Whether progress lines reach a person: stderr is a terminal, or, under an MPI
+    launcher (which hands each rank a pipe), the launcher's own stderr is one (Linux)."""
+    if sys.stderr.isatty():
+        return True
+    if not any(k in os.environ for k in ("PMI_RANK", "OMPI_COMM_WORLD_RANK")):
+        return False
+    pid = os.getppid()
+    for _ in range(4):                    # rank -> proxy -> launcher
+        try:
+            with open(f"/proc/{pid}/comm") as f:
+                name = f.read().strip()
+            with open(f"/proc/{pid}/stat") as f:
+                parent = int(f.read().rsplit(")", 1)[1].split()[1])
+            if name.startswith(MPI_LAUNCHERS):
+                return os.readlink(f"/proc/{pid}/fd/2").startswith(("/dev/pts/", "/dev/tty"))
+        except (OSError, ValueError, IndexError):
+            return False
+        pid = parent
+    return False
+
+
 def parse_target(text):
     """--target OBS.NAME=SE (absolute) or OBS.NAME=P% (relative)."""
     from .scene import Target
@@ -167,7 +194,7 @@ def _run(args, comm):
     if not args.resume:
         collective(comm, lambda: [check_writable(s.output, overwrite=args.force) for s in scenes]
                    if root else None)
-    progress = root and not args.quiet and sys.stderr.isatty()
+    progress = root and not args.quiet and (args.progress or stderr_is_terminal())
     t0 = time.perf_counter()
     for i, s in enumerate(scenes):
         left = None if args.max_time is None else args.max_time - (time.perf_counter() - t0)

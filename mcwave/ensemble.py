@@ -222,8 +222,13 @@ class _Progress:
         self.t0 = time.perf_counter()
         self.start = done_blocks
         self.shown = False
+        self.last = 0.0
 
     def update(self, done_blocks):
+        now = time.perf_counter()
+        if self.shown and now - self.last < 0.25 and done_blocks * self.ens.block < self.ens.realisations:
+            return                       # at most four lines a second
+        self.last = now
         done = min(done_blocks * self.ens.block, self.ens.realisations)
         new = (done_blocks - self.start) * self.ens.block
         dt = time.perf_counter() - self.t0

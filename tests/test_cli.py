@@ -1,8 +1,12 @@
 """The command line: queues of scenes, one-line errors with exit code 2, nothing
 written for a refused scene, `mcwave show`."""
 import os
+import shutil
+import subprocess
 
-from conftest import mcwave, scene_text
+import pytest
+
+from conftest import BIN, MPIRUN, mcwave, scene_text
 
 GOOD = scene_text('kind = "threeleg"\np = {dist = "uniform", lo = 0.0, hi = 1.0}',
                   ensemble="realisations = 32\nblock = 16\nseed = 1", output="a.h5")
@@ -66,3 +70,20 @@ def test_show_rejects_non_result(tmp_path):
     (tmp_path / "x.h5").write_bytes(b"not hdf5")
     r = mcwave(["show", "x.h5"], cwd=tmp_path)
     assert r.returncode == 2 and "not a readable HDF5 file" in r.stderr
+
+
+@pytest.mark.skipif(shutil.which("script") is None, reason="needs script(1) for a pseudo-terminal")
+def test_progress_on_a_terminal_only(tmp_path):
+    """Under mpirun each rank's stderr is a pipe, yet the person at the terminal sees
+    realisations done, rate and ETA; piped or with --quiet, nothing."""
+    (tmp_path / "a.toml").write_text(GOOD.replace("realisations = 32", "realisations = 4000"))
+    cmd = f"{MPIRUN} -n 2 {os.path.join(BIN, 'mcwave')} run --force a.toml"
+    tty = subprocess.run(["script", "-qec", cmd, "/dev/null"], cwd=tmp_path, capture_output=True, text=True,
+                         timeout=120)
+    assert tty.returncode == 0, tty.stdout
+    assert "realisations" in tty.stdout and "ETA" in tty.stdout and "/s" in tty.stdout
+    quiet = subprocess.run(["script", "-qec", cmd + " --quiet", "/dev/null"], cwd=tmp_path, capture_output=True,
+                           text=True, timeout=120)
+    assert "ETA" not in quiet.stdout
+    piped = mcwave(["run", "--force", "a.toml"], cwd=tmp_path, np_=2)
+    assert "ETA" not in piped.stderr
