@@ -12,7 +12,7 @@ Sections, in order:
               same update in plain vectorised numpy (`mcwave.reference`), with the ratio
 2. limits     the random numbers alone, the stencil alone (fixed disorder), batch size
               against cache, copy bandwidth, and (full run) the kernels compiled for
-              512-bit vectors and the per-core rate with both cores busy
+              256-bit against 512-bit vectors and the per-core rate with both cores busy
 3. only what is asked  through the engine (`plan.Plan`), time per realisation of the
               same scene with disorder off or zero-width, with and without each
               observable, and with two loads in one pass against two scenes
@@ -579,25 +579,24 @@ def probe(spec):
 
 
 def vector512_probe(sizes, kernels, tmp, out):
-    """The kernels compiled with LLVM's 512-bit vectors (numba's default on AVX-512 parts is
-    256-bit, LLVM's 'prefer-256-bit' tuning), in a separate process with its own cache."""
-    features = _host_features()
-    if "+avx512f" not in features.split(","):
+    """The kernels as mcwave compiles them on AVX-512 parts (512-bit vectors, see
+    mcwave/vectors.py) against numba's default 256-bit vectors (MCWAVE_VECTOR_BITS=256),
+    each in a separate process, the 256-bit one with its own cache."""
+    if "+avx512f" not in _host_features().split(","):
         out.line("512-bit vectors: this CPU has no AVX-512; skipped")
         return {}
     spec = {"cases": list(MODELS), "width": sizes.width, "batch": sizes.batch, "layers": sizes.layers,
             "repeats": sizes.repeats}
-    envs = {"base": _child_env(), "wide": _child_env(NUMBA_CACHE_DIR=os.path.join(tmp, "numba-512"),
-                                                     NUMBA_CPU_FEATURES=features + ",-prefer-256-bit")}
-    got = {"base": [], "wide": []}
+    envs = {"narrow": _child_env(NUMBA_CACHE_DIR=os.path.join(tmp, "numba-256"), MCWAVE_VECTOR_BITS="256"),
+            "wide": _child_env()}
+    got = {"narrow": [], "wide": []}
     for _ in range(2):   # alternate, best of two each: other load hits both alike
         for name, env in envs.items():
             got[name].append(probe_result(run_probe(spec, env)))
-    base, wide = ({c: {"per_s": max(r[c]["per_s"] for r in got[name])} for c in MODELS} for name in ("base", "wide"))
-    res = {c: {"per_s": wide[c]["per_s"], "per_s_256": base[c]["per_s"],
-               "speedup": wide[c]["per_s"] / base[c]["per_s"]} for c in MODELS}
-    out.line("the same kernels compiled for 512-bit vectors (NUMBA_CPU_FEATURES=<host>,-prefer-256-bit; "
-             "numba's default on this CPU is 256-bit), each in a fresh process: " + "; ".join(
+    narrow, wide = ({c: max(r[c]["per_s"] for r in got[name]) for c in MODELS} for name in ("narrow", "wide"))
+    res = {c: {"per_s": wide[c], "per_s_256": narrow[c], "speedup": wide[c] / narrow[c]} for c in MODELS}
+    out.line("512-bit vectors (mcwave's choice on AVX-512, mcwave/vectors.py) against numba's default 256-bit "
+             "(MCWAVE_VECTOR_BITS=256), each in a fresh process: " + "; ".join(
                  f"{SHORT[c]} {_e(r['per_s'])} vs {_e(r['per_s_256'])} ({r['speedup']:.2f}x)" for c, r in res.items()))
     return res
 
@@ -1042,8 +1041,9 @@ def _why(t, report):
                 f"and the hash is half of the numba kernel's time: RNG alone numba/numpy "
                 f"{lim['rng_per_s'] / lim['numpy_rng_per_s']:.1f}x, noise-free stencil numba/numpy "
                 f"{k['wave_clean']['ratio']:.1f}x, the noisy kernel {k['wave_noise']['ratio']:.1f}x. The kernel "
-                f"draws the noise into an array and then runs the stencil (two passes), with 256-bit vectors"
-                + (f"; compiled for 512-bit vectors it runs {wide['speedup']:.2f}x faster (section 2)" if wide else ""))
+                f"draws the noise into an array and then runs the stencil (two passes)"
+                + (f"; 512-bit vectors make it {wide['speedup']:.2f}x faster than 256-bit (section 2)" if wide
+                   else ""))
     case = next(c for c in MODELS if report["kernels"][c]["label"] in t["name"])
     return (f"  why {t['name']} misses: {100 * lim[case]['rng_share']:.0f}% of its time is the random "
             f"numbers (RNG alone {_e(lim['rng_per_s'])}/s, stencil alone "
