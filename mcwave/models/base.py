@@ -81,7 +81,7 @@ class Model:
 
     # ---- state and kernels
     def new_state(self, K, B):
-        return tuple(np.zeros((K, self.L, B)) for _ in range(self.n_fields))
+        return skewed_arrays([(K, self.L, B)] * self.n_fields)
 
     def set_top(self, state, k, top):
         """Load channel k: stress on the top row, shape (L, B)."""
@@ -108,6 +108,32 @@ class Model:
 
     def site_updates(self, realisations, channels):
         return float(realisations) * channels * self.L * self.depth
+
+
+SKEW_BYTES = 576   # between arrays of one state: 512 + one 64-byte cache line
+
+
+def skewed_arrays(shapes, fill=0.0):
+    """Float64 arrays of the given shapes, carved from one buffer so that array k starts
+    k * SKEW_BYTES past a 64-byte boundary within its page.
+
+    The kernels stream several same-sized arrays row by row (e.g. P and S of the wave
+    equation). Allocated separately, large arrays come page-aligned at the same offset,
+    so element i of each falls on the same address modulo 4096 and loads from one wait
+    on stores to the other (4K aliasing): measured 7.0e8 against 8.9e8 site updates/s
+    for the noisy wave kernel."""
+    sizes = [int(np.prod(s)) for s in shapes]
+    step = SKEW_BYTES // 8
+    buf = np.empty(sum(sizes) + (len(shapes) + 1) * (step + 512) + 8)
+    base = (-buf.ctypes.data // 8) % 8          # first 64-byte boundary
+    out, at = [], base
+    for k, (shape, n) in enumerate(zip(shapes, sizes)):
+        at += (-(at - base) % 512) + k * step if k else 0   # realign to a page offset, then skew
+        a = buf[at:at + n].reshape(shape)
+        a.fill(fill)
+        out.append(a)
+        at += n
+    return tuple(out)
 
 
 NEGATIVE_RTOL = 1e-12  # a value counts as negative below -NEGATIVE_RTOL * mean |value|

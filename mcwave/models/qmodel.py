@@ -11,7 +11,7 @@ import numpy as np
 from numba import njit
 
 from .. import rng
-from .base import Model
+from .base import Model, skewed_arrays
 
 
 @njit(inline="always")
@@ -92,7 +92,7 @@ class QModel(Model):
         return depth  # no light cone: the stencil's reach
 
     def new_state(self, K, B):
-        return (np.zeros((K, self.L, B)), np.empty((self.L, B)), np.empty((5, B)))
+        return skewed_arrays([(K, self.L, B), (self.L, B), (5, B)])
 
     def advance(self, state, gravity, rid0, n_from, n_to):
         W, Q, buf = state

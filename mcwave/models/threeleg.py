@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from .. import rng
-from .base import Model, negative_fraction
+from .base import Model, negative_fraction, skewed_arrays
 
 
 @njit(inline="always")
@@ -129,9 +129,7 @@ class ThreeLegModel(Model):
         return max(self.p_hi, 0.05) / 2.0
 
     def new_state(self, K, B):
-        F = np.zeros((K, self.L, B))
-        X = np.zeros((K, self.L, B))
-        return (F, X, np.empty((self.L, B)), np.empty((5, B)))
+        return skewed_arrays([(K, self.L, B), (K, self.L, B), (self.L, B), (5, B)])
 
     def advance(self, state, gravity, rid0, n_from, n_to):
         F, X, P, buf = state

@@ -24,7 +24,7 @@ from numba import njit
 
 from .. import rng
 from ..errors import SceneError
-from .base import Model
+from .base import Model, skewed_arrays
 
 
 @njit(cache=True)
@@ -135,7 +135,9 @@ class WaveModel(Model):
 
     def new_state(self, K, B):
         L = self.L
-        return (np.zeros((K, L, B)), np.zeros((K, L, B)), np.ones((L // self.spec.ell, B)), np.empty((2, B)))
+        P, S = skewed_arrays([(K, L, B), (K, L, B)])
+        A, U = skewed_arrays([(L // self.spec.ell, B), (2, B)], fill=1.0)
+        return (P, S, A, U)
 
     def state_arrays(self, K):
         return 2 * K + 1
