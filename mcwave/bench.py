@@ -587,8 +587,9 @@ def vector512_probe(sizes, kernels, tmp, out):
         return {}
     spec = {"cases": list(MODELS), "width": sizes.width, "batch": sizes.batch, "layers": sizes.layers,
             "repeats": sizes.repeats}
-    envs = {"narrow": _child_env(NUMBA_CACHE_DIR=os.path.join(tmp, "numba-256"), MCWAVE_VECTOR_BITS="256"),
-            "wide": _child_env()}
+    narrow = _child_env(NUMBA_CACHE_DIR=os.path.join(tmp, "numba-256"), MCWAVE_VECTOR_BITS="256")
+    narrow.pop("NUMBA_CPU_FEATURES", None)      # set by mcwave in this process, inherited otherwise
+    envs = {"narrow": narrow, "wide": _child_env()}
     got = {"narrow": [], "wide": []}
     for _ in range(2):   # alternate, best of two each: other load hits both alike
         for name, env in envs.items():
