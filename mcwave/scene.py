@@ -137,11 +137,15 @@ class Load:
 
 @dataclass(frozen=True)
 class Histogram:
+    """Bins of v = w/<w> on [lo, hi); the tail exponent is fitted on [tail_lo, tail_hi]
+    to log(P / v^prefactor) = c - a v^beta."""
+
     bins: int
     lo: float
     hi: float
     tail_lo: float
     tail_hi: float
+    prefactor: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -478,8 +482,9 @@ def _histogram(t):
     tail_lo, tail_hi = t.number_pair("tail", [1.5, hi])
     if tail_lo < lo or tail_hi > hi:
         raise SceneError(f"{t.key('tail')}: must lie inside range [{lo:g}, {hi:g}]")
+    prefactor = t.number("prefactor", 0.0, lo=-10.0, hi=10.0)
     t.finish()
-    return Histogram(bins, lo, hi, tail_lo, tail_hi)
+    return Histogram(bins, lo, hi, tail_lo, tail_hi, prefactor)
 
 
 def _ensemble(t):

@@ -37,27 +37,35 @@ def _model(v, c, a, beta):
     return c - a * v**beta
 
 
-def tail_exponent(centres, counts, total, width, lo, hi, prefactor=0.0):
+def tail_fit(centres, counts, total, width, lo, hi, prefactor=0.0, p0=None):
     """Fit log(P(v) / v^prefactor) = c - a v^beta to the bins with centres in [lo, hi]
     holding at least MIN_TAIL_COUNT samples (P = counts / (total * width)), weighted by
     Poisson errors. A known power-law prefactor (v^1 in the q-model's 4 v e^-2v, E1)
-    would otherwise bend the fit and bias beta. Returns beta (nan if fewer than 4 bins
-    qualify or the fit fails)."""
+    would otherwise bend the fit and bias beta. `p0` = (c, a, beta) starts the fit (the
+    jackknife starts every replicate from the full sample's fit). Returns (c, a, beta),
+    or None if fewer than 4 bins qualify or the fit fails."""
     centres = np.asarray(centres, dtype=np.float64)
     counts = np.asarray(counts, dtype=np.float64)
     sel = (centres >= lo) & (centres <= hi) & (counts >= MIN_TAIL_COUNT) & (centres > 0)
     if sel.sum() < 4 or total <= 0:
-        return math.nan
+        return None
     v = centres[sel]
     y = np.log(counts[sel] / (total * width)) - prefactor * np.log(v)
     sigma = 1.0 / np.sqrt(counts[sel])
-    slope, icpt = np.polyfit(v, y, 1, w=1.0 / sigma)
-    p0 = (icpt, max(-slope, 1e-3), 1.0)
+    if p0 is None:
+        slope, icpt = np.polyfit(v, y, 1, w=1.0 / sigma)
+        p0 = (icpt, max(-slope, 1e-3), 1.0)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", OptimizeWarning)
             popt, _ = curve_fit(_model, v, y, p0=p0, sigma=sigma, absolute_sigma=True,
                                 bounds=([-np.inf, 1e-8, 0.1], [np.inf, np.inf, 20.0]), maxfev=4000)
     except (RuntimeError, ValueError):
-        return math.nan
-    return float(popt[2])
+        return None
+    return tuple(float(x) for x in popt)
+
+
+def tail_exponent(centres, counts, total, width, lo, hi, prefactor=0.0, p0=None):
+    """beta of `tail_fit` (nan where the fit is not possible)."""
+    fit = tail_fit(centres, counts, total, width, lo, hi, prefactor, p0)
+    return math.nan if fit is None else fit[2]

@@ -4,6 +4,8 @@
 so no ensemble mean enters the binning. Each realisation's histogram is an estimate
 of P; their spread gives the standard error, which accounts for the correlations
 between sites of one realisation that a Poisson error would ignore."""
+import math
+
 import numpy as np
 
 from .. import tails
@@ -46,19 +48,26 @@ class Histogram(Observable):
         c[1:-1] /= self.width
         tally[key("P", di)].add(c)
 
-    def betas(self, tally):
+    def tail_fits(self, tally, starts=None):
+        """Per depth, the tail fit (c, a, beta) of tails.tail_fit (None where impossible),
+        each started from `starts[di]` if given."""
         centres = 0.5 * (self.edges[1:] + self.edges[:-1])
         out = []
         for di in range(len(self.depths)):
             c = tally[key("counts", di)].counts
-            out.append(tails.tail_exponent(centres, c[1:-1], c.sum(), self.width,
-                                           self.h.tail_lo, self.h.tail_hi))
-        return np.array(out)
+            p0 = starts[di] if starts is not None else None
+            out.append(tails.tail_fit(centres, c[1:-1], c.sum(), self.width, self.h.tail_lo, self.h.tail_hi,
+                                      self.h.prefactor, p0))
+        return out
+
+    def betas(self, tally, starts=None):
+        return np.array([math.nan if f is None else f[2] for f in self.tail_fits(tally, starts)])
 
     def finalize(self, total, blocks):
         n, mean, err = self.moments(total, "P")
         counts = np.stack([total[key("counts", di)].counts for di in range(len(self.depths))])
-        beta, beta_err = jackknife_groups(blocks, self.betas)
+        starts = self.tail_fits(total)      # every jackknife replicate starts from the full fit
+        beta, beta_err = jackknife_groups(blocks, lambda t: self.betas(t, starts))
         q = {
             "depth": Quantity(np.asarray(self.depths), "layers", "recorded depths"),
             "edges": Quantity(self.edges, "w/<w>", "bin edges of v = w/<w>"),
@@ -70,11 +79,12 @@ class Histogram(Observable):
             "above": Quantity(mean[:, -1], "fraction", "fraction of sites with v above the range",
                               err[:, -1], n, "standard error over realisations"),
             "counts": Quantity(counts, "sites", "raw counts: underflow, bins..., overflow"),
-            "beta": Quantity(beta, "1", "tail exponent of log P(v) ~ -a v^beta fitted on the tail range",
+            "beta": Quantity(beta, "1", "tail exponent of log(P(v) / v^prefactor) ~ -a v^beta fitted on the tail range",
                              beta_err, n, "jackknife over blocks"),
         }
+        pre = f" of P/v^{self.h.prefactor:g}" if self.h.prefactor else ""
         rows = [Row(f"tail exponent beta n={self.depths[-1]}", beta[-1], beta_err[-1],
-                    note=f"fit on v in [{self.h.tail_lo:g}, {self.h.tail_hi:g}]")]
-        attrs = {"channel": "body", "tail_range": [self.h.tail_lo, self.h.tail_hi],
+                    note=f"fit{pre} on v in [{self.h.tail_lo:g}, {self.h.tail_hi:g}]")]
+        attrs = {"channel": "body", "tail_range": [self.h.tail_lo, self.h.tail_hi], "tail_prefactor": self.h.prefactor,
                  "min_tail_count": tails.MIN_TAIL_COUNT}
         return Section(self.name, q, attrs, rows)
