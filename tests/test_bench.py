@@ -6,7 +6,7 @@ import math
 import pytest
 from conftest import mcwave
 
-from mcwave import bench
+from mcwave.bench import common as bench_common, engine as bench_engine
 
 
 def _positive(x):
@@ -17,23 +17,23 @@ def test_every_bench_scene_is_valid():
     """The kernel cases and the engine variants are scenes the validator accepts."""
     from mcwave.plan import Plan
 
-    for case in bench.CASES:
-        assert bench.kernel_model(case, 64, 8).L == 64
-    for sizes in (bench.QUICK, bench.FULL):
-        specs = [("threeleg", load or bench.FULL_LOAD, obs) for _, load, obs in bench.OBSERVABLE_VARIANTS]
+    for case in bench_common.CASES:
+        assert bench_common.kernel_model(case, 64, 8).L == 64
+    for sizes in (bench_common.QUICK, bench_common.FULL):
+        specs = [("threeleg", load or bench_engine.FULL_LOAD, obs) for _, load, obs in bench_engine.OBSERVABLE_VARIANTS]
         specs += [(c, 'point = 1.0\noverload = { dist = "uniform", lo = 0.0, hi = 2.0 }',
                    "response = true\ncorrelation = true") for c in ("wave_noise", "threeleg", "qmodel")]
         for spec in specs:
-            Plan(bench._engine_scene(sizes, *spec))
-    plan = Plan(bench._engine_scene(bench.FULL, "threeleg", bench.FULL_LOAD, "response = true"))
+            Plan(bench_engine._engine_scene(sizes, *spec))
+    plan = Plan(bench_engine._engine_scene(bench_common.FULL, "threeleg", bench_engine.FULL_LOAD, "response = true"))
     assert plan.channel_names == ("point",)
 
 
 def test_rate_format_and_verdicts():
-    assert bench._e(5.93e8) == "5.9e8"
-    assert bench._e(9.97e8) == "1.0e9"
-    assert bench._verdict(5e8, 4e8, bench._e).startswith("PASS")
-    assert bench._verdict(3e8, 4e8, bench._e).startswith("MISS")
+    assert bench_common._e(5.93e8) == "5.9e8"
+    assert bench_common._e(9.97e8) == "1.0e9"
+    assert bench_common._verdict(5e8, 4e8, bench_common._e).startswith("PASS")
+    assert bench_common._verdict(3e8, 4e8, bench_common._e).startswith("MISS")
 
 
 @pytest.mark.mpi
@@ -41,15 +41,15 @@ def test_quick_bench_runs_and_saves_json(tmp_path):
     r = mcwave(["bench", "--quick", "--json", "bench.json"], cwd=tmp_path, timeout=300)
     assert r.returncode == 0, r.stderr
     out = r.stdout
-    for case in bench.MODELS:
-        assert bench.CASES[case][0] in out
+    for case in bench_common.MODELS:
+        assert bench_common.CASES[case][0] in out
     for word in ("numba", "numpy", "numba/numpy", "efficiency", "target", "| model |"):
         assert word in out
     with open(tmp_path / "bench.json") as f:
         report = json.load(f)
     assert {"kernels", "limits", "only_what_is_asked", "ranks", "startup", "targets", "sizes",
             "machine"} <= set(report)
-    for case in bench.MODELS:
+    for case in bench_common.MODELS:
         k = report["kernels"][case]
         for name in ("per_s", "numpy_per_s", "ratio"):
             assert _positive(k[name]), (case, name)
