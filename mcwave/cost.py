@@ -80,18 +80,17 @@ def pick(sections, q):
 # ------------------------------------------------------------------ statistics
 
 
-def statistical_curves(plan, result, quantities):
+def statistical_curves(plan, result, sections, quantities):
     """The error of each quantity as a function of the number of realisations, measured
     as the scatter of independent estimates: the blocks are cut into disjoint groups of
     k = 1, 2, 4, ... blocks (at least 4 groups), each group gives an estimate, and their
     standard deviation is the error at N = k blocks' realisations. Returns
     (N[k], error[q, k], m[k]) with m the number of independent estimates behind each
-    error (the full run's own jackknife error, over its groups, is the last column)."""
+    error (the full run's own jackknife error, from its `sections`, is the last column)."""
     from .runner import finalize
 
     ens = plan.scene.ensemble
     blocks = result.ordered()
-    full = type(result)(dict(enumerate(blocks)), len(blocks), True, "", result.n_ranks)
     ns, cols, ms = [], [], []
     k = 1
     while len(blocks) // k >= 4:
@@ -102,9 +101,8 @@ def statistical_curves(plan, result, quantities):
         cols.append(est.std(axis=1, ddof=1))
         ms.append(len(groups))
         k *= 2
-    secs = finalize(plan, full)
-    ns.append(float(sum(np.subtract(*ens.block_range(b)[::-1]) for b in range(len(blocks)))))
-    cols.append(np.array([pick(secs, q)[1] for q in quantities]))
+    ns.append(float(ens.realisations_in(result.blocks)))
+    cols.append(np.array([pick(sections, q)[1] for q in quantities]))
     ms.append(min(len(blocks), MAX_JACKKNIFE_GROUPS))
     return np.array(ns, dtype=float), np.stack(cols, axis=1), np.array(ms)
 
@@ -244,7 +242,7 @@ def _statistics(plan, result, sections):
     t = result.timings
     core_s = t["run_s"] * result.n_ranks / max(t["realisations"] - t.get("realisations_resumed", 0), 1)
     qs = scalar_quantities(plan)
-    n, errs, m = statistical_curves(plan, result, qs)
+    n, errs, m = statistical_curves(plan, result, sections, qs)
     rates = [fit_rate(n, errs[i], m) for i in range(len(qs))]
     vals = [pick(sections, q) for q in qs]
     return {"quantities": qs, "n": n, "errs": errs, "rates": rates, "values": vals,

@@ -192,11 +192,7 @@ def _decide(gathered, blocks, opts, t_run, last_round):
 
 
 def _finish_timings(result, plan, compile_s, t_start, t_run):
-    ens = plan.scene.ensemble
-
-    def count(ids):
-        return sum(min(ens.block, ens.realisations - b * ens.block) for b in ids)
-
+    count = plan.scene.ensemble.realisations_in
     n_real = count(result.blocks)
     now = time.perf_counter()
     run_s = now - t_run

@@ -70,6 +70,8 @@ def run_scene(scene, comm, opts=None, force=False, resume=False):
     if not root:
         done = {b: None for b in ids}
 
+    written = {}      # the sections of the last file written; the final one is the result's
+
     def save(res):
         res.timings["wall_s_all_sessions"] = res.timings["wall_s"] + prior.get("wall_s_all_sessions", 0.0)
         res.timings["sessions"] = int(prior.get("sessions", 0)) + 1
@@ -77,7 +79,8 @@ def run_scene(scene, comm, opts=None, force=False, resume=False):
         if opts.stop_rule is not None and opts.stop_rule.reached:
             res.timings["target_reached_after_s"] = res.timings["wall_s_all_sessions"]
             status = "target_reached"
-        write_result(scene.output, scene, res, finalize(plan, res), status)
+        written["sections"] = finalize(plan, res)
+        write_result(scene.output, scene, res, written["sections"], status)
 
     if finished:       # a resume of a finished run: nothing left to do
         if not root:
@@ -88,4 +91,4 @@ def run_scene(scene, comm, opts=None, force=False, resume=False):
     result = run_ensemble(plan, comm, opts, done=done, on_checkpoint=save if root else None)
     if not root:
         return plan, None, None
-    return plan, result, finalize(plan, result)
+    return plan, result, written["sections"]   # run_ensemble saved the final result last

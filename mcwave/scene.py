@@ -181,6 +181,10 @@ class Ensemble:
         start = block_id * self.block
         return start, min(start + self.block, self.realisations)
 
+    def realisations_in(self, block_ids):
+        """How many realisations the given blocks hold (the last block may be short)."""
+        return sum(stop - start for start, stop in map(self.block_range, block_ids))
+
 
 @dataclass(frozen=True)
 class Target:

@@ -42,29 +42,19 @@ from numba import njit
 from .. import rng
 from ..errors import SceneError
 from .base import Model, negative_fraction
+from .wave import draw_noise
 
 LIMITER_CODES = {"none": 0, "minmod": 1, "superbee": 2, "mc": 3, "vanleer": 4}
 PAD = 3                     # empty cells the grid must keep beyond each side of the base
 MARGIN = 4                  # cells computed beyond the pile's reach at each step
-CELL_COUNTER0 = 2**32       # site counter of the first noise cell right of the axis
+CELL_COUNTER0 = 2**32       # site counter of the first noise cell right of the axis (cell q of a
+                            # row with q0 cells left of the axis has counter CELL_COUNTER0 + q - q0,
+                            # so the medium at a given x does not depend on the width)
 
 
 def cells_left(L, ell):
     """Noise cells left of the axis on a row of L sites (cells are counted from the axis)."""
     return -(-(L // 2) // ell)
-
-
-@njit(cache=True)
-def draw_noise(A, key, layer, rid0, eps, q0):
-    """A[q, b] = 1 + v for noise cell q (q0 cells left of the axis), v ~ U[-eps, eps].
-
-    models/wave.py's convention (layer key, site key, realisation), with the site counter of
-    cell q being CELL_COUNTER0 + q - q0: the medium at a given x does not depend on the width."""
-    kn = rng.layer_key(key, layer)
-    for q in range(A.shape[0]):
-        kc = rng.site_key(kn, CELL_COUNTER0 + q - q0)
-        for b in range(A.shape[1]):
-            A[q, b] = 1.0 + eps * (2.0 * rng.uniform01(kc, rid0 + b) - 1.0)
 
 
 def noise_np(key, layer, L, ell, rid0, B, eps):
@@ -227,7 +217,7 @@ def advance(P, S, loss, rho, key, rid0, n_from, n_to, c, c0sq, mu, dx, dz, eps, 
         _set_medium(C2, LP, LM, c0sq, mu, A)
     for n in range(n_from, n_to):
         if noisy and (n == n_from or (tau > 0 and n % tau == 0)):
-            draw_noise(A, key, n // tau if tau > 0 else 0, rid0, eps, q0)
+            draw_noise(A, key, n // tau if tau > 0 else 0, rid0, eps, CELL_COUNTER0 - q0)
             _set_medium(C2, LP, LM, c0sq, mu, A)
         z0 = n * dz
         z1 = (n + 1) * dz

@@ -7,7 +7,6 @@ q+ belongs to the emitting grain, i.i.d. per grain, so sum_i w is conserved row 
 lives on one of them. There are no rays: the averaged response is the unbiased
 binomial walk of variance n when <q+> = 1/2 (E4).
 """
-import numpy as np
 from numba import njit
 
 from .. import rng

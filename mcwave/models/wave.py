@@ -19,7 +19,6 @@ Noise: v ~ U[-eps, eps], constant over cells of `ell` sites and `tau` layers (dr
 with layer counter n // tau and site counter = cell index; tau = 0: frozen, one draw).
 The CFL condition r^2 (1 + eps) <= 1 is checked by the scene.
 """
-import numpy as np
 from numba import njit
 
 from .. import rng
@@ -28,11 +27,12 @@ from .base import Model, skewed_arrays
 
 
 @njit(cache=True)
-def draw_noise(A, key, layer, rid0, eps):
-    """A[c, b] = 1 + v for every noise cell c, v ~ U[-eps, eps]."""
+def draw_noise(A, key, layer, rid0, eps, first=0):
+    """A[c, b] = 1 + v for every noise cell c, v ~ U[-eps, eps], drawn with site counter
+    first + c (the pile counts its cells from the axis, models/pile.py)."""
     kn = rng.layer_key(key, layer)
     for c in range(A.shape[0]):
-        kc = rng.site_key(kn, c)
+        kc = rng.site_key(kn, first + c)
         for b in range(A.shape[1]):
             A[c, b] = 1.0 + eps * (2.0 * rng.uniform01(kc, rid0 + b) - 1.0)
 
@@ -93,7 +93,7 @@ def advance(P, S, gravity, key, rid0, n_from, n_to, r2, eps, ell, tau, A, U):
     noisy = eps > 0.0
     for n in range(n_from, n_to):
         if noisy and (n == n_from or (tau > 0 and n % tau == 0)):
-            draw_noise(A, key, n // tau if tau > 0 else 0, rid0, eps)
+            draw_noise(A, key, n // tau if tau > 0 else 0, rid0, eps, 0)
         c = 0.5 * r2 if n == 0 else r2
         for k in range(K):
             if noisy:
