@@ -61,12 +61,6 @@ def fit_peak(g, window):
     return mu, math.sqrt(max(float((w * (x - mu) ** 2).sum() / w.sum()), 0.0))
 
 
-def local_peak(g, lo, hi, window=None):
-    """Position and width (sites, indices into g) of the highest peak of g[lo:hi], fitted
-    in `window` if given (see fit_peak), else in the window found on g itself."""
-    return fit_peak(g, window if window is not None else peak_window(g, lo, hi))
-
-
 def two_peak_windows(g, centre):
     """Fit windows of the right and left peaks of a two-ray response."""
     return peak_window(g, centre + 1, len(g)), peak_window(g, 0, centre)

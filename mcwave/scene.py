@@ -48,13 +48,6 @@ class Dist:
             return (self.b - self.a) ** 2 / 12.0
         return self.a**2 if self.kind == "exponential" else 0.0
 
-    def describe(self):
-        if self.kind == "fixed":
-            return f"{self.a:g}"
-        if self.kind == "uniform":
-            return f"U[{self.a:g}, {self.b:g}]"
-        return f"Exp(mean {self.a:g})"
-
 
 @dataclass(frozen=True)
 class ThreeLeg:
@@ -202,10 +195,6 @@ class Target:
     @property
     def name(self):
         return self.quantity.split(".", 1)[1]
-
-    def describe(self):
-        bound = f"stderr < {self.stderr:g}" if self.stderr is not None else f"stderr < {self.relative:g} x |value|"
-        return f"{self.quantity} {bound}"
 
 
 @dataclass(frozen=True)

@@ -124,16 +124,3 @@ def jackknife(estimates):
     if m < 2:
         return centre, np.full_like(centre, np.nan)
     return centre, np.sqrt((m - 1) / m * ((est - centre) ** 2).sum(axis=0))
-
-
-def leave_one_out_means(block_moments):
-    """Means with each block left out in turn, from a list of per-block Moments.
-
-    Returns an array (n_blocks, *shape)."""
-    n = np.array([b.n for b in block_moments], dtype=np.float64)
-    means = np.stack([b.mean for b in block_moments])
-    total = (means * n.reshape((-1,) + (1,) * (means.ndim - 1))).sum(axis=0)
-    N = n.sum()
-    w = n.reshape((-1,) + (1,) * (means.ndim - 1))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return (total[None] - w * means) / (N - w)

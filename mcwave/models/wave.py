@@ -148,7 +148,3 @@ class WaveModel(Model):
         advance(P, S, gravity, self.medium_key, rid0, n_from, n_to, self.r * self.r, s.noise,
                 s.ell, s.tau, A, U)
 
-    def noise_layer(self, n):
-        """The noise-redraw counter of layer n (0 for frozen noise)."""
-        return n // self.spec.tau if self.spec.tau > 0 else 0
-

@@ -167,7 +167,6 @@ class Profile(Observable):
         table, table_err = jackknife_groups(blocks, self.dip_table)
         dip_ref, peak_ref = self.exact_dip()
         centre_ref = self.exact_centre()
-        reduce = "per unit rho z"
         q = {
             "depth": Quantity(np.asarray(self.depths), "layers", "recorded depths (layer index n)"),
             "z": Quantity(self.z, "length (dz)", "recorded depths below the apex, z = n dz"),
@@ -239,7 +238,7 @@ class Profile(Observable):
                  "noise_ell": s.ell, "noise_tau": s.tau, "height": m.height,
                  "negative_rtol": NEGATIVE_RTOL}
         if s.noise > 0:
-            czz, cxz, closs = self.clean()
+            czz, cxz, _ = self.clean()
             q["szz_clean"] = Quantity(czz, "stress", "the same scheme and grid without noise")
             q["sxz_clean"] = Quantity(cxz, "stress", "sxz of the same scheme without noise")
             diff = np.abs(szz - czz).sum(axis=1) * m.dx / weight
