@@ -10,8 +10,7 @@ import h5py
 import numpy as np
 import pytest
 
-from mcwave import cost, rng
-from mcwave.models.wave import draw_noise
+from mcwave import cost, reference, rng
 from mcwave.scene import parse_scene
 
 from conftest import scene_text
@@ -37,16 +36,24 @@ def test_refined_scene_keeps_the_physics():
 
 
 def test_refined_grid_sees_the_same_medium():
-    """v at a physical point is the same number on the coarse and the fine grid."""
-    key = rng.stream_key(5, rng.STREAM_MEDIUM)
-    ell, tau, B = 2, 3, 8
-    coarse, fine = np.empty((128 // ell, B)), np.empty((256 // (2 * ell), B))
-    for n1 in (0, 5, 11):
-        draw_noise(coarse, key, n1 // tau, 100, 0.3)
-        draw_noise(fine, key, (2 * n1 + 1) // (2 * tau), 100, 0.3)
-        for i1 in (0, 7, 63):
-            i2 = 2 * i1 + 1
-            assert np.array_equal(coarse[i1 // ell], fine[i2 // (2 * ell)])
+    """On the scene refined 2x by `refined_text`, the noise 1 + v at every physical point
+    (site 2i and 2i+1, layers 2n and 2n+1) is the coarse grid's at (i, n), as the literal
+    leapfrog of reference.py draws it from each scene's own ell and tau."""
+    s = parse_scene(WAVE, source="w.toml")
+    r = parse_scene(cost.refined_text(s, 2, 4, "r.h5"))
+    key = rng.stream_key(s.ensemble.seed, rng.STREAM_MEDIUM)
+
+    def noise(scene, n_layers):
+        w, L = scene.model, scene.lattice.width
+        hist = reference.wave(np.zeros((L, 3)), 0.0, key, 100, n_layers, w.courant, w.noise, w.ell, w.tau,
+                              history=True)
+        return np.stack([onev for _, onev in hist])          # (layers, sites, realisations)
+
+    coarse, fine = noise(s, 20), noise(r, 41)
+    for dn in (0, 1):
+        for di in (0, 1):
+            assert np.array_equal(fine[dn:40:2, di::2], coarse[:20])
+    assert not np.array_equal(coarse[0], coarse[s.model.tau])   # redrawn after tau layers: a real test
 
 
 def test_richardson_on_a_known_law():

@@ -22,11 +22,14 @@ def test_layout_and_provenance(tmp_path):
                   "n_ranks", "seed", "status"):
             assert k in f.attrs, k
         assert f["scene"][()].decode() == s.text
-        for k in ("wall_s", "compile_s", "run_s", "site_updates_per_s"):
-            assert f["timing"].attrs[k] >= 0
+        t = f["timing"].attrs
+        assert 0 < t["compile_s"] < t["wall_s"] and 0 < t["run_s"] < t["wall_s"]
+        assert t["site_updates"] == 64 * 2 * 128 * 40        # realisations x channels x width x layers
+        np.testing.assert_allclose(t["site_updates_per_s"], t["site_updates"] / t["run_s"])
         for group in ("response", "negative", "histogram"):
             for name, ds in f[group].items():
-                assert ds.attrs["units"] is not None and ds.attrs["description"], (group, name)
+                assert isinstance(ds.attrs["units"], str) and ds.attrs["units"], (group, name)
+                assert isinstance(ds.attrs["description"], str) and ds.attrs["description"], (group, name)
                 if not name.endswith("_stderr") and f"{name}_stderr" in f[group]:
                     assert ds.attrs["n_samples"] == 64
         assert f["summary"].shape[0] > 0
