@@ -28,6 +28,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+
+def _save(fig, out):
+    """Write a figure as PNG and free it; returns the path."""
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
 def _g(group, name, default=None):
     return group[name][()] if name in group else default
 
@@ -68,10 +76,7 @@ def plot_cR(g, out):
         ax.set_yscale("log")
         ax.set_title("block noise, cells of 4 sites, redrawn every tau layers")
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return _save(fig, out)
 
 
 def plot_broadening(g, out):
@@ -88,10 +93,7 @@ def plot_broadening(g, out):
         ax.set_ylabel("w^2 - w0^2 (sites^2)")
         ax.set_title(d.attrs.get("title", n))
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return _save(fig, out)
 
 
 def plot_correlation(g, out):
@@ -121,10 +123,7 @@ def plot_correlation(g, out):
         ax.set_xlabel("separation D")
         ax.set_ylabel("C(D)")
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return _save(fig, out)
 
 
 def plot_qmodel(g, out):
@@ -160,10 +159,7 @@ def plot_qmodel(g, out):
     axes[1].set_xlabel("depth j")
     axes[1].set_ylabel("<v^2>")
     axes[1].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return _save(fig, out)
 
 
 def plot_negative(g, out):
@@ -184,10 +180,7 @@ def plot_negative(g, out):
         axes[1].set_xlabel("noise amplitude eps (frozen, cells of 4)")
         axes[1].set_ylabel("fraction of negative stress in the light cone")
         axes[1].set_title("wave equation (no theory)")
-    fig.tight_layout()
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return _save(fig, out)
 
 
 def make_plots(path, outdir=None):

@@ -44,7 +44,7 @@ class Correlation(Observable):
         """Sites (offsets D > 0, in cells) searched for the side peak at depth n: beyond
         half the ray separation for models with rays, beyond 4 sqrt(n) otherwise."""
         m = self.model
-        lo = 0.5 * 2 * m.c0_cells * n if m.has_rays else 4.0 * math.sqrt(max(n, 1))
+        lo = m.c0_cells * n if m.has_rays else 4.0 * math.sqrt(max(n, 1))   # half the ray separation
         return int(math.ceil(max(lo, 2.0))), m.L - m.centre
 
     def side_windows(self, tally):
