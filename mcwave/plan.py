@@ -10,6 +10,7 @@ stacked along the kernels' first axis:
 
 The kernels run only down to the deepest recorded depth.
 """
+import dataclasses
 import os
 
 import numpy as np
@@ -20,9 +21,12 @@ from .errors import RunError, SceneError
 from .models import model_for
 from .observables import diagnostics_for, observables_for
 from .observables.diagnostics import site_sums
+from .scene import Run
 
 CHANNELS = ("point", "body", "fluct")
 MEMORY_FRACTION = 0.8   # of the memory available when the scene is validated
+BASELINE_OBSERVABLES = ("response", "negative")   # the observables compared with no disorder
+BASELINE_REALISATIONS = 256   # of a baseline whose loads are random (the run's first ids)
 _DIST_CODES = {"fixed": 0, "uniform": 1, "exponential": 2}
 
 
@@ -57,6 +61,23 @@ def channel_names(scene):
     return tuple(c for c in CHANNELS if need[c])
 
 
+def baseline_scene(scene, model):
+    """The same scheme and load without disorder, for the observables that are compared
+    with it, or None if the scene has none of them.
+
+    Without random loads one realisation is the whole baseline; with a random overload it
+    is the run's first BASELINE_REALISATIONS ids (the same overloads, so the comparison is
+    paired)."""
+    obs = scene.observables
+    if not any(getattr(obs, n) for n in BASELINE_OBSERVABLES):
+        return None
+    random_load = scene.load.overload is not None and scene.load.overload.random
+    n = min(scene.ensemble.realisations, BASELINE_REALISATIONS) if random_load else 1
+    ens = dataclasses.replace(scene.ensemble, realisations=n, block=n, batch=min(n, scene.ensemble.batch))
+    keep = dataclasses.replace(obs, histogram=None, correlation=False, profile=False)
+    return scene.replace(model=model.clean_spec(), observables=keep, ensemble=ens, run=Run())
+
+
 class Batch:
     """The state of B realisations starting at id rid0, as observables see it."""
 
@@ -89,6 +110,23 @@ class Plan:
         self.model.check()
         self._check_target()
         check_memory(self.memory_estimate())
+        self._baseline = None
+
+    def baseline(self):
+        """Merged tallies {observable: tally} of the scene without disorder (computed once,
+        here, deterministically: the same on every rank and after a resume), or None when
+        no observable compares with it."""
+        if self._baseline is None:
+            scene = baseline_scene(self.scene, self.model)
+            if scene is None:
+                return None
+            plan = Plan(scene)
+            tallies = plan.new_tallies()
+            n, step = scene.ensemble.realisations, scene.ensemble.batch
+            for rid0 in range(0, n, step):
+                plan.run_batch(tallies, rid0, min(step, n - rid0))
+            self._baseline = tallies
+        return self._baseline
 
     def _check_target(self):
         t = self.scene.run.target

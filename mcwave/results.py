@@ -27,6 +27,7 @@ class Row:
     stderr: float = float("nan")
     reference: float = float("nan")
     note: str = ""
+    exact: bool = False      # the reference is the exact expectation of this estimate
 
 
 @dataclass

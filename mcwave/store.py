@@ -71,6 +71,43 @@ def provenance(n_ranks):
     }
 
 
+def scene_attrs(scene):
+    """The scene's physical parameters as flat attributes (model_*, lattice_*, load_*), so
+    that a file can be read without parsing its scene text; distributions as
+    <name>_dist, _lo, _hi, _mean; the wave noise's tau as 'frozen' or layers; model_dx,
+    model_dz and model_c0 are the geometry actually simulated (physical units)."""
+    import dataclasses
+
+    from .models import model_for
+    from .scene import Dist
+
+    out = {"model_kind": scene.kind}
+
+    def put(prefix, obj):
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            name = f"{prefix}_{f.name}"
+            if isinstance(v, Dist):
+                out.update({name + "_dist": v.kind, name + "_mean": v.mean, name + "_variance": v.variance})
+                if v.kind == "uniform":
+                    out.update({name + "_lo": v.a, name + "_hi": v.b})
+            elif v is None:
+                out[name] = "none"
+            elif isinstance(v, (bool, int, float, str)):
+                out[name] = v
+    put("model", scene.model)
+    if "model_noise" in out:
+        out["model_noise_amplitude"] = out.pop("model_noise")
+        out["model_noise_ell"] = out.pop("model_ell")
+        tau = out.pop("model_tau")
+        out["model_noise_tau"] = "frozen" if tau == 0 else tau
+    put("lattice", scene.lattice)
+    put("load", scene.load)
+    m = model_for(scene)
+    out.update({"model_dx": m.dx, "model_dz": m.dz, "model_c0": m.c0})
+    return out
+
+
 def check_writable(path, overwrite=False):
     """Raise RunError unless `path` can be (over)written; touches nothing on disk."""
     if os.path.isdir(path):
@@ -104,6 +141,7 @@ def _write(f, scene, result, sections, status):
                     "stop_reason": result.stop_reason, "title": scene.title, "model": scene.kind,
                     "seed": scene.ensemble.seed})
     f.attrs.update(provenance(result.n_ranks))
+    f.attrs.update(scene_attrs(scene))
     d = f.create_dataset("scene", data=scene.text)
     d.attrs["source"] = scene.source
     t = f.create_group("timing")
@@ -132,7 +170,7 @@ def _write(f, scene, result, sections, status):
                 es = g.create_dataset(name + "_stderr", data=np.asarray(q.stderr))
                 es.attrs["units"] = q.units
                 es.attrs["description"] = f"standard error of {name} ({q.method})"
-        rows += [(s.name,) + (r.label, r.value, r.stderr, r.reference, r.note) for r in s.rows]
+        rows += [(s.name, r.label, r.value, r.stderr, r.reference, r.note, r.exact) for r in s.rows]
     _write_summary(f, rows)
 
 
@@ -169,7 +207,8 @@ def _write_blocks(g, result, n_blocks):
 
 def _write_summary(f, rows):
     dt = np.dtype([("observable", h5py.string_dtype()), ("label", h5py.string_dtype()),
-                   ("value", "f8"), ("stderr", "f8"), ("reference", "f8"), ("note", h5py.string_dtype())])
+                   ("value", "f8"), ("stderr", "f8"), ("reference", "f8"), ("note", h5py.string_dtype()),
+                   ("reference_exact", "?")])
     f.create_dataset("summary", data=np.array(rows, dtype=dt))
 
 

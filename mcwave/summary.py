@@ -13,11 +13,12 @@ def fmt(value, err=math.nan):
 
 
 def table(rows):
-    """Rows (observable, label, value, stderr, reference, note) as aligned text."""
+    """Rows (observable, label, value, stderr, reference, note, exact) as aligned text; an
+    exact reference (the estimate's expectation) is marked '='."""
     lines = []
     head = ("observable", "quantity", "estimate", "reference", "note")
-    body = [(o, lab, fmt(v, e), "" if not math.isfinite(r) else f"{r:.6g}", note)
-            for o, lab, v, e, r, note in rows]
+    body = [(o, lab, fmt(v, e), "" if not math.isfinite(r) else ("= " if exact else "") + f"{r:.6g}", note)
+            for o, lab, v, e, r, note, exact in rows]
     widths = [max(len(str(x[i])) for x in [head] + body) for i in range(len(head))]
     for x in [head] + body:
         lines.append("  ".join(str(c).ljust(w) for c, w in zip(x, widths)).rstrip())
@@ -36,7 +37,7 @@ def run_header(scene, result):
 
 
 def section_rows(sections):
-    return [(s.name, r.label, r.value, r.stderr, r.reference, r.note) for s in sections for r in s.rows]
+    return [(s.name, r.label, r.value, r.stderr, r.reference, r.note, r.exact) for s in sections for r in s.rows]
 
 
 def describe_file(f):
@@ -54,7 +55,8 @@ def describe_file(f):
            f"mpi4py {a['mpi4py_version']}, h5py {a['h5py_version']}; {a['mpi_library']}",
            f"  created {a['created']} on {a['host']}", ""]
     rows = [(r["observable"].decode() if isinstance(r["observable"], bytes) else r["observable"],
-             _s(r["label"]), float(r["value"]), float(r["stderr"]), float(r["reference"]), _s(r["note"]))
+             _s(r["label"]), float(r["value"]), float(r["stderr"]), float(r["reference"]), _s(r["note"]),
+             bool(r["reference_exact"]) if "reference_exact" in r.dtype.names else False)
             for r in f["summary"][()]]
     out.append(table(rows) if rows else "(no estimates)")
     out.append("")

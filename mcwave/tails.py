@@ -33,6 +33,20 @@ def bin_counts(field, scale, lo, hi, nbins):
     return out
 
 
+@njit(cache=True)
+def mean_square(field, scale):
+    """Per realisation, the mean over sites of (field * scale)^2, summed in site order."""
+    L, B = field.shape
+    out = np.zeros(B)
+    for i in range(L):
+        for b in range(B):
+            v = field[i, b] * scale
+            out[b] += v * v
+    for b in range(B):
+        out[b] /= L
+    return out
+
+
 def _model(v, c, a, beta):
     return c - a * v**beta
 

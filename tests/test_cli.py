@@ -18,7 +18,7 @@ def test_queue_runs_scenes_in_turn(tmp_path):
     r = mcwave(["run", "a.toml", "b.toml"], cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "a.h5").exists() and (tmp_path / "b.h5").exists()
-    assert r.stdout.count("c_R (ray speed)") == 2
+    assert r.stdout.count("c_R (second moments") == 2
 
 
 def test_bare_scene_argument_means_run(tmp_path):

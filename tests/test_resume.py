@@ -151,7 +151,7 @@ def test_target_accuracy_stops_reproducibly(tmp_path):
         d = tmp_path / f"t{n}"
         d.mkdir()
         (d / "scene.toml").write_text(TARGET_SCENE)
-        r = mcwave(["run", "--quiet", "--target", "response.c_R=0.002", "scene.toml"], cwd=d, np_=n)
+        r = mcwave(["run", "--quiet", "--target", "response.c_R=1.5e-4", "scene.toml"], cwd=d, np_=n)
         assert r.returncode == 0, r.stderr
         files.append(d / "out.h5")
     assert_files_identical(*files)
@@ -159,16 +159,16 @@ def test_target_accuracy_stops_reproducibly(tmp_path):
         assert f.attrs["status"] == "target_reached"
         err = f["response/c_R_stderr"][0]
         done = f["ensemble"].attrs["blocks_done"]
-        assert err < 0.002 and 8 <= done < 200
+        assert err < 1.5e-4 and 8 < done < 200
         assert f["timing"].attrs["target_reached_after_s"] > 0
     # a bound that needs more blocks stops later, with a smaller error
     d = tmp_path / "tighter"
     d.mkdir()
     (d / "scene.toml").write_text(TARGET_SCENE)
-    r = mcwave(["run", "--quiet", "--target", "response.c_R=0.0008", "scene.toml"], cwd=d, np_=2)
+    r = mcwave(["run", "--quiet", "--target", "response.c_R=6e-5", "scene.toml"], cwd=d, np_=2)
     assert r.returncode == 0, r.stderr
     with h5py.File(d / "out.h5") as f:
-        assert f["ensemble"].attrs["blocks_done"] > done and f["response/c_R_stderr"][0] < 0.0008
+        assert f["ensemble"].attrs["blocks_done"] > done and f["response/c_R_stderr"][0] < 6e-5
 
 
 @pytest.mark.parametrize("how,block", [("raise", 21), ("exit", 30)])

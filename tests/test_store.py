@@ -31,7 +31,8 @@ def test_layout_and_provenance(tmp_path):
                 assert isinstance(ds.attrs["units"], str) and ds.attrs["units"], (group, name)
                 assert isinstance(ds.attrs["description"], str) and ds.attrs["description"], (group, name)
                 if not name.endswith("_stderr") and f"{name}_stderr" in f[group]:
-                    assert ds.attrs["n_samples"] == 64
+                    # the baseline without disorder is one deterministic realisation
+                    assert ds.attrs["n_samples"] == (1 if name.endswith("_clean") else 64), name
         assert f["summary"].shape[0] > 0
         blocks = read_blocks(f)
     assert sorted(blocks) == sorted(result.blocks)

@@ -95,11 +95,12 @@ def test_tensile_legs_match_reference():
     p = reference.uniform_layer(key, n, L, 5, B)
     fR, fL = reference.threeleg_legs(F[0], Fx[0], p, 1.0)
     i0, i1 = 10, 50
-    scale = 1e-12 * np.abs(F[0][i0:i1]).mean(axis=0)
-    expect = ((fR[i0:i1] < -scale).sum(axis=0) + (fL[i0:i1] < -scale).sum(axis=0)) / (2 * (i1 - i0))
-    got = threeleg.tensile_fraction(F[0], Fx[0], key, 5, n, 0.0, 1.0, i0, i1)
-    assert np.array_equal(got, expect)
-    assert (got > 0).any()
+    cuts = np.array([0.001, 0.01])
+    got = threeleg.tensile_levels(F[0], Fx[0], key, 5, n, 0.0, 1.0, i0, i1, cuts)
+    for row, scale in enumerate([1e-12 * np.abs(F[0][i0:i1]).mean(axis=0)] + list(cuts)):
+        expect = ((fR[i0:i1] < -scale).sum(axis=0) + (fL[i0:i1] < -scale).sum(axis=0)) / (2 * (i1 - i0))
+        assert np.array_equal(got[row], expect), row
+    assert (got[0] > got[2]).any() and (got[2] > 0).any()
 
 
 def test_tensile_legs_zero_for_pure_rays():
@@ -108,7 +109,7 @@ def test_tensile_legs_zero_for_pure_rays():
     top = np.zeros((L, B))
     top[L // 2] = 1.0
     F, Fx, key = kernel(L, B, 1, n, 0.0, 0.0, [0.0], [top])
-    assert (threeleg.tensile_fraction(F[0], Fx[0], key, 0, n, 0.0, 0.0, 0, L) == 0).all()
+    assert (threeleg.tensile_levels(F[0], Fx[0], key, 0, n, 0.0, 0.0, 0, L, np.zeros(0)) == 0).all()
 
 
 DEPTHS = [20, 40, 60, 80]

@@ -95,12 +95,56 @@ class Model:
         """The vertical stress at the current layer n, shape (K, L, B)."""
         return state[0]
 
-    def negative_fractions(self, state, rid0, n, k, i0, i1):
+    def negative_fractions(self, state, rid0, n, k, i0, i1, cuts):
         """Per-realisation fractions of negative quantities on sites [i0, i1) of channel k
         at layer n, for the batch starting at realisation rid0.
 
-        Returns {name: array (B,)}; every model has 'stress'."""
-        return {"stress": negative_fraction(self.stress(state, n)[k], i0, i1)}
+        Returns {name: array (1 + len(cuts), B)}: row 0 counts values below -NEGATIVE_RTOL
+        times the region's mean |value| (any tension beyond round-off), row j the values
+        below -cuts[j-1] (absolute stresses). Every model has 'stress'."""
+        return {"stress": negative_levels(self.stress(state, n)[k], i0, i1, cuts)}
+
+    def mean_body_stress(self, n):
+        """The exact mean vertical stress per site at layer n under gravity and the mean
+        overload (E2, E7): (mean top load) + n * gravity."""
+        load = self.scene.load
+        return (load.overload.mean if load.overload is not None else 0.0) + n * load.gravity
+
+    def exact_v2(self, depths):
+        """<v^2> (v = w/<w>, under gravity) at each depth where theory knows it exactly, or None."""
+        return None
+
+    # ---- the ray speed from second moments (models with rays)
+    def horizontal_moment(self, state, k):
+        """Per realisation (B,): sum_i x_i h_i of the horizontal stress h of channel k, in
+        cells (x_i = i - centre), whose growth per layer is c^2 times the load (see
+        observables/response.py)."""
+        raise NotImplementedError
+
+    def moment_time(self, n):
+        """The depth (layers) at which the horizontal stress held at layer n lives."""
+        return float(n)
+
+    # ---- the same scene without disorder
+    def clean_spec(self):
+        """The model table of the same scheme without disorder (the baseline of the
+        disorder's effects)."""
+        raise NotImplementedError
+
+    def baseline_name(self):
+        """What the baseline (clean_spec) is, in words."""
+        return "the same scheme without disorder"
+
+    def mean_equals_baseline(self):
+        """Whether the disorder-averaged response equals the baseline's exactly (then every
+        linear estimate, c_R from second moments included, has the baseline's value as its
+        expectation)."""
+        return self.clean_spec() == self.spec
+
+    def broadening_cells(self):
+        """Extra growth per layer (cells^2) that disorder adds to the variance of a mean
+        peak over the baseline's: a rough upper estimate, to predict which peaks resolve."""
+        return 0.0
 
     def state_arrays(self, K):
         """How many (L, B) float64 arrays the state of K channels holds (memory estimate)."""
@@ -140,21 +184,48 @@ NEGATIVE_RTOL = 1e-12  # a value counts as negative below -NEGATIVE_RTOL * mean 
 
 
 @njit(cache=True)
-def negative_fraction(field, i0, i1):
-    """Fraction of sites i0 <= i < i1 with field[i, b] < -1e-12 * mean |field[., b]|, per b."""
+def negative_levels(field, i0, i1, cuts):
+    """Fractions of sites i0 <= i < i1 per realisation b (shape (1 + len(cuts), B)): row 0
+    with field[i, b] < -NEGATIVE_RTOL * mean |field[., b]| over the region, row j with
+    field[i, b] < -cuts[j-1]. Sites are visited in order, whatever B."""
     L, B = field.shape
+    nc = cuts.shape[0]
     scale = np.zeros(B)
     for i in range(i0, i1):
         for b in range(B):
             scale[b] += abs(field[i, b])
-    out = np.zeros(B)
+    out = np.zeros((nc + 1, B))
     n = i1 - i0
     for b in range(B):
         scale[b] *= NEGATIVE_RTOL / n
     for i in range(i0, i1):
         for b in range(B):
-            if field[i, b] < -scale[b]:
-                out[b] += 1.0
-    for b in range(B):
-        out[b] /= n
+            v = field[i, b]
+            if v < -scale[b]:
+                out[0, b] += 1.0
+            for j in range(nc):
+                if v < -cuts[j]:
+                    out[j + 1, b] += 1.0
+    for j in range(nc + 1):
+        for b in range(B):
+            out[j, b] /= n
+    return out
+
+
+_NO_CUTS = np.zeros(0)
+
+
+def negative_fraction(field, i0, i1):
+    """Row 0 of negative_levels: the fraction of sites with any tension, per realisation."""
+    return negative_levels(field, i0, i1, _NO_CUTS)[0]
+
+
+@njit(cache=True)
+def weighted_site_sums(field, w):
+    """sum_i w[i] field[i, b] for each b, summed in site order whatever the batch size."""
+    L, B = field.shape
+    out = np.zeros(B)
+    for i in range(L):
+        for b in range(B):
+            out[b] += w[i] * field[i, b]
     return out

@@ -34,6 +34,7 @@ cell lattice is the same for every realisation (as in the wave model), so the en
 translation invariant: the mean profile carries structure on the scale of the cells, and at
 a fixed x it depends on the depth modulo tau.
 """
+import dataclasses
 import math
 
 import numpy as np
@@ -41,7 +42,7 @@ from numba import njit
 
 from .. import rng
 from ..errors import SceneError
-from .base import Model, negative_fraction
+from .base import Model, negative_levels
 from .wave import draw_noise
 
 LIMITER_CODES = {"none": 0, "minmod": 1, "superbee": 2, "mc": 3, "vanleer": 4}
@@ -332,13 +333,20 @@ class PileModel(Model):
         """Weight removed at the free surfaces so far, per channel and realisation (K, B)."""
         return state[2]
 
-    def negative_fractions(self, state, rid0, n, k, i0, i1):
+    def negative_fractions(self, state, rid0, n, k, i0, i1, cuts):
         """Negative szz among the sites [i0, i1) that lie inside the pile at layer n."""
         p0, p1 = self.pile_cells(n)
         i0, i1 = max(i0, p0), min(i1, p1)
         if i1 <= i0:
-            return {"stress": np.zeros(state[0].shape[2])}
-        return {"stress": negative_fraction(self.stress(state, n)[k], i0, i1)}
+            return {"stress": np.zeros((1 + len(cuts), state[0].shape[2]))}
+        return {"stress": negative_levels(self.stress(state, n)[k], i0, i1, cuts)}
+
+    def mean_body_stress(self, n):
+        # the pile's weight rho c z^2 spread over its base 2 c z
+        return 0.5 * self.rho * n * self.dz
+
+    def clean_spec(self):
+        return dataclasses.replace(self.spec, noise=0.0)
 
     def clean_profiles(self, depths):
         """The same scheme without noise, one realisation: (szz, sxz, surface loss) at each

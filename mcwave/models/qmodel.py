@@ -7,9 +7,13 @@ q+ belongs to the emitting grain, i.i.d. per grain, so sum_i w is conserved row 
 lives on one of them. There are no rays: the averaged response is the unbiased
 binomial walk of variance n when <q+> = 1/2 (E4).
 """
+import dataclasses
+
+import numpy as np
 from numba import njit
 
 from .. import rng
+from ..scene import Dist
 from .base import Model, skewed_arrays
 
 
@@ -96,3 +100,28 @@ class QModel(Model):
     def advance(self, state, gravity, rid0, n_from, n_to):
         W, Q, buf = state
         advance(W, gravity, self.medium_key, rid0, n_from, n_to, self.q_lo, self.q_hi, Q, buf)
+
+    def baseline_name(self):
+        return "the pure q-model at <q+>"
+
+    def mean_equals_baseline(self):
+        return True    # E4: linear in the emitter's q+, independent of the weight it splits
+
+    def clean_spec(self):
+        q = self.spec.q
+        return dataclasses.replace(self.spec, q=Dist("fixed", q.mean, q.mean)) if q.random else self.spec
+
+    def exact_v2(self, depths):
+        """<v^2> from the exact two-point recursion (derived for <q+> = 1/2, i.i.d. q+ and an
+        i.i.d. overload; theory.qmodel_two_point)."""
+        from ..theory import qmodel_two_point
+
+        q, load = self.spec.q, self.scene.load
+        if abs(q.mean - 0.5) > 1e-12 or not depths or depths[-1] < 1:
+            return None
+        m0 = load.overload.mean if load.overload is not None else 0.0
+        s2 = load.overload.variance if load.overload is not None else 0.0
+        initial = np.full(self.L, m0 * m0)
+        initial[0] += s2
+        W = qmodel_two_point(depths[-1], self.L, q.variance, w_g=load.gravity, initial=initial, mean0=m0)
+        return np.array([W[n][0] / self.mean_body_stress(n) ** 2 if n > 0 else np.nan for n in depths])

@@ -10,13 +10,15 @@ with p that of the *emitting* grain. Working with X instead of Fx makes the kern
 independent of tan(psi): positions are x = i tan(psi) (layer spacing 1), so the bare
 ray speed is c0 = sqrt(1 - <p>) tan(psi) (E5, E6). A leg is tensile when R < 0 or Lg < 0.
 """
+import dataclasses
 import math
 
 import numpy as np
 from numba import njit
 
 from .. import rng
-from .base import Model, negative_fraction, skewed_arrays
+from ..scene import Dist
+from .base import NEGATIVE_RTOL, Model, negative_levels, skewed_arrays, weighted_site_sums
 
 
 @njit(inline="always")
@@ -79,18 +81,20 @@ def advance(F, X, gravity, key, rid0, n_from, n_to, p_lo, p_hi, P, buf):
 
 
 @njit(cache=True)
-def tensile_fraction(F, X, key, rid0, n, p_lo, p_hi, i0, i1):
-    """Per realisation, the fraction of diagonal legs emitted by sites [i0, i1) of layer n
-    that are tensile (R or Lg below -1e-12 * mean |Ft| of the region)."""
+def tensile_levels(F, X, key, rid0, n, p_lo, p_hi, i0, i1, cuts):
+    """Per realisation, fractions of the diagonal legs emitted by sites [i0, i1) of layer n
+    that are tensile, shape (1 + len(cuts), B): row 0 with R or Lg below -NEGATIVE_RTOL
+    times the region's mean |Ft|, row j below -cuts[j-1] (absolute)."""
     B = F.shape[1]
+    nc = cuts.shape[0]
     kn = rng.layer_key(key, n)
     scale = np.zeros(B)
     for i in range(i0, i1):
         for b in range(B):
             scale[b] += abs(F[i, b])
     for b in range(B):
-        scale[b] *= 1e-12 / (i1 - i0)
-    out = np.zeros(B)
+        scale[b] *= NEGATIVE_RTOL / (i1 - i0)
+    out = np.zeros((nc + 1, B))
     for i in range(i0, i1):
         ki = rng.site_key(kn, i)
         for b in range(B):
@@ -98,12 +102,15 @@ def tensile_fraction(F, X, key, rid0, n, p_lo, p_hi, i0, i1):
             if p_hi > p_lo:
                 p = p_lo + (p_hi - p_lo) * rng.uniform01(ki, rid0 + b)
             a = (1.0 - p) * F[i, b]
-            if 0.5 * (a + X[i, b]) < -scale[b]:
-                out[b] += 1.0
-            if 0.5 * (a - X[i, b]) < -scale[b]:
-                out[b] += 1.0
-    for b in range(B):
-        out[b] /= 2.0 * (i1 - i0)
+            for leg in (0.5 * (a + X[i, b]), 0.5 * (a - X[i, b])):
+                if leg < -scale[b]:
+                    out[0, b] += 1.0
+                for j in range(nc):
+                    if leg < -cuts[j]:
+                        out[j + 1, b] += 1.0
+    for j in range(nc + 1):
+        for b in range(B):
+            out[j, b] /= 2.0 * (i1 - i0)
     return out
 
 
@@ -135,8 +142,26 @@ class ThreeLegModel(Model):
         F, X, P, buf = state
         advance(F, X, gravity, self.medium_key, rid0, n_from, n_to, self.p_lo, self.p_hi, P, buf)
 
-    def negative_fractions(self, state, rid0, n, k, i0, i1):
+    def negative_fractions(self, state, rid0, n, k, i0, i1, cuts):
+        # a diagonal leg carries (1 - <p>)/2 of its grain's stress on average
         F, X = state[0][k], state[1][k]
-        return {"stress": negative_fraction(F, i0, i1),
-                "tensile_legs": tensile_fraction(F, X, self.medium_key, rid0,
-                                                 n, self.p_lo, self.p_hi, i0, i1)}
+        leg_cuts = np.asarray(cuts, dtype=np.float64) * 0.5 * (1.0 - self.spec.p.mean)
+        return {"stress": negative_levels(F, i0, i1, cuts),
+                "tensile_legs": tensile_levels(F, X, self.medium_key, rid0, n, self.p_lo, self.p_hi,
+                                               i0, i1, leg_cuts)}
+
+    def horizontal_moment(self, state, k):
+        # X = Fx / tan(psi); sum_i x_i X_i grows by sum_i (1 - p_i) Ft_i per layer
+        if not hasattr(self, "_x"):
+            self._x = (np.arange(self.L) - self.centre).astype(np.float64)
+        return weighted_site_sums(state[1][k], self._x)
+
+    def baseline_name(self):
+        return "the pure lattice at <p>"
+
+    def mean_equals_baseline(self):
+        return True    # E6: linear in the emitter's p, independent of the force it divides
+
+    def clean_spec(self):
+        p = self.spec.p
+        return dataclasses.replace(self.spec, p=Dist("fixed", p.mean, p.mean)) if p.random else self.spec

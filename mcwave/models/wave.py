@@ -19,11 +19,14 @@ Noise: v ~ U[-eps, eps], constant over cells of `ell` sites and `tau` layers (dr
 with layer counter n // tau and site counter = cell index; tau = 0: frozen, one draw).
 The CFL condition r^2 (1 + eps) <= 1 is checked by the scene.
 """
+import dataclasses
+
+import numpy as np
 from numba import njit
 
 from .. import rng
 from ..errors import SceneError
-from .base import Model, skewed_arrays
+from .base import Model, skewed_arrays, weighted_site_sums
 
 
 @njit(cache=True)
@@ -141,6 +144,30 @@ class WaveModel(Model):
 
     def state_arrays(self, K):
         return 2 * K + 1
+
+    def horizontal_moment(self, state, k):
+        # S lives on the half sites i + 1/2; sum_i (x_i + 1/2) S_i grows by
+        # r^2 sum_i (1 + v_i) P_i per layer (E10 summed once)
+        if not hasattr(self, "_half_x"):
+            self._half_x = np.arange(self.L) - self.centre + 0.5
+        return weighted_site_sums(state[1][k], self._half_x)
+
+    def moment_time(self, n):
+        # S held at layer n is S[n - 1/2]; the first half step starts it at S = 0
+        return n - 0.5 if n > 0 else 0.0
+
+    def clean_spec(self):
+        return dataclasses.replace(self.spec, noise=0.0)
+
+    def baseline_name(self):
+        return "the same scheme without noise"
+
+    def mean_equals_baseline(self):
+        # E9: noise redrawn every layer is independent of the state it multiplies
+        return self.spec.noise == 0.0 or self.spec.tau == 1
+
+    def broadening_cells(self):
+        return self.diffusion_cells()
 
     def advance(self, state, gravity, rid0, n_from, n_to):
         P, S, A, U = state

@@ -12,10 +12,10 @@ def key(name, di):
 
 
 class Observable:
-    """Base class. Subclasses set `name`, `channels` and implement the hooks."""
+    """Base class. Subclasses set `name` and implement the hooks; the load channels they
+    read follow from the scene (plan.channel_names)."""
 
     name = "?"
-    channels = ()
     estimates = ()     # names of the quantities with error bars (targets may aim at them)
 
     def __init__(self, plan):
@@ -50,10 +50,24 @@ class Observable:
 def jackknife_groups(blocks, estimator):
     """Jackknife over at most MAX_JACKKNIFE_GROUPS groups of consecutive blocks.
 
-    `estimator(tally)` maps a merged tally to an array of estimates. Returns
-    (estimate on all blocks, jackknife standard error)."""
+    `estimator(tally)` maps a merged tally to an array of estimates, or to a dict of
+    arrays (each is then returned in a dict of the same keys). Every choice the estimator
+    makes from its tally (fit regions, peaks) is remade on each replicate, so the error
+    includes it. Returns (estimate on all blocks, jackknife standard error)."""
+    full = estimator(merge_all(blocks))
+    if isinstance(full, dict):
+        names = list(full)
+        shapes = [np.shape(full[k]) for k in names]
+        flat = lambda d: np.concatenate([np.ravel(np.asarray(d[k], dtype=np.float64)) for k in names])  # noqa: E731
+        value, err = _jackknife_array(blocks, lambda t: flat(estimator(t)), flat(full))
+        cuts = np.cumsum([int(np.prod(sh)) for sh in shapes])[:-1]
+        split = lambda a: {k: x.reshape(sh) for k, x, sh in zip(names, np.split(a, cuts), shapes)}  # noqa: E731
+        return split(value), split(err)
+    return _jackknife_array(blocks, estimator, np.asarray(full, dtype=np.float64))
+
+
+def _jackknife_array(blocks, estimator, full):
     n = len(blocks)
-    full = np.asarray(estimator(merge_all(blocks)), dtype=np.float64)
     groups = min(n, MAX_JACKKNIFE_GROUPS)
     if groups < 2:
         return full, np.full_like(full, np.nan)

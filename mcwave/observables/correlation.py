@@ -26,7 +26,6 @@ def circular_autocorrelation(y):
 
 class Correlation(Observable):
     name = "correlation"
-    channels = ("fluct",)
 
     estimates = ("C", "central_height", "side_position", "side_height")
 
@@ -47,24 +46,15 @@ class Correlation(Observable):
         lo = m.c0_cells * n if m.has_rays else 4.0 * math.sqrt(max(n, 1))   # half the ray separation
         return int(math.ceil(max(lo, 2.0))), m.L - m.centre
 
-    def side_windows(self, tally):
-        """Per depth, the fit window of the side peak, found on this tally's mean."""
+    def side_peaks(self, tally):
+        """Per depth: side-peak position D (physical) and height, central height C(0), the
+        side peak fitted on this tally's mean (peaks.fit_peak, refitted per replicate)."""
         m = self.model
-        out = []
-        for di, n in enumerate(self.depths):
-            lo, hi = self.side_region(n)
-            out.append(peaks.peak_window(tally[key("C", di)].mean, m.centre + lo, m.centre + hi))
-        return out
-
-    def side_peaks(self, tally, windows=None):
-        """Per depth: side-peak position D (physical) and height, central height C(0),
-        the side peak fitted in `windows` (default: found on this tally)."""
-        m = self.model
-        windows = windows if windows is not None else self.side_windows(tally)
         out = []
         for di, n in enumerate(self.depths):
             C = tally[key("C", di)].mean
-            pos, _ = peaks.fit_peak(C, windows[di])
+            lo, hi = self.side_region(n)
+            pos, _ = peaks.fit_peak(C, m.centre + lo, m.centre + hi)
             height = float(np.interp(pos, np.arange(C.size), C)) if math.isfinite(pos) else math.nan
             out.append(((pos - m.centre) * m.dx, height, C[m.centre]))
         return np.array(out)
@@ -72,8 +62,7 @@ class Correlation(Observable):
     def finalize(self, total, blocks):
         m = self.model
         n, mean, err = self.moments(total, "C")
-        windows = self.side_windows(total)          # fixed for every jackknife replicate
-        table, table_err = jackknife_groups(blocks, lambda t: self.side_peaks(t, windows))
+        table, table_err = jackknife_groups(blocks, self.side_peaks)
         z = np.asarray(self.depths, dtype=np.float64) * m.dz
         side_z = []
         for di, d in enumerate(self.depths):
@@ -84,19 +73,19 @@ class Correlation(Observable):
             side_z.append(ratio[np.isfinite(ratio)].max() if np.isfinite(ratio).any() else np.nan)
         o = self.scene.load.overload
         q = {
-            "D": Quantity((np.arange(m.L) - m.centre) * m.dx, "length (dx)", "separation D"),
+            "D": Quantity((np.arange(m.L) - m.centre) * m.dx, "length", "separation D"),
             "depth": Quantity(np.asarray(self.depths), "layers", "recorded depths"),
             "C": Quantity(mean, "stress^2", "C(D) of the response to the zero-mean part of the overload",
                           err, n, "standard error over realisations"),
             "central_height": Quantity(table[:, 2], "stress^2", "C(0)", table_err[:, 2], n,
                                        "jackknife over blocks"),
-            "side_position": Quantity(table[:, 0], "length (dx)", "position of the highest peak at D > 0 "
+            "side_position": Quantity(table[:, 0], "length", "position of the highest peak at D > 0 "
                                       "outside the central region", table_err[:, 0], n, "jackknife over blocks"),
             "side_height": Quantity(table[:, 1], "stress^2", "C at the side-peak position",
                                     table_err[:, 1], n, "jackknife over blocks"),
             "side_max_z": Quantity(np.array(side_z), "1", "largest C/stderr in the side region "
                                    "(a side peak stands out when this is large)"),
-            "side_bare": Quantity(2 * m.c0 * z, "length (dx)", "2 c0 z: side-peak position without disorder"),
+            "side_bare": Quantity(2 * m.c0 * z, "length", "2 c0 z: side-peak position without disorder"),
         }
         rows = [Row(f"C(0) n={self.depths[-1]}", table[-1, 2], table_err[-1, 2],
                     note=f"overload variance {o.variance:g}")]

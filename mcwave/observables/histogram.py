@@ -1,9 +1,15 @@
-"""Stress histogram P(w/<w>) under gravity, with the tail exponent beta.
+"""Stress histogram P(w/<w>) under gravity, <v^2>, and the tail exponent beta.
 
 <w> at depth n is the exact mean stress per site, n * gravity + <overload> (E2, E7),
 so no ensemble mean enters the binning. Each realisation's histogram is an estimate
 of P; their spread gives the standard error, which accounts for the correlations
-between sites of one realisation that a Poisson error would ignore."""
+between sites of one realisation that a Poisson error would ignore. A bin with few or no
+counts has no spread to speak of, so its error is never below the Poisson error of its
+counts plus one (for an empty bin, the Poisson bound ~1 / (samples x bin width)).
+
+<v^2> is the mean over sites and realisations of v^2, from the field itself (not the
+bins, so nothing outside the range is lost): the quantity the exact q-model recursion
+(theory.qmodel_two_point) and the limit law E1 (3/2) are written in."""
 import math
 
 import numpy as np
@@ -15,34 +21,34 @@ from .base import Counts, Moments, Observable, jackknife_groups, key
 
 class Histogram(Observable):
     name = "histogram"
-    channels = ("body",)
 
     def __init__(self, plan):
         super().__init__(plan)
         self.h = self.scene.observables.histogram
         self.edges = np.linspace(self.h.lo, self.h.hi, self.h.bins + 1)
         self.width = (self.h.hi - self.h.lo) / self.h.bins
-        load = self.scene.load
-        over = load.overload.mean if load.overload is not None else 0.0
-        self.mean_stress = np.array([n * load.gravity + over for n in self.depths])
+        self.mean_stress = np.array([self.model.mean_body_stress(n) for n in self.depths])
 
-    estimates = ("P", "below", "above", "beta")
+    estimates = ("P", "below", "above", "v2", "beta")
 
     def tally_bytes(self):
-        return 24 * len(self.depths) * (self.h.bins + 2)
+        return 24 * len(self.depths) * (self.h.bins + 3)
 
     def new_tally(self):
         t = {}
         for di in range(len(self.depths)):
             t[key("P", di)] = Moments.empty(self.h.bins + 2)
             t[key("counts", di)] = Counts.empty(self.h.bins + 2)
+            t[key("v2", di)] = Moments.empty(1)
         return t
 
     def accumulate(self, tally, di, n, batch):
         if not self.mean_stress[di] > 0:
             return
         field = batch.stress(n)[batch.channel("body")]
-        c = tails.bin_counts(field, 1.0 / self.mean_stress[di], self.h.lo, self.h.hi, self.h.bins)
+        scale = 1.0 / self.mean_stress[di]
+        c = tails.bin_counts(field, scale, self.h.lo, self.h.hi, self.h.bins)
+        tally[key("v2", di)].add(tails.mean_square(field, scale)[None, :])
         tally[key("counts", di)].counts += c.sum(axis=1).astype(np.int64)
         c /= field.shape[0]
         c[1:-1] /= self.width
@@ -66,6 +72,11 @@ class Histogram(Observable):
     def finalize(self, total, blocks):
         n, mean, err = self.moments(total, "P")
         counts = np.stack([total[key("counts", di)].counts for di in range(len(self.depths))])
+        floor = np.sqrt(counts + 1.0) / counts.sum(axis=1, keepdims=True)
+        floor[:, 1:-1] /= self.width
+        err = np.maximum(np.nan_to_num(err, nan=np.inf), floor)
+        _, v2, v2_err = self.moments(total, "v2")
+        v2_exact = self.model.exact_v2(self.depths)
         starts = self.tail_fits(total)      # every jackknife replicate starts from the full fit
         beta, beta_err = jackknife_groups(blocks, lambda t: self.betas(t, starts))
         q = {
@@ -79,12 +90,21 @@ class Histogram(Observable):
             "above": Quantity(mean[:, -1], "fraction", "fraction of sites with v above the range",
                               err[:, -1], n, "standard error over realisations"),
             "counts": Quantity(counts, "sites", "raw counts: underflow, bins..., overflow"),
+            "v2": Quantity(v2[:, 0], "1", "<v^2>, the mean of (w/<w>)^2 over sites and realisations", v2_err[:, 0], n,
+                           "standard error over realisations"),
             "beta": Quantity(beta, "1", "tail exponent of log(P(v) / v^prefactor) ~ -a v^beta fitted on the tail range",
                              beta_err, n, "jackknife over blocks"),
         }
         pre = f" of P/v^{self.h.prefactor:g}" if self.h.prefactor else ""
         rows = [Row(f"tail exponent beta n={self.depths[-1]}", beta[-1], beta_err[-1],
                     note=f"fit{pre} on v in [{self.h.tail_lo:g}, {self.h.tail_hi:g}]")]
+        if v2_exact is not None:
+            q["v2_exact"] = Quantity(np.asarray(v2_exact), "1", "<v^2> of the exact two-point recursion "
+                                     "(theory.qmodel_two_point)")
+        rows.append(Row(f"<v^2> n={self.depths[-1]}", v2[-1, 0], v2_err[-1, 0],
+                        math.nan if v2_exact is None else float(v2_exact[-1]),
+                        "reference: exact two-point recursion" if v2_exact is not None else "",
+                        v2_exact is not None))
         attrs = {"channel": "body", "tail_range": [self.h.tail_lo, self.h.tail_hi], "tail_prefactor": self.h.prefactor,
                  "min_tail_count": tails.MIN_TAIL_COUNT}
         return Section(self.name, q, attrs, rows)

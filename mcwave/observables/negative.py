@@ -1,13 +1,27 @@
-"""Frequency of negative (tensile) forces, per recorded depth.
+"""Frequency of negative (tensile) forces per recorded depth, with their baseline and size.
 
 Point-load channel: the fraction of sites inside the light cone |x| <= c0 z where the
 unaveraged response is negative (models without rays: inside the stencil cone |i| <= n).
-Body channel (gravity and/or overload): the fraction of all sites. The three-leg
-lattice adds the fraction of tensile diagonal legs (PHYSICS.md 1.2)."""
+Body channel (gravity and/or overload): the fraction of all sites. The three-leg lattice
+adds the fraction of tensile diagonal legs (physics.md, three-leg lattice).
+
+Each fraction comes at three levels: any tension beyond round-off (below -1e-12 times the
+region's mean |stress|, per realisation), and below -1% and -10% of the mean stress of the
+region, which is exact and fixed by the scene: F / (sites in the cone) for the point load,
+model.mean_body_stress for the body (legs: of the mean diagonal-leg force, (1 - <p>)/2 of
+that). Much of the tension is not the disorder's: the leapfrog at Courant number < 1
+rings, and on the pure three-leg lattice the trailing leg of every ray is tensile,
+f_L = [(1 - p) - sqrt(1 - p)] Ft / 2. So beside every fraction stands the same fraction for
+the same scheme and load without disorder (plan.baseline), and the excess over it."""
+import math
+
 import numpy as np
 
 from ..results import Quantity, Row, Section
 from .base import Moments, Observable, key
+
+LEVELS = (0.01, 0.10)            # fractions of the mean stress
+SUFFIXES = ("", "_1pc", "_10pc")  # dataset suffixes: any tension, below -1%, below -10%
 
 
 class Negative(Observable):
@@ -20,13 +34,14 @@ class Negative(Observable):
 
     @property
     def estimates(self):
-        return tuple(f"{c}_{q}" for c in self.channels for q in self.quantities)
+        return tuple(f"{c}_{q}{s}" + e for c in self.channels for q in self.quantities
+                     for s in SUFFIXES for e in ("", "_excess"))
 
     def tally_bytes(self):
-        return 16 * len(self.depths) * len(self.estimates)
+        return 16 * len(self.depths) * len(self.channels) * len(self.quantities) * (1 + len(LEVELS))
 
     def new_tally(self):
-        return {key(f"{c}.{q}", di): Moments.empty((1,))
+        return {key(f"{c}.{q}", di): Moments.empty((1 + len(LEVELS),))
                 for c in self.channels for q in self.quantities for di in range(len(self.depths))}
 
     def region(self, channel, n):
@@ -36,22 +51,48 @@ class Negative(Observable):
         h = m.cone_halfwidth(n) if m.has_rays else n
         return m.centre - h, m.centre + h + 1
 
+    def mean_stress(self, channel, n):
+        """The exact mean stress per site of the region (the scale of the levels)."""
+        if channel == "body":
+            return self.model.mean_body_stress(n)
+        i0, i1 = self.region(channel, n)
+        return abs(self.scene.load.point) / (i1 - i0)
+
     def accumulate(self, tally, di, n, batch):
         for c in self.channels:
             i0, i1 = self.region(c, n)
-            fractions = self.model.negative_fractions(batch.state, batch.rid0, n, batch.channel(c), i0, i1)
+            cuts = np.asarray(LEVELS) * self.mean_stress(c, n)
+            fractions = self.model.negative_fractions(batch.state, batch.rid0, n, batch.channel(c), i0, i1, cuts)
             for q in self.quantities:
-                tally[key(f"{c}.{q}", di)].add(fractions[q][None, :])
+                tally[key(f"{c}.{q}", di)].add(fractions[q])
 
     def finalize(self, total, blocks):
         q = {"depth": Quantity(np.asarray(self.depths), "layers", "recorded depths")}
+        base = self.plan.baseline()["negative"]
         rows = []
+        what = self.model.baseline_name()
         for c in self.channels:
             where = "inside the light cone, point load" if c == "point" else "all sites, gravity/overload"
             for name in self.quantities:
                 n, mean, err = self.moments(total, f"{c}.{name}")
-                what = "negative stress" if name == "stress" else "tensile diagonal legs"
-                q[f"{c}_{name}"] = Quantity(mean[:, 0], "fraction", f"fraction of {what} ({where})",
-                                            err[:, 0], n, "standard error over realisations")
-                rows.append(Row(f"{what} ({c}) n={self.depths[-1]}", mean[-1, 0], err[-1, 0]))
-        return Section(self.name, q, {"negative_rtol": 1e-12}, rows)
+                nb, bmean, berr = self.moments(base, f"{c}.{name}")
+                berr = np.where(np.isfinite(berr), berr, 0.0)     # a deterministic baseline: exact
+                noun = "negative stress" if name == "stress" else "tensile diagonal legs"
+                for j, (suffix, level) in enumerate(zip(SUFFIXES, ("any",) + LEVELS)):
+                    cut = "" if level == "any" else f" below -{level:.0%} of the mean " + \
+                        ("stress" if name == "stress" else "leg force")
+                    ds = f"{c}_{name}{suffix}"
+                    q[ds] = Quantity(mean[:, j], "1", f"fraction of {noun}{cut} ({where})", err[:, j], n,
+                                     "standard error over realisations")
+                    q[ds + "_clean"] = Quantity(bmean[:, j], "1", f"the same fraction for {what} "
+                                                f"({nb} realisation(s), the run's first ids)", berr[:, j], nb,
+                                                "standard error over realisations (0: one deterministic realisation)")
+                    q[ds + "_excess"] = Quantity(mean[:, j] - bmean[:, j], "1", f"excess over {what}",
+                                                 np.hypot(err[:, j], berr[:, j]), n, "standard errors in quadrature")
+                label = f"{noun} ({c}) n={self.depths[-1]}"
+                rows.append(Row(label, mean[-1, 0], err[-1, 0], bmean[-1, 0], f"reference: {what}"))
+                rows.append(Row(f"  excess over {what}", mean[-1, 0] - bmean[-1, 0], math.hypot(err[-1, 0], berr[-1, 0])))
+                rows.append(Row(f"  below -{LEVELS[1]:.0%} of the mean", mean[-1, 2], err[-1, 2], bmean[-1, 2],
+                                f"reference: {what}"))
+        attrs = {"negative_rtol": 1e-12, "levels": list(LEVELS)}
+        return Section(self.name, q, attrs, rows)

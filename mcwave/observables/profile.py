@@ -59,7 +59,6 @@ class Profile(Observable):
     """szz, sxz at the base against x/(c z); load, centre value, dip, negative stresses."""
 
     name = "profile"
-    channels = ("body",)
     estimates = ("szz", "sxz", "centre", "load", "dip", "peak_xi", "negative_fraction",
                  "negative_frequency")
     PER_SITE = ("szz", "sxz", "negative")
@@ -169,8 +168,8 @@ class Profile(Observable):
         centre_ref = self.exact_centre()
         q = {
             "depth": Quantity(np.asarray(self.depths), "layers", "recorded depths (layer index n)"),
-            "z": Quantity(self.z, "length (dz)", "recorded depths below the apex, z = n dz"),
-            "x": Quantity(x, "length (dx)", "cell centres"),
+            "z": Quantity(self.z, "length", "recorded depths below the apex, z = n dz"),
+            "x": Quantity(x, "length", "cell centres"),
             "xi": Quantity(xi, "1", "x/(c z) of each cell at each depth (the free surfaces are "
                            "at +-1)"),
             "szz": Quantity(szz, "stress", "mean vertical normal stress szz per cell (rows: "

@@ -1,17 +1,45 @@
-"""Averaged response to the point load, its peaks, and the renormalised ray speed c_R.
+"""Averaged response to the point load, the renormalised ray speed c_R, the ray peaks,
+and how well the mean is resolved.
+
+**c_R from second moments** (models with rays). With h the horizontal stress (the wave
+equation's S on the half sites, the three-leg lattice's X = Fx / tan psi) and
+J = sum_i x_i h_i in cells, every realisation obeys, per layer m,
+
+    J[m+1] - J[m] = r^2 sum_i (1 + v_i) P_i          (wave; E10 summed once)
+    J[m+1] - J[m] = sum_i (1 - p_i) Ft_i             (three-leg)
+
+so <J> grows by c^2(m) F per layer, c(m) the ray speed of the mean field (cells per
+layer): c^2/c0^2 = 1 + <sum_i v P>/F for the wave, exactly 1 - <p> for the three-leg
+lattice (E6). On a window (a, b] of recorded depths
+
+    c_R^2 = (<J>[b] - <J>[a]) / (F (t_b - t_a)),     t = model.moment_time,
+
+is the layer average of c^2(m) over m = a .. b-1: linear in the data, exact whatever the
+load's shape, and what second-order theory and homogenisation predict. The headline
+window ends at the deepest recorded depth and starts at the first recorded depth past the
+medium's transient (theory.ray_transient, fixed by the scene before any data), or at 0.
+Every window between consecutive recorded depths is stored too.
+
+**Peaks** (positions and widths, peaks.two_peaks, refitted in every jackknife replicate)
+are reported only at depths where the two peaks are resolved, which is decided before
+any data from the baseline's peaks (the same scheme and load without disorder, run here
+once) widened by the disorder's broadening: separation >= RESOLVED_WIDTHS widths. The
+peak speed is the least-squares slope of the half separation over those depths.
 
 Also how well the mean is resolved: the spread of single responses (sqrt of the summed
-per-site variances), its growth rate per layer (parametric growth under noise that is
-redrawn in time, PHYSICS.md 5.3), and the signal-to-noise ratio of the mean,
-||<G>|| / ||stderr||. Below SNR_BURIED the mean is buried in noise and says so."""
+per-site variances), its growth rate per layer (parametric growth under noise redrawn in
+time, physics.md), and the signal-to-noise ratio of the mean, ||<G>|| / ||stderr||. Below
+SNR_BURIED the mean is buried in noise and the peak estimates refuse (NaN and a note)."""
+import math
+
 import numpy as np
 
 from .. import peaks
 from ..results import Quantity, Row, Section
 from .base import Moments, Observable, jackknife_groups, key
 
-
 SNR_BURIED = 3.0
+RESOLVED_WIDTHS = 6.0   # two peaks are resolved when they lie this many widths apart
 
 
 def growth_rate(depths, spread):
@@ -27,80 +55,125 @@ class Response(Observable):
     """<G(x, z)>: stress per site at the recorded depths per unit point load."""
 
     name = "response"
-    channels = ("point",)
+
+    def __init__(self, plan):
+        super().__init__(plan)
+        m = self.model
+        if m.has_rays:
+            self.windows = self._windows()
+            self.headline = self._headline_window()
 
     @property
     def estimates(self):
         if self.model.has_rays:
-            return ("G", "peak_right", "peak_left", "width_right", "width_left", "c_R")
+            return ("G", "c_R", "c_R_windows", "peak_speed", "peak_right", "peak_left", "width_right",
+                    "width_left")
         return ("G", "peak_centre", "width")
 
     def new_tally(self):
-        return {key("G", di): Moments.empty(self.model.L) for di in range(len(self.depths))}
+        t = {key("G", di): Moments.empty(self.model.L) for di in range(len(self.depths))}
+        if self.model.has_rays:
+            t.update({key("J", di): Moments.empty(1) for di in range(len(self.depths))})
+        return t
 
     def tally_bytes(self):
-        return 16 * len(self.depths) * self.model.L
+        return 16 * len(self.depths) * (self.model.L + 1)
 
     def accumulate(self, tally, di, n, batch):
-        field = batch.stress(n)[batch.channel("point")]
-        tally[key("G", di)].add(field / self.scene.load.point)
+        k, F = batch.channel("point"), self.scene.load.point
+        tally[key("G", di)].add(batch.stress(n)[k] / F)
+        if self.model.has_rays:
+            tally[key("J", di)].add(self.model.horizontal_moment(batch.state, k)[None, :] / F)
 
-    # ---- estimators on a merged tally
+    # ---- the ray speed from second moments
+    def _windows(self):
+        """(a, b] between consecutive recorded depths, from 0."""
+        d = [n for n in self.depths if n > 0]
+        return list(zip([0] + d[:-1], d))
+
+    def _headline_window(self):
+        """(a, b) of the headline c_R, or (None, reason) when the depths do not allow it."""
+        from ..theory import ray_transient
+
+        s, b = self.scene.model, self.depths[-1]
+        t = ray_transient(s.noise, s.courant, s.ell, s.tau) if self.scene.kind == "wave" else 0
+        if t == 0:
+            return (0, b) if b > 0 else (None, "no recorded depth below the top")
+        past = [n for n in self.depths if n >= t]
+        if len(past) < 2:
+            return None, (f"the medium's transient lasts {t} layers: record a depth >= {t} and a deeper one "
+                          f"(recorded: {list(self.depths)})")
+        return past[0], b
+
+    def speeds(self, tally, windows):
+        """c_R (physical: horizontal length per unit depth) on each window (a, b]."""
+        m = self.model
+        J = {0: 0.0}
+        J.update({n: float(tally[key("J", di)].mean[0]) for di, n in enumerate(self.depths)})
+        out = []
+        for a, b in windows:
+            c2 = (J[b] - J[a]) / (m.moment_time(b) - m.moment_time(a))
+            out.append(math.sqrt(c2) * m.dx / m.dz if c2 > 0 else math.nan)
+        return np.array(out)
+
+    # ---- peaks
     def _profiles(self, tally):
         return np.stack([tally[key("G", di)].mean for di in range(len(self.depths))])
 
-    def peak_windows(self, tally):
-        """Per depth, the fit windows of the two peaks, found on this tally's mean (None
-        for models without rays)."""
-        if not self.model.has_rays:
-            return None
-        return [peaks.two_peak_windows(g, self.model.centre) for g in self._profiles(tally)]
-
-    def peak_table(self, tally, windows=None):
-        """Per depth: right and left peak positions and widths (physical units), fitted in
-        `windows` (default: found on this tally); for models without rays, the centroid
-        and width of the single peak."""
+    def peak_table(self, tally):
+        """Per depth: right and left peak positions and widths (physical units), fitted on
+        this tally's mean; for models without rays, the centroid and width of the single
+        peak."""
         m = self.model
-        if m.has_rays and windows is None:
-            windows = self.peak_windows(tally)
-        out = []
-        for di, g in enumerate(self._profiles(tally)):
-            if m.has_rays:
-                out.append(peaks.two_peaks(g, m.centre, windows[di]))
-            else:
-                out.append(peaks.central_peak(g, m.centre))
-        return np.asarray(out) * m.dx
+        fit = (lambda g: peaks.two_peaks(g, m.centre)) if m.has_rays else (lambda g: peaks.central_peak(g, m.centre))
+        return np.asarray([fit(g) for g in self._profiles(tally)]) * m.dx
 
-    def ray_speed(self, tally, windows=None):
-        table = self.peak_table(tally, windows)
-        z = np.asarray(self.depths, dtype=np.float64) * self.model.dz
-        use = z > 0
-        if not use.any():
-            return np.nan
-        return peaks.ray_speed(z[use], 0.5 * (table[use, 0] - table[use, 1]))
+    def peak_speed(self, tally, use):
+        """Slope of the half peak separation against depth over the depth indices `use`."""
+        table = self.peak_table(tally)
+        z = np.asarray(self.depths, dtype=np.float64)[use] * self.model.dz
+        return peaks.ray_speed(z, 0.5 * (table[use, 0] - table[use, 1]))
 
+    def resolved(self, baseline_table):
+        """Per depth, whether the peaks are resolved (decided from the baseline, not the data)."""
+        m = self.model
+        n = np.asarray(self.depths, dtype=np.float64)
+        wb = 0.5 * (baseline_table[:, 2] + baseline_table[:, 3]) / m.dx
+        width = np.sqrt(wb**2 + m.broadening_cells() * n)
+        sep = (baseline_table[:, 0] - baseline_table[:, 1]) / m.dx
+        with np.errstate(invalid="ignore"):
+            return (n > 0) & np.isfinite(sep) & (sep >= RESOLVED_WIDTHS * width)
+
+    def first_resolved_depth(self):
+        """Smallest depth at which the peaks would be resolved (a hint for the user):
+        2 c0 n >= RESOLVED_WIDTHS sqrt(w^2 + D n), w the load's width, D the growth rate of
+        a peak's variance."""
+        m = self.model
+        c, D, w2 = m.c0_cells, m.diffusion_cells() + m.broadening_cells(), self.scene.load.point_width ** 2
+        k2 = RESOLVED_WIDTHS**2
+        # 4 c^2 n^2 - k^2 D n - k^2 w^2 >= 0
+        return int(math.ceil((k2 * D + math.sqrt(k2 * k2 * D * D + 16 * c * c * k2 * w2)) / (8 * c * c)))
+
+    # ---- finalize
     def finalize(self, total, blocks):
         m = self.model
         n, mean, err = self.moments(total, "G")
         x = (np.arange(m.L) - m.centre) * m.dx
         z = np.asarray(self.depths, dtype=np.float64) * m.dz
-        windows = self.peak_windows(total)         # fixed for every jackknife replicate
-        table, table_err = jackknife_groups(blocks, lambda t: self.peak_table(t, windows))
         q = {
-            "x": Quantity(x, "length (dx)", "horizontal position of each site"),
+            "x": Quantity(x, "length", "horizontal position of each site"),
             "depth": Quantity(np.asarray(self.depths), "layers", "recorded depths (layer index n)"),
-            "z": Quantity(z, "length (dz)", "recorded depths in physical units"),
-            "G": Quantity(mean, "fraction of the point load per site",
-                          "averaged response <G(x, z)> (rows: recorded depths)", err, n,
-                          "standard error over realisations"),
+            "z": Quantity(z, "length", "recorded depths, z = n dz"),
+            "G": Quantity(mean, "1/length", "averaged response <G(x, z)> per unit point load, per "
+                          "site (rows: recorded depths)", err, n, "standard error over realisations"),
         }
         spread = np.sqrt(np.nansum(err**2, axis=1) * n)
         with np.errstate(divide="ignore", invalid="ignore"):   # no noise: infinite SNR
             snr = np.sqrt((mean**2).sum(axis=1)) / np.sqrt(np.nansum(err**2, axis=1))
         rate = growth_rate(self.depths, spread)
         buried = bool(not snr[-1] >= SNR_BURIED)
-        q["spread"] = Quantity(spread, "fraction of the point load", "rms size of single responses' "
-                               "deviation from the mean, sqrt(sum_i var G_i), per depth")
+        q["spread"] = Quantity(spread, "1", "rms size of single responses' deviation from the mean, "
+                               "sqrt(sum_i var G_i), per depth")
         q["snr"] = Quantity(snr, "1", "signal to noise of the mean response, ||<G>|| / ||stderr||")
         q["variance_growth_rate"] = Quantity(np.array([rate]), "1/layer",
                                              "slope of log(spread^2) against depth (parametric growth)")
@@ -108,29 +181,119 @@ class Response(Observable):
                     note="BURIED IN NOISE: the mean is not resolved" if buried else "")]
         if np.isfinite(rate) and rate > 1e-3:
             rows.append(Row("variance growth rate per layer", rate))
+        attrs = {"channel": "point", "point_load": self.scene.load.point,
+                 "point_width": self.scene.load.point_width, "mean_buried_in_noise": buried,
+                 "snr_buried_below": SNR_BURIED}
+        base = self.plan.baseline()["response"]
+        exact = m.mean_equals_baseline()
         if m.has_rays:
-            q["peak_right"] = _col(table, table_err, 0, n, "position of the right peak")
-            q["peak_left"] = _col(table, table_err, 1, n, "position of the left peak")
-            q["width_right"] = _col(table, table_err, 2, n, "rms width of the right peak")
-            q["width_left"] = _col(table, table_err, 3, n, "rms width of the left peak")
-            c, c_err = jackknife_groups(blocks, lambda t: np.array([self.ray_speed(t, windows)]))
-            q["c_R"] = Quantity(c, "dx per dz", "renormalised ray speed: slope of the half peak "
-                                "separation against depth", c_err, n, "jackknife over blocks")
-            q["c0"] = Quantity(np.array([m.c0]), "dx per dz", "bare ray speed of the model")
-            rows.append(Row("c_R (ray speed)", c[0], c_err[0], m.c0,
-                            "mean buried in noise" if buried else "reference: bare c0"))
-            rows.append(Row(f"peak width at n={self.depths[-1]}", 0.5 * (table[-1, 2] + table[-1, 3]),
-                            0.5 * np.hypot(table_err[-1, 2], table_err[-1, 3])))
+            self._finalize_rays(total, blocks, q, rows, attrs, base, buried, exact)
         else:
-            q["peak_centre"] = _col(table, table_err, 0, n, "centroid of the response")
-            q["width"] = _col(table, table_err, 1, n, "rms width of the response")
-            rows.append(Row(f"response width^2 at n={self.depths[-1]}", table[-1, 1] ** 2,
-                            2 * table[-1, 1] * table_err[-1, 1]))
-        attrs = {"channel": "point", "point_load": self.scene.load.point, "point_width": self.scene.load.point_width,
-                 "mean_buried_in_noise": buried, "snr_buried_below": SNR_BURIED}
+            self._finalize_central(blocks, q, rows, n, base, exact)
         return Section(self.name, q, attrs, rows)
+
+    def _finalize_central(self, blocks, q, rows, n, base, exact):
+        table, table_err = jackknife_groups(blocks, self.peak_table)
+        ref = self.peak_table(base)
+        q["peak_centre"] = _col(table, table_err, 0, n, "centroid of the response")
+        q["width"] = _col(table, table_err, 1, n, "rms width of the response")
+        q["width_clean"] = Quantity(ref[:, 1], "length", "rms width of the same scheme's response without "
+                                    "disorder" + (" (the exact mean, E4)" if exact else ""))
+        what = self.model.baseline_name() + (", exact" if exact else "")
+        rows.append(Row(f"response width^2 at n={self.depths[-1]}", table[-1, 1] ** 2, 2 * table[-1, 1] * table_err[-1, 1],
+                        ref[-1, 1] ** 2, f"reference: {what}", exact))
+
+    def _finalize_rays(self, total, blocks, q, rows, attrs, base, buried, exact):
+        m, nd = self.model, len(self.depths)
+        ref = self.peak_table(base)
+        resolved = self.resolved(ref)
+        full = self.peak_table(total)
+        failed = [d for d, ok, t in zip(self.depths, resolved, full) if ok and not np.isfinite(t).all()]
+        use = np.flatnonzero(resolved & np.isfinite(full).all(axis=1))
+        head = [self.headline] if self.headline[0] is not None else []
+
+        def estimate(t):
+            table = np.full((nd, 4), np.nan)
+            table[use] = self.peak_table(t)[use]
+            return {"c_R": self.speeds(t, head) if head else np.array([np.nan]),
+                    "windows": self.speeds(t, self.windows), "table": table,
+                    "peak_speed": np.array([self.peak_speed(t, use)])}
+        val, err = jackknife_groups(blocks, estimate)
+        n = total[key("G", 0)].n
+        if head:
+            a, b = self.headline
+            c_note = f"second moments, layers {a}-{b - 1}"
+            attrs["c_R_window"] = [a, b]
+        else:
+            c_note = self.headline[1]
+        table, table_err = val["table"], err["table"]
+        q["c_R"] = Quantity(val["c_R"], "1", f"renormalised ray speed (horizontal length per unit depth) "
+                            f"from the growth of the second moment of <G> ({c_note})", err["c_R"], n,
+                            "jackknife over blocks")
+        q["c_R_windows"] = Quantity(val["windows"], "1", "c_R from second moments on each window "
+                                    "(window_start, window_end] of recorded depths", err["windows"], n,
+                                    "jackknife over blocks")
+        q["window_start"] = Quantity(np.array([w[0] for w in self.windows]), "layers", "first layer of each window - 0")
+        q["window_end"] = Quantity(np.array([w[1] for w in self.windows]), "layers", "last recorded depth of each window")
+        q["c0"] = Quantity(np.array([m.c0]), "1", "bare ray speed of the model (horizontal length per unit depth)")
+        q["resolved"] = Quantity(resolved, "1", f"peaks resolved at this depth: separation >= {RESOLVED_WIDTHS:g} "
+                                 "widths, predicted from the baseline (no disorder) widened by the disorder's broadening")
+        for j, (name, what) in enumerate((("peak_right", "position of the right peak"),
+                                          ("peak_left", "position of the left peak"),
+                                          ("width_right", "Gaussian width of the right peak"),
+                                          ("width_left", "Gaussian width of the left peak"))):
+            q[name] = _col(table, table_err, j, n, what + " (NaN where not resolved)")
+        peak_note = self._peak_note(use, failed, buried)
+        ps, ps_err = (val["peak_speed"], err["peak_speed"]) if not peak_note else (np.array([np.nan]),) * 2
+        q["peak_speed"] = Quantity(ps, "1", "ray speed from the peaks: slope of the half peak separation "
+                                   "against depth over the resolved depths", ps_err, n, "jackknife over blocks")
+        attrs["peak_speed_depths"] = [int(self.depths[i]) for i in use]
+        attrs["peak_speed_note"] = peak_note
+        ref_speed = peaks.ray_speed(np.asarray(self.depths, float)[use] * m.dz, 0.5 * (ref[use, 0] - ref[use, 1]))
+        q["G_clean"] = Quantity(self._profiles(base), "1/length", "the same scheme and load without disorder "
+                                "(the baseline" + (", equal to the exact mean)" if exact else ")"))
+        q["peak_speed_clean"] = Quantity(np.array([ref_speed]), "1", "peak speed of the baseline, same depths")
+        q["width_clean"] = Quantity(0.5 * (ref[:, 2] + ref[:, 3]), "length", "mean Gaussian width of the "
+                                    "baseline's peaks")
+        what = m.baseline_name() + (", exact" if exact else "")
+        rows.append(Row(f"c_R ({c_note})", val["c_R"][0], err["c_R"][0], m.c0 if head else math.nan,
+                        f"reference: c0, {what}" if head else "REFUSED: " + c_note, exact and bool(head)))
+        if head and self.scene.kind == "wave":
+            rows += self._theory_rows(val["c_R"][0], err["c_R"][0])
+        deepest = use[-1] if use.size else None
+        rows.append(Row(f"peak speed (depths {', '.join(str(self.depths[i]) for i in use) or 'none'})", ps[0], ps_err[0],
+                        ref_speed, peak_note or f"reference: {what}", exact))
+        if deepest is not None and not buried:
+            w = 0.5 * (table[deepest, 2] + table[deepest, 3])
+            rows.append(Row(f"peak width at n={self.depths[deepest]}", w,
+                            0.5 * math.hypot(table_err[deepest, 2], table_err[deepest, 3]),
+                            float(q["width_clean"].data[deepest]), f"reference: {what}", exact))
+
+    def _peak_note(self, use, failed, buried):
+        """Why the peak speed refuses ('' when it does not), and what to record instead."""
+        if buried:
+            return "REFUSED: mean response buried in noise"
+        note = f"peak fit failed at n={', '.join(map(str, failed))}; " if failed else ""
+        if use.size < 2:
+            return (note + f"REFUSED: peaks resolved at {use.size} recorded depth(s); record at least two "
+                    f"depths >= {self.first_resolved_depth()} (separation >= {RESOLVED_WIDTHS:g} widths)")
+        return ""
+
+    def _theory_rows(self, c, se):
+        """Rows of the theory for the wave equation's c_R on the headline window."""
+        from ..theory import wave_ray_speed
+
+        s, m = self.scene.model, self.model
+        a, b = self.headline
+        out = []
+        for name, value, exact, valid, reason in wave_ray_speed(s.noise, s.courant, s.ell, s.tau, a, b, se / m.c0):
+            pred = value * m.c0
+            z = (c - pred) / se if se > 0 else math.nan
+            out.append(Row(f"c_R theory: {name}", pred if valid else math.nan,
+                           note=f"z = {z:+.2f}" if valid else f"out of range: {reason}"))
+        return out
 
 
 def _col(table, err, j, n, description):
-    return Quantity(table[:, j], "length (dx)", description + " at each recorded depth",
+    return Quantity(table[:, j], "length", description + " at each recorded depth",
                     err[:, j], n, "jackknife over blocks")

@@ -75,3 +75,4 @@ from .exact import (  # noqa: F401
     threeleg_second_moment,
     wave_noiseless_r1,
 )
+from .rays import block_truncation, moment_window, ray_transient, wave_ray_speed  # noqa: F401,E402
