@@ -48,27 +48,17 @@ def configure(p):
     p.add_argument("--eps", type=float, nargs="+", help="target errors for the table (default 3e-2 ... 1e-4)")
 
 
-def scalar_quantities(plan):
-    """The scalar estimates a scene offers, as (observable, name, index): ray speed,
-    widths, tail exponent, negative-force fractions and correlation peaks at the
-    deepest recorded depth."""
-    out = []
-    for o in plan.observables:
-        if o.name == "response":
-            out += [("response", "c_R", 0), ("response", "width_right", -1)] if plan.model.has_rays \
-                else [("response", "width", -1)]
-        elif o.name == "histogram":
-            out.append(("histogram", "beta", -1))
-        elif o.name == "negative":
-            out += [("negative", n, -1) for n in o.estimates]
-        elif o.name == "correlation":
-            out += [("correlation", "side_position", -1)] if plan.model.has_rays else []
-            out.append(("correlation", "central_height", -1))
-    return out
+def scalar_quantities(plan, sections):
+    """The scalar estimates a scene offers, as (observable, name, index): each
+    observable's headline (ray speeds, widths, <v^2>, beta, negative fractions,
+    correlation peaks)."""
+    by_name = {s.name: s for s in sections}
+    return [(o.name, name, i) for o in plan.observables if o.name in by_name
+            for name, i, _ in o.headline(by_name[o.name])]
 
 
 def label(q):
-    return f"{q[0]}.{q[1]}" + ("" if q[2] == 0 and q[1] == "c_R" else "[bottom]")
+    return f"{q[0]}.{q[1]}" + ("" if q[1] in ("c_R", "peak_speed") else "[bottom]" if q[2] == -1 else f"[{q[2]}]")
 
 
 def pick(sections, q):
@@ -241,7 +231,7 @@ def main(args, comm):
 def _statistics(plan, result, sections):
     t = result.timings
     core_s = t["run_s"] * result.n_ranks / max(t["realisations"] - t.get("realisations_resumed", 0), 1)
-    qs = scalar_quantities(plan)
+    qs = scalar_quantities(plan, sections)
     n, errs, m = statistical_curves(plan, result, sections, qs)
     rates = [fit_rate(n, errs[i], m) for i in range(len(qs))]
     vals = [pick(sections, q) for q in qs]

@@ -348,6 +348,9 @@ class PileModel(Model):
     def clean_spec(self):
         return dataclasses.replace(self.spec, noise=0.0)
 
+    def baseline_name(self):
+        return "the same scheme without noise"
+
     def clean_profiles(self, depths):
         """The same scheme without noise, one realisation: (szz, sxz, surface loss) at each
         depth in `depths` (layers), arrays (len(depths), L) and (len(depths),)."""

@@ -40,6 +40,13 @@ class Observable:
         """Turn the merged tally and the per-block tallies (in block order) into a Section."""
         raise NotImplementedError
 
+    def headline(self, section):
+        """The scalar estimates a user reads first, as (name, index, exact): the dataset,
+        the element (-1: the deepest depth) and the estimate's exact expectation where
+        theory knows it (nan otherwise). `mcwave cost` prices them and `mcwave check
+        --coverage` tests their error bars."""
+        return []
+
     # helpers for subclasses
     def moments(self, total, name):
         """Per-depth Moments of `name`, stacked: (n, mean (nd, ...), stderr (nd, ...))."""

@@ -97,3 +97,7 @@ class Correlation(Observable):
         attrs = {"channel": "fluct", "part": "zero-mean part of the overload (mean load not run)",
                  "overload_variance": o.variance}
         return Section(self.name, q, attrs, rows)
+
+    def headline(self, section):
+        side = [("side_position", -1, math.nan)] if self.model.has_rays else []
+        return side + [("central_height", -1, math.nan)]

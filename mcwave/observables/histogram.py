@@ -108,3 +108,7 @@ class Histogram(Observable):
         attrs = {"channel": "body", "tail_range": [self.h.tail_lo, self.h.tail_hi], "tail_prefactor": self.h.prefactor,
                  "min_tail_count": tails.MIN_TAIL_COUNT}
         return Section(self.name, q, attrs, rows)
+
+    def headline(self, section):
+        exact = section.quantities.get("v2_exact")
+        return [("v2", -1, float(exact.data[-1]) if exact is not None else math.nan), ("beta", -1, math.nan)]

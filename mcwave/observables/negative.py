@@ -96,3 +96,6 @@ class Negative(Observable):
                                 f"reference: {what}"))
         attrs = {"negative_rtol": 1e-12, "levels": list(LEVELS)}
         return Section(self.name, q, attrs, rows)
+
+    def headline(self, section):
+        return [(f"{c}_{q}{s}", -1, math.nan) for c in self.channels for q in self.quantities for s in ("", "_10pc")]

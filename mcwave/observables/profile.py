@@ -265,6 +265,11 @@ class Profile(Observable):
         return Section(self.name, q, attrs, rows)
 
 
+    def headline(self, section):
+        # the closed forms are the continuum's, not the scheme's: no exact expectation here
+        return [("centre", -1, math.nan), ("dip", -1, math.nan), ("negative_fraction", -1, math.nan)]
+
+
 class PileDiagnostics(Diagnostics):
     """E7 for a pile: sum_i szz_i dx + surface_loss = rho c z^2 per realisation, to round-off."""
 

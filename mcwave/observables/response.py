@@ -61,7 +61,7 @@ class Response(Observable):
         m = self.model
         if m.has_rays:
             self.windows = self._windows()
-            self.headline = self._headline_window()
+            self.c_window = self._c_window()
 
     @property
     def estimates(self):
@@ -91,7 +91,7 @@ class Response(Observable):
         d = [n for n in self.depths if n > 0]
         return list(zip([0] + d[:-1], d))
 
-    def _headline_window(self):
+    def _c_window(self):
         """(a, b) of the headline c_R, or (None, reason) when the depths do not allow it."""
         from ..theory import ray_transient
 
@@ -210,7 +210,7 @@ class Response(Observable):
         full = self.peak_table(total)
         failed = [d for d, ok, t in zip(self.depths, resolved, full) if ok and not np.isfinite(t).all()]
         use = np.flatnonzero(resolved & np.isfinite(full).all(axis=1))
-        head = [self.headline] if self.headline[0] is not None else []
+        head = [self.c_window] if self.c_window[0] is not None else []
 
         def estimate(t):
             table = np.full((nd, 4), np.nan)
@@ -221,11 +221,11 @@ class Response(Observable):
         val, err = jackknife_groups(blocks, estimate)
         n = total[key("G", 0)].n
         if head:
-            a, b = self.headline
+            a, b = self.c_window
             c_note = f"second moments, layers {a}-{b - 1}"
             attrs["c_R_window"] = [a, b]
         else:
-            c_note = self.headline[1]
+            c_note = self.c_window[1]
         table, table_err = val["table"], err["table"]
         q["c_R"] = Quantity(val["c_R"], "1", f"renormalised ray speed (horizontal length per unit depth) "
                             f"from the growth of the second moment of <G> ({c_note})", err["c_R"], n,
@@ -269,6 +269,17 @@ class Response(Observable):
                             0.5 * math.hypot(table_err[deepest, 2], table_err[deepest, 3]),
                             float(q["width_clean"].data[deepest]), f"reference: {what}", exact))
 
+    def headline(self, section):
+        q, exact = section.quantities, self.model.mean_equals_baseline()
+        if not self.model.has_rays:
+            return [("width", -1, float(q["width_clean"].data[-1]) if exact else math.nan)]
+        ok = np.flatnonzero(q["resolved"].data)
+        out = [("c_R", 0, self.model.c0 if exact else math.nan),
+               ("peak_speed", 0, float(q["peak_speed_clean"].data[0]) if exact else math.nan)]
+        if ok.size:
+            out.append(("width_right", int(ok[-1]), float(q["width_clean"].data[ok[-1]]) if exact else math.nan))
+        return out
+
     def _peak_note(self, use, failed, buried):
         """Why the peak speed refuses ('' when it does not), and what to record instead."""
         if buried:
@@ -284,7 +295,7 @@ class Response(Observable):
         from ..theory import wave_ray_speed
 
         s, m = self.scene.model, self.model
-        a, b = self.headline
+        a, b = self.c_window
         out = []
         for name, value, exact, valid, reason in wave_ray_speed(s.noise, s.courant, s.ell, s.tau, a, b, se / m.c0):
             pred = value * m.c0

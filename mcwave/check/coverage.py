@@ -1,0 +1,195 @@
+"""`mcwave check --coverage`: are the error bars `mcwave run` quotes the real errors?
+
+Each scene of a built-in set (mcwave/scenes/coverage: every model and observable family)
+is run for many seeds. For every headline scalar of its observables (Observable.headline:
+c_R, peak speed and width, <v^2>, beta, negative fractions, correlation peaks, pile
+centre and dip) the seed-to-seed scatter of the estimate is compared with the mean of the
+standard errors the runs quote:
+
+    ratio = std over seeds of the estimate / mean over seeds of its quoted stderr,
+
+which is 1 for honest error bars. Its uncertainty comes from the sample's own kurtosis
+(the relative variance of a sample standard deviation is (m4/s^4 - 1)/(4 S)) and the
+scatter of the quoted errors, so 64 seeds know it to about +-0.09. Where theory knows the
+estimate's exact expectation (c_R = c0 exactly for the three-leg lattice and white noise,
+the q-model's <v^2> from the recursion and its width from E4, ...) the bias of the mean
+over seeds is tested too, in standard errors of that mean.
+
+A quantity passes when its ratio lies in RATIO_RANGE and its bias within Z_BIAS. The
+exit code is 4 (like a disagreeing check) when any fails. Quantities that carry no error
+(an exact zero, or a refusal) are listed as untested, with the reason.
+"""
+import math
+import time
+from importlib import resources
+
+import numpy as np
+
+SEEDS = 64
+FIRST_SEED = 20000
+RATIO_RANGE = (0.75, 1.3)
+Z_BIAS = 3.0
+PASS, FAIL, UNTESTED = "pass", "FAIL", "untested"
+
+
+def scene_names():
+    return sorted(p.name[:-5] for p in (resources.files("mcwave") / "scenes" / "coverage").iterdir()
+                  if p.name.endswith(".toml"))
+
+
+def coverage_scene(name, seed, scale=1.0):
+    """The coverage scene `name` with ensemble.seed = seed and realisations x scale."""
+    from .. import tomlw
+    from ..scene import parse_scene
+
+    try:
+        import tomllib
+    except ImportError:  # Python 3.10
+        import tomli as tomllib
+    d = tomllib.loads((resources.files("mcwave") / "scenes" / "coverage" / f"{name}.toml").read_text())
+    ens = d.setdefault("ensemble", {})
+    ens["seed"] = seed
+    if scale != 1.0:
+        block = int(ens.get("block", 64))
+        ens["realisations"] = max(2 * block, int(round(ens["realisations"] * scale / block)) * block)
+    d["output"] = {"path": f"coverage-{name}.h5"}     # never written
+    return parse_scene(tomlw.dumps(d), source=f"coverage/{name}.toml[seed {seed}]")
+
+
+def run_once(scene, comm):
+    """Headline (name, value, stderr, exact) of every observable of one run, on root
+    (None elsewhere). Nothing is written to disk."""
+    from ..ensemble import RunOptions, collective, run_ensemble
+    from ..plan import Plan
+    from ..runner import finalize
+
+    plan = collective(comm, lambda: Plan(scene))
+    result = run_ensemble(plan, comm, RunOptions())
+    if comm.Get_rank() != 0:
+        return None
+    sections = {s.name: s for s in finalize(plan, result)}
+    out = []
+    for o in plan.observables:
+        if o.name not in sections:
+            continue
+        sec = sections[o.name]
+        for name, i, exact in o.headline(sec):
+            q = sec.quantities[name]
+            out.append((f"{o.name}.{name}" + ("" if np.size(q.data) == 1 else f"[n={plan.depths[i]}]"),
+                        float(np.atleast_1d(q.data)[i]), float(np.atleast_1d(q.stderr)[i]), exact))
+    return out
+
+
+def summarise(values, errors, exact=math.nan):
+    """Coverage statistics of one quantity over seeds: dict with ratio, ratio_se, mean,
+    mean_se, bias_z (nan without an exact value), verdict and reason."""
+    v, e = np.asarray(values, float), np.asarray(errors, float)
+    S = v.size
+    out = {"seeds": S, "mean": float(np.mean(v)) if S else math.nan, "exact": exact,
+           "ratio": math.nan, "ratio_se": math.nan, "mean_se": math.nan, "bias_z": math.nan}
+    if S < 4 or not (np.isfinite(v).all() and np.isfinite(e).all()):
+        return {**out, "verdict": UNTESTED, "reason": "not finite in every seed (a refusal or a failed fit)"}
+    if not (e > 0).all():
+        return {**out, "verdict": UNTESTED, "reason": "no error bar (an exact value)"}
+    s = float(np.std(v, ddof=1))
+    m4 = float(np.mean((v - v.mean()) ** 4))
+    kurt = m4 / float(np.mean((v - v.mean()) ** 2)) ** 2
+    ratio = s / float(e.mean())
+    rel_var = max(kurt - 1.0, 0.0) / (4.0 * S) + float(np.var(e, ddof=1)) / (S * float(e.mean()) ** 2)
+    out.update(ratio=ratio, ratio_se=ratio * math.sqrt(rel_var), mean_se=s / math.sqrt(S))
+    if math.isfinite(exact):
+        out["bias_z"] = (out["mean"] - exact) / out["mean_se"] if s > 0 else math.nan
+    problems = []
+    if not RATIO_RANGE[0] <= ratio <= RATIO_RANGE[1]:
+        problems.append(f"scatter/stderr {ratio:.2f} outside [{RATIO_RANGE[0]:g}, {RATIO_RANGE[1]:g}]")
+    if math.isfinite(exact) and not abs(out["bias_z"]) < Z_BIAS:
+        problems.append(f"bias {out['bias_z']:+.1f} standard errors")
+    return {**out, "verdict": FAIL if problems else PASS, "reason": "; ".join(problems)}
+
+
+def measure(name, seeds, scale, comm):
+    """{quantity: summary} for one coverage scene over `seeds` seeds (root; None elsewhere)."""
+    runs = [run_once(coverage_scene(name, FIRST_SEED + k, scale), comm) for k in range(seeds)]
+    if comm.Get_rank() != 0:
+        return None
+    out = {}
+    for j, (label, _, _, exact) in enumerate(runs[0]):
+        values = [r[j][1] for r in runs]
+        errors = [r[j][2] for r in runs]
+        out[label] = {**summarise(values, errors, exact), "values": values, "errors": errors}
+    return out
+
+
+def report(results, seeds, times, total):
+    lines = [f"mcwave check --coverage: {seeds} seeds per scene; ratio = scatter over seeds / mean quoted "
+             f"stderr, must lie in [{RATIO_RANGE[0]:g}, {RATIO_RANGE[1]:g}]; bias = (mean - exact) / "
+             f"stderr of the mean, |bias| < {Z_BIAS:g}", ""]
+    head = f"{'scene':22s} {'quantity':40s} {'mean':>12s} {'ratio':>13s} {'exact':>11s} {'bias':>6s}  verdict"
+    lines += [head, "-" * len(head)]
+    for scene, qs in results.items():
+        for label, r in qs.items():
+            ratio = f"{r['ratio']:.2f} +- {r['ratio_se']:.2f}" if math.isfinite(r["ratio"]) else "-"
+            exact = f"{r['exact']:.6g}" if math.isfinite(r["exact"]) else ""
+            bias = f"{r['bias_z']:+.1f}" if math.isfinite(r["bias_z"]) else ""
+            lines.append(f"{scene:22s} {label:40s} {r['mean']:12.6g} {ratio:>13s} {exact:>11s} {bias:>6s}  "
+                         f"{r['verdict']}{': ' + r['reason'] if r['reason'] else ''}")
+    n = [r["verdict"] for qs in results.values() for r in qs.values()]
+    lines += ["", f"{n.count(PASS)} pass, {n.count(FAIL)} fail, {n.count(UNTESTED)} untested; "
+              f"{total:.0f} s (" + ", ".join(f"{k} {v:.0f} s" for k, v in times.items()) + ")"]
+    return "\n".join(lines)
+
+
+def write(path, results, seeds, times, total, n_ranks):
+    import os
+
+    import h5py
+
+    from ..store import provenance
+
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = path + ".tmp"
+    with h5py.File(tmp, "w") as f:
+        f.attrs.update({"format": "mcwave-coverage", "seeds": seeds, "first_seed": FIRST_SEED,
+                        "ratio_range": list(RATIO_RANGE), "z_bias": Z_BIAS, "wall_s": total})
+        f.attrs.update(provenance(n_ranks))
+        for scene, qs in results.items():
+            g = f.create_group(scene)
+            g.attrs["wall_s"] = times[scene]
+            for label, r in qs.items():
+                d = g.create_group(label.replace("/", "_"))
+                d.create_dataset("values", data=np.asarray(r["values"]))
+                d.create_dataset("stderr", data=np.asarray(r["errors"]))
+                d.attrs.update({k: r[k] for k in ("ratio", "ratio_se", "mean", "mean_se", "exact", "bias_z",
+                                                  "verdict", "reason")})
+    os.replace(tmp, path)
+    return path
+
+
+def main(args, comm):
+    """Run the coverage scenes (args.only: a comma-separated subset) over args.seeds seeds."""
+    from ..errors import RunError
+
+    names = scene_names()
+    if args.only:
+        pick = [n.strip() for n in args.only.split(",") if n.strip()]
+        bad = [n for n in pick if n not in names]
+        if bad:
+            raise RunError(f"--only: unknown coverage scene {', '.join(bad)} (known: {', '.join(names)})")
+        names = pick
+    if args.seeds < 4:
+        raise RunError(f"--seeds: at least 4 seeds are needed for a scatter, got {args.seeds}")
+    root = comm.Get_rank() == 0
+    results, times = {}, {}
+    t0 = time.perf_counter()
+    for name in names:
+        ts = time.perf_counter()
+        results[name] = measure(name, args.seeds, args.scale, comm)
+        times[name] = time.perf_counter() - ts
+    total = time.perf_counter() - t0
+    code = 0
+    if root:
+        print(report(results, args.seeds, times, total))
+        path = write(args.output, results, args.seeds, times, total, comm.Get_size())
+        print(f"-> {path}")
+        code = 4 if any(r["verdict"] == FAIL for qs in results.values() for r in qs.values()) else 0
+    return comm.bcast(code, root=0)
