@@ -127,3 +127,46 @@ def test_E12_correlation_has_no_side_peak(tmp_path):
     assert q["side_max_z"].data[0] < 4.5              # ... and nothing standing out beyond 4 sqrt(n)
     odd = (np.arange(256) - c) % 2 == 1
     assert np.abs(C[odd] / err[odd]).max() < 5        # odd separations: independent sublattices
+
+
+def test_v2_of_a_plain_run_matches_the_exact_recursion(tmp_path):
+    """histogram/v2 of `mcwave run` (mean of v^2 over sites and realisations, from the
+    field) equals <v^2> of the exact two-point recursion at finite depth, within 3 standard
+    errors, also with an overload on top and for bounded disorder; the summary marks the
+    reference as exact."""
+    from mcwave import theory
+
+    for q, load, depths in (("lo = 0.0, hi = 1.0", "gravity = 1.0", [50, 200]),
+                            ("lo = 0.2, hi = 0.8", 'gravity = 1.0\noverload = {dist = "uniform", lo = 0.0, hi = 4.0}', [30, 120])):
+        s = parse_scene(scene_text(f'kind = "qmodel"\nq = {{dist = "uniform", {q}}}', lattice="width = 256\ndepth = 200",
+                                   load=load, observables=f"depths = {depths}\nhistogram = true",
+                                   ensemble="realisations = 1024\nblock = 32\nseed = 8", output=str(tmp_path / "v2.h5")))
+        _, _, sections = run_in_process(s)
+        sec = {x.name: x for x in sections}["histogram"]
+        v2, err = sec.quantities["v2"].data, sec.quantities["v2"].stderr
+        a, b = map(float, q.replace("lo = ", "").replace("hi = ", "").split(","))
+        mean0 = 2.0 if "overload" in load else 0.0
+        s2 = 16.0 / 12.0 if "overload" in load else 0.0
+        initial = np.full(256, mean0**2)
+        initial[0] += s2
+        W = theory.qmodel_two_point(depths[-1], 256, (b - a) ** 2 / 12.0, w_g=1.0, initial=initial, mean0=mean0)
+        exact = np.array([W[n][0] / (n + mean0) ** 2 for n in depths])
+        assert np.all(np.abs(v2 - exact) < 3 * err), (v2, exact, err)
+        np.testing.assert_allclose(sec.quantities["v2_exact"].data, exact, rtol=1e-12)
+        row = next(r for r in sec.rows if r.label.startswith("<v^2>"))
+        assert row.exact and row.reference == pytest.approx(exact[-1])
+
+
+def test_histogram_errors_have_a_poisson_floor(tmp_path):
+    """A bin with no counts has an error of 1/(samples x bin width), not 0."""
+    s = parse_scene(scene_text('kind = "qmodel"', lattice="width = 64\ndepth = 20", load="gravity = 1.0",
+                               observables="depths = [20]\nhistogram = { bins = 40, range = [0.0, 20.0] }",
+                               ensemble="realisations = 64\nblock = 16\nseed = 1", output=str(tmp_path / "p.h5")))
+    _, _, sections = run_in_process(s)
+    q = {x.name: x for x in sections}["histogram"].quantities
+    counts = q["counts"].data[0, 1:-1]
+    err = q["P"].stderr[0]
+    empty = counts == 0
+    assert empty.any() and (~empty).any()
+    np.testing.assert_allclose(err[empty], 1.0 / (64 * 64 * 0.5))
+    assert np.all(err[~empty] >= np.sqrt(counts[~empty] + 1.0) / (64 * 64 * 0.5) * (1 - 1e-12))

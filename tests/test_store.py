@@ -2,6 +2,7 @@
 and sample counts beside estimates, provenance and timings; block tallies read back."""
 import h5py
 import numpy as np
+import pytest
 
 from mcwave.scene import parse_scene
 from mcwave.stats import merge_all
@@ -42,3 +43,26 @@ def test_layout_and_provenance(tmp_path):
     with h5py.File(s.output) as f:
         G = f["response/G"][()]
     np.testing.assert_allclose(G.sum(axis=1), 1.0, rtol=1e-12)   # E7 on the mean
+
+
+def test_model_parameters_are_root_attributes(tmp_path):
+    """A file can be read without parsing its scene text: the noise, the disorder, the
+    geometry as simulated."""
+    s = parse_scene(scene_text('kind = "wave"\ncourant = 0.4\ndx = 2.0\nc0 = 3.0\nnoise = {amplitude = 0.2, ell = 4, tau = "frozen"}',
+                               lattice="width = 256\ndepth = 40", load="point = 1.0\npoint_width = 3.0",
+                               ensemble="realisations = 4\nblock = 2", output=str(tmp_path / "w.h5")))
+    run_in_process(s)
+    with open_result(s.output) as f:
+        a = f.attrs
+        assert a["model_kind"] == "wave" and a["model_noise_amplitude"] == 0.2 and a["model_noise_ell"] == 4
+        assert a["model_noise_tau"] == "frozen" and a["model_courant"] == 0.4
+        assert a["model_dx"] == 2.0 and a["model_c0"] == 3.0 and a["model_dz"] == 0.4 * 2.0 / 3.0
+        assert a["lattice_width"] == 256 and a["load_point_width"] == 3.0 and a["load_overload"] == "none"
+    s = parse_scene(scene_text('kind = "qmodel"\nq = {dist = "uniform", lo = 0.1, hi = 0.9}', load="gravity = 1.0",
+                               observables="histogram = true", ensemble="realisations = 4\nblock = 2",
+                               output=str(tmp_path / "q.h5")))
+    run_in_process(s)
+    with open_result(s.output) as f:
+        a = f.attrs
+        assert a["model_q_dist"] == "uniform" and a["model_q_lo"] == 0.1 and a["model_q_hi"] == 0.9
+        assert a["model_q_mean"] == pytest.approx(0.5) and a["model_q_variance"] == pytest.approx(0.8**2 / 12)

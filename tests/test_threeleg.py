@@ -148,8 +148,9 @@ def test_E6_mean_response_is_pure_lattice_at_mean_p(tmp_path):
 
 
 def test_E6_ray_speed_equals_bare_c0(tmp_path):
-    """c_R from the disordered lattice equals the pure lattice's (same estimator), which
-    equals c0(<p>) = sqrt(1 - <p>) tan(psi); the jackknife error covers the difference."""
+    """c_R (second moments) equals c0(<p>) = sqrt(1 - <p>) tan(psi) exactly in expectation;
+    the peak speed of the disordered lattice equals the pure lattice's (same estimator),
+    which is within 2e-3 of c0 at these depths; the jackknife errors cover both."""
     tan_psi = 0.8
     scene = e6_scene(tmp_path, tan_psi=tan_psi)
     _, _, sections = run_in_process(scene)
@@ -166,6 +167,9 @@ def test_E6_ray_speed_equals_bare_c0(tmp_path):
     c0 = np.sqrt(0.5) * tan_psi
     assert abs(c_pure / c0 - 1) < 2e-3
     c, err = q["c_R"].data[0], q["c_R"].stderr[0]
-    assert 0 < err < 0.01 * c0
-    assert abs(c - c_pure) < 4 * err
+    assert 0 < err < 1e-3 * c0
+    assert abs(c - c0) < 3 * err
+    ps, ps_err = q["peak_speed"].data[0], q["peak_speed"].stderr[0]
+    assert abs(ps - c_pure) < 3 * ps_err
+    assert q["peak_speed_clean"].data[0] == pytest.approx(c_pure, rel=1e-9)
     assert q["c0"].data[0] == pytest.approx(c0)

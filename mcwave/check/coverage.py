@@ -8,9 +8,9 @@ standard errors the runs quote:
 
     ratio = std over seeds of the estimate / mean over seeds of its quoted stderr,
 
-which is 1 for honest error bars. Its uncertainty comes from the sample's own kurtosis
-(the relative variance of a sample standard deviation is (m4/s^4 - 1)/(4 S)) and the
-scatter of the quoted errors, so 64 seeds know it to about +-0.09. Where theory knows the
+which is 1 for honest error bars. Its uncertainty comes from the sample's own kurtosis k
+(the relative variance of a sample standard deviation is (k - 1)/(4 (S - 1)), k at least
+the Gaussian 3) and the scatter of the quoted errors, so 64 seeds know it to about +-0.09. Where theory knows the
 estimate's exact expectation (c_R = c0 exactly for the three-leg lattice and white noise,
 the q-model's <v^2> from the recursion and its width from E4, ...) the bias of the mean
 over seeds is tested too, in standard errors of that mean.
@@ -95,7 +95,8 @@ def summarise(values, errors, exact=math.nan):
     m4 = float(np.mean((v - v.mean()) ** 4))
     kurt = m4 / float(np.mean((v - v.mean()) ** 2)) ** 2
     ratio = s / float(e.mean())
-    rel_var = max(kurt - 1.0, 0.0) / (4.0 * S) + float(np.var(e, ddof=1)) / (S * float(e.mean()) ** 2)
+    # a small sample's kurtosis is biased low: never below the Gaussian value 3
+    rel_var = (max(kurt, 3.0) - 1.0) / (4.0 * (S - 1)) + float(np.var(e, ddof=1)) / (S * float(e.mean()) ** 2)
     out.update(ratio=ratio, ratio_se=ratio * math.sqrt(rel_var), mean_se=s / math.sqrt(S))
     if math.isfinite(exact):
         out["bias_z"] = (out["mean"] - exact) / out["mean_se"] if s > 0 else math.nan
