@@ -25,7 +25,7 @@ from .scene import Run
 
 CHANNELS = ("point", "body", "fluct")
 MEMORY_FRACTION = 0.8   # of the memory available when the scene is validated
-BASELINE_OBSERVABLES = ("response", "negative")   # the observables compared with no disorder
+BASELINE_OBSERVABLES = ("response", "negative", "profile")   # compared with no disorder
 BASELINE_REALISATIONS = 256   # of a baseline whose loads are random (the run's first ids)
 _DIST_CODES = {"fixed": 0, "uniform": 1, "exponential": 2}
 
@@ -74,7 +74,7 @@ def baseline_scene(scene, model):
     random_load = scene.load.overload is not None and scene.load.overload.random
     n = min(scene.ensemble.realisations, BASELINE_REALISATIONS) if random_load else 1
     ens = dataclasses.replace(scene.ensemble, realisations=n, block=n, batch=min(n, scene.ensemble.batch))
-    keep = dataclasses.replace(obs, histogram=None, correlation=False, profile=False)
+    keep = dataclasses.replace(obs, histogram=None, correlation=False)
     return scene.replace(model=model.clean_spec(), observables=keep, ensemble=ens, run=Run())
 
 

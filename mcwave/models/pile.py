@@ -351,22 +351,5 @@ class PileModel(Model):
     def baseline_name(self):
         return "the same scheme without noise"
 
-    def clean_profiles(self, depths):
-        """The same scheme without noise, one realisation: (szz, sxz, surface loss) at each
-        depth in `depths` (layers), arrays (len(depths), L) and (len(depths),)."""
-        P, S, loss, A, C2, LP, LM, W = self.new_state(1, 1)
-        s = self.spec
-        out_p, out_s, out_l = [], [], []
-        n = 0
-        for d in depths:
-            advance(P, S, loss, np.array([self.rho]), self.medium_key, 0, n, d, s.c, s.c0sq,
-                    s.mu, self.dx, self.dz, 0.0, self.L, s.tau, self.limiter, A[:2], C2[:2],
-                    LP[:2], LM[:2], W)
-            n = d
-            out_p.append(P[0, :, 0].copy())
-            out_s.append(S[0, :, 0].copy())
-            out_l.append(loss[0, 0])
-        return np.array(out_p), np.array(out_s), np.array(out_l)
-
     def site_updates(self, realisations, channels):
         return float(realisations) * channels * self.L * self.depth

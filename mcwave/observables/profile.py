@@ -75,7 +75,6 @@ class Profile(Observable):
         self.spec = m.spec
         self.rho = self.scene.load.gravity
         self.z = np.asarray(self.depths, dtype=np.float64) * m.dz
-        self._clean = None
 
     def new_tally(self):
         t = {}
@@ -128,10 +127,9 @@ class Profile(Observable):
         return 0.0, (0.0 if s.mu > 0 else math.nan)
 
     def clean(self):
-        """The scheme without noise on the same grid (cached): (szz, sxz, loss) per depth."""
-        if self._clean is None:
-            self._clean = self.model.clean_profiles(self.depths)
-        return self._clean
+        """The scheme without noise on the same grid (the plan's baseline): (szz, sxz) per depth."""
+        base = self.plan.baseline()["profile"]
+        return self.moments(base, "szz")[1], self.moments(base, "sxz")[1]
 
     def dip_table(self, tally):
         """Per depth: dip 1 - szz(0)/max szz and position x/(c z) of the maximum of <szz>."""
@@ -237,7 +235,7 @@ class Profile(Observable):
                  "noise_ell": s.ell, "noise_tau": s.tau, "height": m.height,
                  "negative_rtol": NEGATIVE_RTOL}
         if s.noise > 0:
-            czz, cxz, _ = self.clean()
+            czz, cxz = self.clean()
             q["szz_clean"] = Quantity(czz, "stress", "the same scheme and grid without noise")
             q["sxz_clean"] = Quantity(cxz, "stress", "sxz of the same scheme without noise")
             diff = np.abs(szz - czz).sum(axis=1) * m.dx / weight
