@@ -125,6 +125,7 @@ def test_frozen_noise_c_R_is_the_homogenised_speed(tmp_path):
     assert list(q["resolved"].data) == [False, True, True, True]
     assert math.isnan(q["peak_right"].data[0]) and np.isfinite(q["peak_right"].data[1:]).all()
     assert resp.attrs["peak_speed_depths"] == [100, 200, 400]
+    assert resp.attrs["peak_speed_note"] == "left out: n=25 unresolved"
     theory_rows = [r for r in resp.rows if r.label.startswith("c_R theory: homogenised")]
     assert len(theory_rows) == 1 and theory_rows[0].value == pytest.approx(hom)
 
@@ -139,6 +140,7 @@ def test_unresolved_depths_refuse_with_a_note(tmp_path):
     notes = " ".join(r.note for r in resp.rows)
     assert "record a depth >= 64" in notes
     assert "REFUSED" in notes and "record at least two depths >=" in resp.attrs["peak_speed_note"]
+    assert "left out: n=10 unresolved, n=25 unresolved" in resp.attrs["peak_speed_note"]
     need = int(resp.attrs["peak_speed_note"].split(">= ")[1].split()[0])
     # the hint is the depth where 2 c0 n reaches 6 widths: a 16-site load, little broadening
     assert 6 * 16 / (2 * 0.5) < need < 1.3 * 6 * 16 / (2 * 0.5)

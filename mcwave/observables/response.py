@@ -209,7 +209,7 @@ class Response(Observable):
         resolved = self.resolved(ref)
         full = self.peak_table(total)
         failed = [d for d, ok, t in zip(self.depths, resolved, full) if ok and not np.isfinite(t).all()]
-        use = np.flatnonzero(resolved & np.isfinite(full).all(axis=1))
+        use = np.flatnonzero(resolved & np.isfinite(full).all(axis=1)) if not buried else np.array([], int)
         head = [self.c_window] if self.c_window[0] is not None else []
 
         def estimate(t):
@@ -233,8 +233,9 @@ class Response(Observable):
         q["c_R_windows"] = Quantity(val["windows"], "1", "c_R from second moments on each window "
                                     "(window_start, window_end] of recorded depths", err["windows"], n,
                                     "jackknife over blocks")
-        q["window_start"] = Quantity(np.array([w[0] for w in self.windows]), "layers", "first layer of each window - 0")
-        q["window_end"] = Quantity(np.array([w[1] for w in self.windows]), "layers", "last recorded depth of each window")
+        q["window_start"] = Quantity(np.array([w[0] for w in self.windows]), "layers", "depth a of each window "
+                                     "(a, b]: the layers a .. b-1 are averaged")
+        q["window_end"] = Quantity(np.array([w[1] for w in self.windows]), "layers", "depth b of each window (a, b]")
         q["c0"] = Quantity(np.array([m.c0]), "1", "bare ray speed of the model (horizontal length per unit depth)")
         q["resolved"] = Quantity(resolved, "1", f"peaks resolved at this depth: separation >= {RESOLVED_WIDTHS:g} "
                                  "widths, predicted from the baseline (no disorder) widened by the disorder's broadening")
@@ -243,8 +244,9 @@ class Response(Observable):
                                           ("width_right", "Gaussian width of the right peak"),
                                           ("width_left", "Gaussian width of the left peak"))):
             q[name] = _col(table, table_err, j, n, what + " (NaN where not resolved)")
-        peak_note = self._peak_note(use, failed, buried)
-        ps, ps_err = (val["peak_speed"], err["peak_speed"]) if not peak_note else (np.array([np.nan]),) * 2
+        peak_note = self._peak_note(use, resolved, failed, buried)
+        refused = peak_note.startswith("REFUSED")
+        ps, ps_err = (val["peak_speed"], err["peak_speed"]) if not refused else (np.array([np.nan]),) * 2
         q["peak_speed"] = Quantity(ps, "1", "ray speed from the peaks: slope of the half peak separation "
                                    "against depth over the resolved depths", ps_err, n, "jackknife over blocks")
         attrs["peak_speed_depths"] = [int(self.depths[i]) for i in use]
@@ -253,8 +255,8 @@ class Response(Observable):
         q["G_clean"] = Quantity(self._profiles(base), "1/length", "the same scheme and load without disorder "
                                 "(the baseline" + (", equal to the exact mean)" if exact else ")"))
         q["peak_speed_clean"] = Quantity(np.array([ref_speed]), "1", "peak speed of the baseline, same depths")
-        q["width_clean"] = Quantity(0.5 * (ref[:, 2] + ref[:, 3]), "length", "mean Gaussian width of the "
-                                    "baseline's peaks")
+        q["width_clean"] = Quantity(np.where(resolved, 0.5 * (ref[:, 2] + ref[:, 3]), np.nan), "length",
+                                    "mean Gaussian width of the baseline's peaks (NaN where not resolved)")
         what = m.baseline_name() + (", exact" if exact else "")
         rows.append(Row(f"c_R ({c_note})", val["c_R"][0], err["c_R"][0], m.c0 if head else math.nan,
                         f"reference: c0, {what}" if head else "REFUSED: " + c_note, exact and bool(head)))
@@ -262,7 +264,8 @@ class Response(Observable):
             rows += self._theory_rows(val["c_R"][0], err["c_R"][0])
         deepest = use[-1] if use.size else None
         rows.append(Row(f"peak speed (depths {', '.join(str(self.depths[i]) for i in use) or 'none'})", ps[0], ps_err[0],
-                        ref_speed, peak_note or f"reference: {what}", exact))
+                        ref_speed, peak_note if refused else "; ".join(x for x in (f"reference: {what}", peak_note) if x),
+                        exact))
         if deepest is not None and not buried:
             w = 0.5 * (table[deepest, 2] + table[deepest, 3])
             rows.append(Row(f"peak width at n={self.depths[deepest]}", w,
@@ -280,15 +283,19 @@ class Response(Observable):
             out.append(("width_right", int(ok[-1]), float(q["width_clean"].data[ok[-1]]) if exact else math.nan))
         return out
 
-    def _peak_note(self, use, failed, buried):
-        """Why the peak speed refuses ('' when it does not), and what to record instead."""
+    def _peak_note(self, use, resolved, failed, buried):
+        """Which depths the peak speed leaves out and why; 'REFUSED: ...' with what to record
+        instead when fewer than two remain."""
         if buried:
             return "REFUSED: mean response buried in noise"
-        note = f"peak fit failed at n={', '.join(map(str, failed))}; " if failed else ""
+        left = [f"n={d} unresolved" for d, ok in zip(self.depths, resolved) if not ok and d > 0]
+        left += [f"n={d} peak fit failed" for d in failed]
+        note = f"left out: {', '.join(left)}" if left else ""
         if use.size < 2:
-            return (note + f"REFUSED: peaks resolved at {use.size} recorded depth(s); record at least two "
-                    f"depths >= {self.first_resolved_depth()} (separation >= {RESOLVED_WIDTHS:g} widths)")
-        return ""
+            return (f"REFUSED: peaks resolved at {use.size} recorded depth(s); record at least two depths >= "
+                    f"{self.first_resolved_depth()} (separation >= {RESOLVED_WIDTHS:g} widths)"
+                    + (f"; {note}" if note else ""))
+        return note
 
     def _theory_rows(self, c, se):
         """Rows of the theory for the wave equation's c_R on the headline window."""

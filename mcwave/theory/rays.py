@@ -6,6 +6,7 @@ Every function here takes the noise of the scene (eps, ell, tau, Courant number 
 the window (a, b] of recorded depths; the estimator averages c^2(m)/c0^2 over the layers
 m = a .. b-1 (layer 0, if included, with weight 1/2: the first half step).
 """
+import functools
 import math
 
 import numpy as np
@@ -50,6 +51,14 @@ def block_truncation(eps, r, ell, tau):
     return abs(1.0 - cR_homogenised(eps) ** 2 - vb) * ratio**2
 
 
+@functools.lru_cache(maxsize=64)
+def second_order_window(eps, r, ell, tau, a, b):
+    """c_R/c0 of second order on the grid, averaged like the estimator on (a, b] (cached:
+    the quadrature costs O(b^2) and a run asks at every checkpoint)."""
+    shift = e10_shift_lattice(vbar2_uniform(eps), r, ell, tau, b)
+    return math.sqrt(1.0 - moment_window(shift, a, b))
+
+
 def wave_ray_speed(eps, r, ell, tau, a, b, se):
     """Predictions of c_R/c0 on the window (a, b], measured with standard error `se` (of
     c_R/c0): a list of (name, value, exact, valid, reason).
@@ -64,7 +73,7 @@ def wave_ray_speed(eps, r, ell, tau, a, b, se):
     if tau == 1:
         return [("E9, white noise: c0 exactly", 1.0, True, True, "")]
     vb = vbar2_uniform(eps)
-    second = math.sqrt(1.0 - moment_window(e10_shift_lattice(vb, r, ell, tau, b), a, b))
+    second = second_order_window(eps, r, ell, tau, a, b)
     out = []
     if tau == 0:
         hom = cR_homogenised(eps)
