@@ -5,14 +5,16 @@
 Writes into DIR (default: beside the check file, <stem>_plots/) one PNG per check that the
 file holds:
 
-    cR_sweep.png     1 - c_R^2/c0^2 over vbar2 against eps: frozen noise (homogenised and
-                     second order) and block noise (second order on the grid, per tau, with
-                     PHYSICS.md's Si formula for comparison)
+    cR_sweep.png     1 - c_R^2/c0^2 over vbar2 against eps, c_R from second moments: frozen
+                     noise (homogenised and second order) and block noise (second order on the grid, per tau, with
+                     the Si formula of docs/physics.md for comparison)
     broadening.png   w^2 - w0^2 of the ray peaks against depth, with the lattice Bourret
-                     prediction and PHYSICS.md's 2 Gamma n
+                     prediction and the 2 Gamma n of docs/physics.md
     correlation.png  C(D) near the side peak with the predicted C and peak positions; the
                      q-model's C(D) against the exact one
-    qmodel.png       P(v) at two depths with 4 v exp(-2v); <v^2> against depth, exact curve
+    qmodel.png       P(v) at three depths with 4 v exp(-2v) and the Richardson extrapolation
+                     (the bins the check tests, and those it leaves out); <v^2> against
+                     depth, exact curve
     negative.png     negative-force frequencies against disorder
 Prints the paths it wrote.
 """
@@ -47,7 +49,7 @@ def plot_cR(g, out):
         eps = _g(f, "eps")
         vb = eps**2 / 3
         ax = axes[0]
-        ax.errorbar(eps, _g(f, "shift") / vb, _g(f, "shift_se") / vb, fmt="o", color="k", label="measured (E10)")
+        ax.errorbar(eps, _g(f, "shift") / vb, _g(f, "shift_se") / vb, fmt="o", color="k", label="measured (second moments)")
         ce = _g(f, "curve_eps")[1:]
         ax.plot(ce, _g(f, "curve_hom")[1:] / (ce**2 / 3), "-", label="homogenised (exact, k->0)")
         ax.plot(ce, _g(f, "curve_second")[1:] / (ce**2 / 3), "--", label="second order: vbar2")
@@ -65,7 +67,7 @@ def plot_cR(g, out):
             vb = eps[sel] ** 2 / 3
             line = ax.plot(ce, _g(b, "curve_second")[k][1:] / (ce**2 / 3), "-", label=f"grid second order, tau={t}")
             ax.plot(ce, _g(b, "curve_si")[k][1:] / (ce**2 / 3), ":", color=line[0].get_color(),
-                    label=f"PHYSICS.md Si formula, tau={t}")
+                    label=f"physics.md Si formula, tau={t}")
             if "curve_cells" in b:
                 ax.plot(ce, _g(b, "curve_cells")[k][1:] / (ce**2 / 3), "--", color=line[0].get_color(),
                         label=f"continuum cells formula, tau={t}")
@@ -88,7 +90,7 @@ def plot_broadening(g, out):
         depth = _g(d, "depth")
         ax.errorbar(depth, _g(d, "dw2"), _g(d, "dw2_se"), fmt="o", color="k", label="measured - same scheme, no noise")
         ax.plot(depth, _g(d, "dw2_bourret"), "-s", label="lattice Bourret (engine cells)")
-        ax.plot(np.r_[0, depth], np.r_[0, _g(d, "dw2_formula")], "--", label="PHYSICS.md 2 Gamma n")
+        ax.plot(np.r_[0, depth], np.r_[0, _g(d, "dw2_formula")], "--", label="physics.md 2 Gamma n")
         ax.set_xlabel("depth n (layers)")
         ax.set_ylabel("w^2 - w0^2 (sites^2)")
         ax.set_title(d.attrs.get("title", n))
@@ -137,8 +139,10 @@ def plot_qmodel(g, out):
             axes[0].errorbar(c, _g(d, "P")[k], _g(d, "P_se")[k], fmt=".", ms=3, label=f"measured n={n}")
         if "P_richardson" in d:
             use = _g(d, "bins_used").astype(bool)
-            axes[0].errorbar(c[use], _g(d, "P_richardson")[use], _g(d, "P_richardson_se")[use], fmt="x", ms=3,
-                             color="C3", label="Richardson 2 P(4j) - P(j)")
+            R, Re = _g(d, "P_richardson"), _g(d, "P_richardson_se")
+            axes[0].errorbar(c[use], R[use], Re[use], fmt="x", ms=3, color="C3",
+                             label="Richardson 2 P(16j) - P(4j), bins the check tests")
+            axes[0].plot(c[~use], R[~use], "x", ms=3, color="0.6", label="Richardson, bins left out (counts, residual)")
         axes[0].plot(c, _g(d, "P_limit"), "-k", label="E1: 4 v exp(-2v)")
         axes[0].set_yscale("log")
         axes[0].set_ylim(1e-6, 2)

@@ -89,10 +89,20 @@ def test_every_check_builds_valid_scenes(mode, tmp_path):
     assert len(labels) == len(set(labels))
 
 
-def test_clean_baseline_has_no_noise(tmp_path):
-    s = C.make_scene("wave_peaks.toml", "x", str(tmp_path), C.clean_changes("wave_peaks.toml"))
-    assert s.model.noise == 0.0 and s.ensemble.realisations == 1
-    assert s.load.point_width == 4.0 and s.observables.depths == (100, 200, 300, 400)
+def test_check_scenes_have_the_depths_their_analyses_need(tmp_path):
+    from mcwave.observables.response import Response
+    from mcwave.plan import Plan
+
+    # Richardson in depth needs j, 4j, 16j
+    j = C.make_scene("qmodel_histogram.toml", "x", str(tmp_path)).observables.depths
+    assert list(j) == [j[0], 4 * j[0], 16 * j[0]]
+    # the headline ray-speed window of every wave sweep starts past the medium's transient
+    for c in (C.SUITE[0], C.SUITE[1]):
+        for lab, template, changes in c.scenes("full"):
+            plan = Plan(C.make_scene(template, lab, str(tmp_path), changes))
+            resp = next(o for o in plan.observables if isinstance(o, Response))
+            s = plan.scene.model
+            assert resp.c_window[0] is not None and resp.c_window[0] >= T.ray_transient(s.noise, s.courant, s.ell, s.tau)
 
 
 def test_scale_rounds_to_whole_blocks(tmp_path):
@@ -103,39 +113,91 @@ def test_scale_rounds_to_whole_blocks(tmp_path):
 # ---- estimators on synthetic tallies (a theory's profiles stand in for a measurement)
 
 
-def test_e10_estimator_recovers_the_grid_theory(tmp_path):
-    s = C.make_scene("wave_cR_block.toml", "x", str(tmp_path), {"model.noise.amplitude": 0.3})
+def _wave_tallies(tmp_path, noise, depths, realisations=64, point_width=3.0):
     from mcwave.plan import Plan
 
-    plan = Plan(s)
-    est, windows = C.e10_estimator(plan)
-    assert windows == [(50, 200), (200, 400), (50, 400)]
-    load = plan.point_profile()
-    vb = T.vbar2_uniform(0.3)
-    G = T.bourret_mean_response(0.5, load, plan.depths, vb, 4, 4)
-    got = est(C._fake("G", G))
-    shift = T.e10_shift_lattice(vb, 0.5, 4, 4, 401)
-    assert np.allclose(got, [T.e10_window(shift, a, b) for a, b in windows], atol=1e-9)
-    G0 = T.bourret_mean_response(0.5, load, plan.depths)
-    assert np.allclose(est(C._fake("G", G0)), 0.0, atol=1e-9)       # no noise: c_R = c0 (E10)
+    text = f"""
+[model]
+kind = "wave"
+courant = 0.5
+noise = {noise}
+[lattice]
+width = 256
+depth = {depths[-1]}
+[load]
+point = 1.0
+point_width = {point_width}
+[observables]
+depths = {list(depths)}
+response = true
+[ensemble]
+realisations = {realisations}
+block = {realisations}
+batch = {realisations}
+seed = 7
+[output]
+path = "{tmp_path / 'x.h5'}"
+"""
+    plan = Plan(parse_scene(text))
+    tallies = plan.new_tallies()
+    plan.run_batch(tallies, 0, realisations)
+    return plan, next(o for o in plan.observables if o.name == "response"), tallies["response"]
+
+
+def test_ray_speed_of_the_check_is_the_E10_identity(tmp_path):
+    # per realisation M2[n+1] - 2 M2[n] + M2[n-1] = 2 r^2 (F + sum_i v s) (E10), so the first
+    # differences of M2 = sum_i i^2 <G> at layers (n, n+1) give c^2/c0^2 averaged over the
+    # layers n0+1 .. n1: the second-moment estimator on the window (n0 + 1, n1 + 1] must equal it
+    depths = [10, 11, 40, 41]
+    plan, resp, t = _wave_tallies(tmp_path, '{amplitude = 0.5, ell = 4, tau = "frozen"}', depths)
+    m = plan.model
+    x2 = (np.arange(m.L) - m.centre).astype(float) ** 2
+    M2 = {n: x2 @ t[f"G@{di}"].mean for di, n in enumerate(depths)}
+    e10 = (M2[41] - M2[40] - M2[11] + M2[10]) / (2 * 0.25 * 30)
+    c = resp.speeds(t, [(11, 41)])[0] / m.c0
+    assert c**2 == pytest.approx(e10, rel=1e-12)
+    assert abs(c - 1) > 1e-3          # the noise did slow the rays
+
+
+def test_ray_speed_without_noise_is_c0_whatever_the_load(tmp_path):
+    for width in (0.0, 7.0):
+        plan, resp, t = _wave_tallies(tmp_path, "{amplitude = 0.0}", [20, 50], 1, width)
+        assert np.allclose(resp.speeds(t, [(0, 20), (20, 50), (0, 50)]), plan.model.c0, rtol=1e-12)
 
 
 def test_block_truncation_estimate():
     # zero at zero noise, growing like eps^4, smaller for short-lived noise
-    assert C.block_truncation(0.0, 0.5, 4, 4) == 0.0
-    a, b = C.block_truncation(0.1, 0.5, 4, 4), C.block_truncation(0.2, 0.5, 4, 4)
+    assert T.block_truncation(0.0, 0.5, 4, 4) == 0.0
+    a, b = T.block_truncation(0.1, 0.5, 4, 4), T.block_truncation(0.2, 0.5, 4, 4)
     assert b / a == pytest.approx(16, rel=0.05)
-    assert C.block_truncation(0.3, 0.5, 4, 2) < C.block_truncation(0.3, 0.5, 4, 4) < C.block_truncation(0.3, 0.5, 4, 16)
+    assert T.block_truncation(0.3, 0.5, 4, 2) < T.block_truncation(0.3, 0.5, 4, 4) < T.block_truncation(0.3, 0.5, 4, 16)
 
 
-def test_beta_fit_and_binned_limit():
-    v = np.linspace(0.025, 7.975, 160)
-    P = 4 * v * np.exp(-2 * v)
-    counts = np.round(P * 0.05 * 1e9)
-    assert C.beta_fit(v, counts, 1e9, 0.05, 1.5, 7.0, prefactor=1) == pytest.approx(1.0, abs=1e-3)
-    assert C.beta_fit(v, counts, 1e9, 0.05, 1.5, 7.0, prefactor=0) > 1.2     # the v prefactor biases it
+def test_richardson_and_its_residual():
+    j = np.array([100.0, 400.0, 1600.0])
+    # x_inf + A j^-1/2 + B j^-1: the residual estimate is exactly what is left over
+    x = 1.5 + 0.7 / np.sqrt(j) - 3.0 / j
+    deep, res = C.richardson(*x)
+    assert deep - 1.5 == pytest.approx(3.0 / (8 * 100), rel=1e-9)      # -B/(8j), j the shallowest
+    assert deep - res == pytest.approx(1.5, abs=1e-12)
+    # a j^-3/2 term: the estimate is off only by that order
+    x3 = x + 5.0 / j**1.5
+    deep3, res3 = C.richardson(*x3)
+    assert abs(deep3 - res3 - 1.5) < 5.0 / 100**1.5
+
+
+def test_neighbour_mean_ignores_the_bin_itself():
+    x = np.ones(9)
+    x[4] = 100.0
+    m = C.neighbour_mean(x, 2)
+    assert m[4] == 1.0 and m[3] == pytest.approx((1 + 1 + 100 + 1) / 4)
+    assert m[0] == 1.0                      # one-sided at the edge
+
+
+def test_binned_limit_law():
     edges = np.linspace(0, 8, 161)
     assert np.allclose(C._binned_E1(edges) * 0.05, np.diff(1 - (1 + 2 * edges) * np.exp(-2 * edges)))
+    assert (C._binned_E1(edges) * 0.05).sum() == pytest.approx(1 - 17 * math.exp(-16))
 
 
 # ---- end to end
@@ -153,33 +215,58 @@ def _run_check(tmp_path, only, scale, extra=()):
     return C.main(args, MPI.COMM_WORLD), out
 
 
-def test_end_to_end_small_check_and_plots(tmp_path, capsys):
-    code, out = _run_check(tmp_path, "threeleg,correlation", 1 / 16)
-    text = capsys.readouterr().out
-    assert "mcwave check (quick suite" in text and "threeleg" in text and "side peak" in text
-    rows = C.read_table(out)
-    assert {r["check"] for r in rows} == {"threeleg", "correlation"}
-    for r in rows:
-        assert r["verdict"] in (C.AGREES, C.DISAGREES, C.OUTSIDE, C.MEASURED)
-    # exact theories at 1/16 of the quick statistics: these must agree
-    exact = [r for r in rows if r["theory"].startswith(("E5", "E6", "exact"))]
-    assert exact and all(r["verdict"] == C.AGREES for r in exact), exact
-    assert code == (1 if any(r["verdict"] == C.DISAGREES and r["role"] == "check" for r in rows) else 0)
-    with h5py.File(out) as f:
-        assert f.attrs["format"] == C.FORMAT and f.attrs["mode"] == "quick"
-        assert "threeleg" in f["checks"] and "corr_qmodel" in f["checks/correlation"]
-        assert os.path.exists(f["scenes/threeleg_cR"].attrs["result"])
+def _plots(out, tmp_path):
+    """The PNGs analysis/plot_check.py writes for a check file."""
     sys.path.insert(0, os.path.join(ROOT, "analysis"))
     try:
         import plot_check
     finally:
         sys.path.pop(0)
-    written = plot_check.make_plots(out, str(tmp_path / "plots"))
+    return plot_check.make_plots(out, str(tmp_path / "plots"))
+
+
+def test_end_to_end_small_check_and_plots(tmp_path, capsys):
+    code, out = _run_check(tmp_path, "threeleg,correlation,white", 1 / 16)
+    text = capsys.readouterr().out
+    assert "mcwave check (quick suite" in text and "threeleg" in text and "side peak" in text
+    rows = C.read_table(out)
+    assert {r["check"] for r in rows} == {"threeleg", "correlation", "white"}
+    for r in rows:
+        assert r["verdict"] in (C.AGREES, C.DISAGREES, C.OUTSIDE, C.MEASURED)
+    # exact theories at 1/16 of the quick statistics: these must agree
+    exact = [r for r in rows if r["theory"].startswith(("E5", "E6", "E9", "exact"))]
+    assert len(exact) == 6 and all(r["verdict"] == C.AGREES for r in exact), exact
+    assert code == (C.EXIT_DISAGREES if any(r["verdict"] == C.DISAGREES and r["role"] == "check" for r in rows) else 0)
+    with h5py.File(out) as f:
+        assert f.attrs["format"] == C.FORMAT and f.attrs["mode"] == "quick"
+        assert "threeleg" in f["checks"] and "corr_qmodel" in f["checks/correlation"]
+        assert os.path.exists(f["scenes/threeleg_cR"].attrs["result"])
+    written = _plots(out, tmp_path)
     assert [os.path.basename(w) for w in written] == ["correlation.png"]
     assert os.path.getsize(written[0]) > 1000
     # a second run refuses to overwrite the check file without --force
     with pytest.raises(RunError, match="exists"):
         _run_check(tmp_path, "threeleg", 1 / 16)
+
+
+def test_end_to_end_qmodel(tmp_path):
+    code, out = _run_check(tmp_path, "qmodel", 1 / 4)
+    rows = {(r["quantity"], r["theory"]): r for r in C.read_table(out)}
+    # exact: <v^2> of the recursion at every depth, E4's variance n
+    exact = [r for (q, t), r in rows.items() if t.startswith(("exact", "E4"))]
+    assert len(exact) == 6 and all(r["verdict"] == C.AGREES for r in exact), exact
+    # the P(v) row tests enough bins, and says how many of them it left out and why
+    (p,) = [r for (q, t), r in rows.items() if q.startswith("P(v) Richardson")]
+    assert p["verdict"] == C.AGREES, p
+    used, total = (int(x) for x in p["quantity"].split("over ")[1].split(" bins")[0].split(" of "))
+    assert C.MIN_BINS <= used <= total and f"< {C.MIN_BIN_COUNT} counts" in p["quantity"]
+    with h5py.File(out) as f:
+        d = f["checks/qmodel/qmodel_uniform"]
+        assert d["bins_used"][()].sum() == used
+        se, P = d["P_richardson_se"][()], d["P_richardson"][()]
+    assert (se > 0).all() and np.isfinite(P).all()   # every bin has an error, the empty ones too
+    written = _plots(out, tmp_path)
+    assert [os.path.basename(w) for w in written] == ["qmodel.png"]
 
 
 def test_unknown_check_is_refused(tmp_path):

@@ -14,26 +14,33 @@ closed forms and quadratures used here (their errors are < 1e-10). A row
 * outside range when a validity condition of its theory fails (the reason is printed):
   a truncated expansion (second order) is only in range while its estimated next term is
   at most half the measurement's standard error (TRUNCATION_FRACTION), so that it moves z
-  by at most 1/2 and a 3-sigma disagreement still means something; an
-  asymptotic result only when the data have converged to it; and every row only when
+  by at most 1/2 and a 3-sigma disagreement still means something; a truncated
+  extrapolation (Richardson in depth) likewise, its residual estimated from a third depth;
+  an asymptotic result only when the data have converged to it; and every row only when
   its mean is resolved (not buried in noise) and the run finished,
 * measured      when there is no theory (negative-force frequencies): value +- error only.
 
 Rows have a role: "check" rows carry the verdict of the suite (exit code 4 if any
-disagrees); "reference" rows put PHYSICS.md's continuum formulas next to the same
+disagrees); "reference" rows put the continuum formulas of docs/physics.md next to the same
 measurement where the grid theory supersedes them, to show by how much they fail.
 
-Estimators (all computed here from the per-block tallies of the response, correlation and
-histogram observables, errors by the delete-a-group jackknife over blocks):
+Estimators: the ones `mcwave run` stores, applied to the runs' per-block tallies with the
+delete-a-group jackknife over blocks, and to the theory's profiles through fake tallies:
 
-* E10 ray speed: M2[n] = sum_i i^2 <G>(i, n); with layers n and n+1 recorded,
-  1 - c_R^2/c0^2 = 1 - (dM2[n1] - dM2[n0]) / (2 r^2 (n1 - n0)), dM2[n] = M2[n+1] - M2[n],
-  is the layer average over n0 < n <= n1 of -<sum_i v s>/F (E10 exactly). It is the k -> 0
-  ray speed of the mean field, independent of the load's shape.
-* peaks: the engine's own peak estimator (Response.peak_table, ray_speed) is applied to
-  the theory's mean response, so prediction and measurement share it.
-* correlation side peak: the engine's Correlation.side_peaks on the predicted C(D).
-* q-model moments and tail exponent: from the stored integer histogram counts.
+* ray speed: Response.speeds, c_R/c0 from the growth of the first moment of the horizontal
+  stress on the response's own windows (a, b]; the theory (theory.wave_ray_speed, with its
+  validity gates) is the layer average over the same layers a .. b-1;
+* peaks: Response.peak_table and peak_speed (refitted in every replicate) over the depths
+  where the response finds the peaks resolved, against the baseline it stores (the same
+  scheme without disorder) and the theory's mean response through the same estimator;
+* correlation side peak: Correlation.side_peaks, likewise on the predicted C(D);
+* q-model: <v^2> from the field (histogram/v2) against the exact recursion; P(v) and beta
+  of P(v)/v (Histogram.betas) at depths j, 4j, 16j, Richardson-extrapolated from 4j and 16j
+  to E1, with the residual estimated from j (lattice.richardson). P(v) is compared bin by
+  bin (max |z|, look-elsewhere) over the bins with >= MIN_BIN_COUNT counts at every depth
+  whose estimated residual, from the neighbouring bins, is <= TRUNCATION_FRACTION x their
+  error; the error of a bin is never below its Poisson floor (as in histogram/P_stderr);
+  at least MIN_BINS bins must remain.
 """
 import os
 import sys
@@ -43,27 +50,26 @@ import traceback
 from ..errors import McwaveError, RunError
 # the public names of the submodules, for scripts and tests: mcwave.check.Row, ...
 from .core import (AGREES, DISAGREES, FORMAT, FULL_FACTOR, MEASURED, OUTSIDE, TRUNCATION_FRACTION,  # noqa: F401
-                   Z_AGREE, Check, Row, Run, clean_changes, dump_scene, e10_estimator, load_template,
-                   look_elsewhere_z, make_scene, template_names, templates_dir, verdict, z_score)
+                   Z_AGREE, Check, Row, Run, dump_scene, load_template, look_elsewhere_z, make_scene,
+                   ray_speeds, template_names, templates_dir, verdict, z_score)
 from .core import _fake  # noqa: F401
 from .lattice import (_analyse_correlation, _analyse_negative, _analyse_qmodel, _analyse_threeleg,
                       _scenes_correlation, _scenes_negative, _scenes_qmodel, _scenes_threeleg)
-from .lattice import _binned_E1, beta_fit  # noqa: F401
+from .lattice import MIN_BIN_COUNT, MIN_BINS, _binned_E1, neighbour_mean, richardson  # noqa: F401
 from .report import read_table, report, write_check  # noqa: F401
 from .wave import (_analyse_cR_block, _analyse_cR_frozen, _analyse_peaks, _analyse_white, _scenes_cR_block,
                    _scenes_cR_frozen, _scenes_peaks, _scenes_white)
-from .wave import block_truncation  # noqa: F401
 
 EXIT_DISAGREES = 4   # a check row disagrees with its theory
 
 SUITE = [
-    Check("cR_frozen", "c_R/c0 against eps, frozen noise (E10; homogenised and second order)",
+    Check("cR_frozen", "c_R/c0 against eps, frozen noise (second moments; homogenised and second order)",
           _scenes_cR_frozen, _analyse_cR_frozen),
-    Check("cR_block", "c_R/c0 against eps, block noise (E10; second order on the grid)",
+    Check("cR_block", "c_R/c0 against eps, block noise (second moments; second order on the grid)",
           _scenes_cR_block, _analyse_cR_block),
     Check("white", "white-in-time noise: c_R = c0 (E9)", _scenes_white, _analyse_white),
     Check("threeleg", "three-leg lattice, random p: c_R = c0(<p>) (E5, E6)", _scenes_threeleg, _analyse_threeleg),
-    Check("peaks", "ray peaks and their broadening against the same-scheme noiseless run",
+    Check("peaks", "ray peaks and their broadening against the same scheme without noise",
           _scenes_peaks, _analyse_peaks),
     Check("correlation", "correlation side peak; none in the q-model (E11, E12)",
           _scenes_correlation, _analyse_correlation),

@@ -1,6 +1,6 @@
 """The machinery of `mcwave check`: rows and verdicts, check scenes from templates, and
-the estimators the checks share (E10 ray speed, jackknife over blocks, fake tallies
-that let the engine's own estimators run on a theory's profiles)."""
+what the checks share: the jackknife over blocks of a run, the ray speed on the response's
+own windows, and fake tallies that let the engine's estimators run on a theory's profiles."""
 import math
 import os
 from dataclasses import dataclass, field
@@ -11,9 +11,9 @@ import numpy as np
 
 from .. import tomlw
 from ..errors import RunError
+from ..theory.rays import TRUNCATION_FRACTION  # noqa: F401  (a truncated theory: next term <= this x se)
 
 Z_AGREE = 3.0
-TRUNCATION_FRACTION = 0.5  # a truncated theory is in range while its next term <= this x se
 AGREES, DISAGREES, OUTSIDE, MEASURED = "agrees", "disagrees", "outside range", "measured"
 FORMAT = "mcwave-check"
 FORMAT_VERSION = 1
@@ -143,13 +143,6 @@ def make_scene(template, label, out_dir, changes=(), scale=1.0):
     return parse_scene(text, source=f"checks/{template}[{label}]")
 
 
-def clean_changes(template):
-    """Changes turning a wave check scene into its same-scheme noiseless baseline (one
-    realisation: without noise every realisation is the same)."""
-    return {"model.noise": {"amplitude": 0.0}, "ensemble.realisations": 1, "ensemble.block": 1,
-            "ensemble.batch": 1, "observables.negative": False}
-
-
 
 # ------------------------------------------------------------------ estimator helpers
 
@@ -184,35 +177,19 @@ def jackknife(result, name, estimator):
     return jackknife_groups(_blocks(result, name), estimator)
 
 
-def e10_pairs(depths):
-    """Layers n recorded together with n+1: (n, index of n, index of n+1)."""
-    depths = list(depths)
-    return [(n, i, depths.index(n + 1)) for i, n in enumerate(depths) if n + 1 in depths]
-
-
-def e10_windows(depths):
-    """Windows (n0, n1] between recorded pairs: all consecutive ones and the widest."""
-    p = [n for n, _, _ in e10_pairs(depths)]
-    w = list(zip(p[:-1], p[1:]))
-    if len(p) > 2:
-        w.append((p[0], p[-1]))
-    return w
-
-
-def e10_estimator(plan):
-    """tally -> 1 - c_R^2/c0^2 on each window of e10_windows (E10, per unit load)."""
-    m = plan.model
-    depths = list(plan.depths)
-    x2 = (np.arange(m.L) - m.centre).astype(float) ** 2
-    pairs = {n: (i, j) for n, i, j in e10_pairs(depths)}
-    windows = e10_windows(depths)
-    r2 = m.r**2
-
-    def est(tally):
-        M2 = np.array([x2 @ tally[f"G@{di}"].mean for di in range(len(depths))])
-        d1 = {n: M2[j] - M2[i] for n, (i, j) in pairs.items()}
-        return np.array([1.0 - (d1[b] - d1[a]) / (2.0 * r2 * (b - a)) for a, b in windows])
-    return est, windows
+def ray_speeds(run):
+    """c_R/c0 of a run on the windows of its response (Response.windows between recorded
+    depths, then the headline window c_window when the depths allow one), by the jackknife over
+    blocks of Response.speeds: the estimator `mcwave run` stores. Returns (windows, value,
+    se, headline): headline is False when the last window is not the headline one."""
+    resp = _obs(run.plan, "response")
+    windows = list(resp.windows)
+    headline = resp.c_window[0] is not None
+    if headline:
+        windows.append(tuple(resp.c_window))
+    c0 = run.plan.model.c0
+    val, err = jackknife(run.result, "response", lambda t: resp.speeds(t, windows) / c0)
+    return windows, val, err, headline
 
 
 def widths(table):
@@ -225,6 +202,16 @@ def slope(x, y):
     variance grows by 2 Gamma per layer from the load's own)."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     return float((x * y).sum() / (x * x).sum())
+
+
+def resolved_depths(run):
+    """(indices of the depths the response's peak speed uses, why it refuses: '' when it
+    does not)."""
+    sec = _section(run.sections, "response")
+    depths = list(run.plan.depths)
+    note = sec.attrs.get("peak_speed_note", "")
+    use = np.array([depths.index(d) for d in sec.attrs.get("peak_speed_depths", [])], dtype=int)
+    return use, note if note.startswith("REFUSED") else ""
 
 
 # ------------------------------------------------------------------ checks
@@ -254,11 +241,6 @@ class Check:
 def _eps_label(eps):
     return f"{eps:g}".replace(".", "p")
 
-
-def _e10_measure(run):
-    est, windows = e10_estimator(run.plan)
-    val, err = jackknife(run.result, "response", est)
-    return windows, val, err
 
 
 def _buried(run):

@@ -5,10 +5,9 @@ import math
 
 import numpy as np
 
-from .. import tails
 from ..errors import RunError
 from .core import (TRUNCATION_FRACTION, Z_AGREE, Row, _common_validity, _eps_label, _fake, _obs, _section,
-                   jackknife, look_elsewhere_z)
+                   jackknife, look_elsewhere_z, ray_speeds, resolved_depths)
 
 
 # ---- three-leg lattice, E5/E6
@@ -22,23 +21,34 @@ def _analyse_threeleg(runs, mode):
 
     run = runs["threeleg_cR"]
     ok, why = _common_validity(run)
-    m, resp = run.plan.model, _obs(run.plan, "response")
-    p = run.plan.scene.model.p.mean
-    pure = [T.threeleg_pure_response(p, n, m.L, run.plan.scene.model.tan_psi) for n in run.plan.depths]
-    c_pure = resp.ray_speed(_fake("G", pure))
-    sec = _section(run.sections, "response").quantities
-    rows = [Row("threeleg", f"c_R (peaks), p ~ U[{m.p_lo:g}, {m.p_hi:g}]", float(sec["c_R"].data[0]),
-                float(sec["c_R"].stderr[0]), float(c_pure), "E6: pure lattice at <p>, same estimator",
-                valid=ok, reason=why)]
+    plan, m, resp = run.plan, run.plan.model, _obs(run.plan, "response")
+    sc = plan.scene.model
+    p = sc.p.mean
+    windows, val, err, headline = ray_speeds(run)
+    a, b = windows[-1]
+    tag = f"p ~ U[{m.p_lo:g}, {m.p_hi:g}]"
+    rows = [Row("threeleg", f"c_R/c0 (second moments, layers {a}-{b - 1}), {tag}", float(val[-1]), float(err[-1]),
+                1.0, "E6: c_R = c0(<p>) exactly", valid=ok and headline, scene="threeleg_cR",
+                reason=why or ("" if headline else resp.c_window[1]))]
+    # the peak speed of the pure lattice at <p> (E5), through the same estimator and depths
+    pure = [T.threeleg_pure_response(p, n, m.L, sc.tan_psi) for n in plan.depths]
+    use, note = resolved_depths(run)
+    q = _section(run.sections, "response").quantities
+    depths = ", ".join(str(plan.depths[i]) for i in use)
+    rows.append(Row("threeleg", f"peak speed (depths {depths}), {tag}", float(q["peak_speed"].data[0]),
+                    float(q["peak_speed"].stderr[0]), float(resp.peak_speed(_fake("G", pure), use)),
+                    "E6: pure lattice at <p>, same estimator", valid=ok and not note, reason=why or note,
+                    scene="threeleg_cR"))
     i2 = (np.arange(m.L) - m.centre).astype(float) ** 2
-    n = run.plan.depths[-1]
-    v, e = jackknife(run.result, "response", lambda t: np.array([i2 @ t[f"G@{len(run.plan.depths) - 1}"].mean / n**2]))
+    n, last = plan.depths[-1], len(plan.depths) - 1
+    v, e = jackknife(run.result, "response", lambda t: np.array([i2 @ t[f"G@{last}"].mean / n**2]))
     rows.append(Row("threeleg", f"sum_i i^2 <G> / n^2, n={n}", float(v[0]), float(e[0]),
-                    float(T.threeleg_second_moment(p, n) / n**2), "E5+E6: 1 - <p>", valid=ok, reason=why))
-    data = {"depth": np.asarray(run.plan.depths), "G": sec["G"].data[-1], "G_se": sec["G"].stderr[-1],
-            "G_pure": pure[-1], "x": sec["x"].data}
+                    float(T.threeleg_second_moment(p, n) / n**2), "E5+E6: 1 - <p>", valid=ok, reason=why,
+                    scene="threeleg_cR"))
+    data = {"depth": np.asarray(plan.depths), "G": q["G"].data[-1], "G_se": q["G"].stderr[-1],
+            "G_pure": pure[-1], "x": q["x"].data, "windows": np.array(windows), "window_c": val,
+            "window_c_se": err}
     return rows, data
-
 
 
 # ---- correlation
@@ -123,33 +133,39 @@ def _analyse_correlation(runs, mode):
 
 # ---- q-model histograms and response
 
+MIN_BIN_COUNT = 100   # a bin's z is near-Gaussian only with this many samples (10% Poisson error) at every depth
+NEIGHBOURS = 3        # bins on each side whose residuals estimate a bin's truncation residual
+MIN_BINS = 10         # the fewest bins the P(v) row may test; with fewer it is outside range
+
+
 def _scenes_qmodel(mode):
     return [("qmodel_uniform", "qmodel_histogram.toml", {}), ("qmodel_bounded", "qmodel_bounded.toml", {}),
             ("qmodel_response", "qmodel_response.toml", {})]
 
 
+def richardson(x1, x4, x16):
+    """Richardson extrapolation of x(j) = x_inf + A j^-1/2 + B j^-1 + O(j^-3/2), known at
+    depths j, 4j and 16j, with the estimate of what it leaves out.
 
-def beta_fit(centres, counts, total, width, lo, hi, prefactor=0):
-    """Tail exponent beta of log(P(v)/v^prefactor) = c - a v^beta (mcwave.tails)."""
-    return tails.tail_exponent(centres, counts, total, width, lo, hi, prefactor)
+    R(j, 4j) = 2 x(4j) - x(j) = x_inf - B/(2j) + O(j^-3/2) removes the j^-1/2 term, and
+    R(4j, 16j) = x_inf - B/(8j) + O(j^-3/2), so (R(j, 4j) - R(4j, 16j))/3 = -B/(8j) estimates
+    the residual R(4j, 16j) - x_inf. Returns (R(4j, 16j), residual)."""
+    shallow = 2.0 * np.asarray(x4) - np.asarray(x1)
+    deep = 2.0 * np.asarray(x16) - np.asarray(x4)
+    return deep, (shallow - deep) / 3.0
 
 
-def _hist_estimator(plan, prefactor):
-    h = plan.scene.observables.histogram
-    edges = np.linspace(h.lo, h.hi, h.bins + 1)
-    c = 0.5 * (edges[1:] + edges[:-1])
-    wd = edges[1] - edges[0]
-    nd = len(plan.depths)
-
-    def est(t):
-        out = []
-        for di in range(nd):
-            k = t[f"counts@{di}"].counts
-            tot = k.sum()
-            v2 = (k[1:-1] * c**2).sum() / tot - wd * wd / 12.0   # Sheppard's correction
-            out += [v2, beta_fit(c, k[1:-1], tot, wd, h.tail_lo, h.tail_hi, prefactor), (k[0] + k[-1]) / tot]
-        return np.array(out)
-    return est
+def neighbour_mean(x, h):
+    """Per bin k, the mean of x over the bins k-h .. k+h other than k itself (those that
+    exist). A bin's estimated residual comes from its neighbours so that the gate does not
+    see the bin's own fluctuation: the residual of one bin is ~0.85 correlated with its
+    Richardson value, so a gate on it would remove exactly the bins that deviate."""
+    x = np.asarray(x, float)
+    out = np.empty_like(x)
+    for k in range(x.size):
+        nb = np.r_[x[max(k - h, 0):k], x[k + 1:k + h + 1]]
+        out[k] = nb.mean() if nb.size else np.nan
+    return out
 
 
 def _binned_E1(edges):
@@ -159,85 +175,127 @@ def _binned_E1(edges):
     return np.diff(F) / np.diff(np.asarray(edges, float))
 
 
+def _poisson_floor(counts, width):
+    """The histogram's floor on the error of P per bin: sqrt(counts + 1) / (samples x width)."""
+    return np.sqrt(counts[1:-1] + 1.0) / (counts.sum() * width)
+
+
+def _v2_rows(run, name, q, tag):
+    """<v^2> from the field (histogram/v2) at every depth against the exact recursion."""
+    from .. import theory as T
+
+    ok, why = _common_validity(run)
+    plan = run.plan
+    sec = _section(run.sections, "histogram").quantities
+    depths = list(plan.depths)
+    W = T.qmodel_two_point(depths[-1], plan.model.L, q.variance)
+    exact = np.array([W[n][0] / plan.model.mean_body_stress(n) ** 2 for n in depths])
+    v2, v2e = sec["v2"].data, sec["v2"].stderr
+    rows = [Row("qmodel", f"<v^2>, {tag}, n={n}", float(v2[di]), float(v2e[di]), float(exact[di]),
+                "exact two-point recursion", valid=ok, reason=why, scene=name) for di, n in enumerate(depths)]
+    return rows, {"v2": v2, "v2_se": v2e, "v2_exact": exact}
+
+
+def _richardson_rows(run, name):
+    """P(v) and beta of P(v)/v at depths j, 4j, 16j, Richardson-extrapolated to E1, each
+    gated by its estimated residual (TRUNCATION_FRACTION of its standard error)."""
+    from .. import theory as T
+
+    ok, why = _common_validity(run)
+    plan = run.plan
+    depths = list(plan.depths)
+    j = depths[0]
+    if depths != [j, 4 * j, 16 * j]:
+        raise RunError(f"check: {name} needs depths j, 4j, 16j for the Richardson extrapolation (has {depths})")
+    hist = _obs(plan, "histogram")
+    total = run.result.merged()["histogram"]
+    starts = hist.tail_fits(total)
+
+    def est(t):
+        P = [t[f"P@{di}"].mean[1:-1] for di in range(3)]
+        R, res = richardson(*P)
+        Rb, resb = richardson(*hist.betas(t, starts))
+        return {"P": R, "P_residual": res, "beta": np.array([Rb, resb])}
+    val, err = jackknife(run.result, "histogram", est)
+    h = plan.scene.observables.histogram
+    tf = TRUNCATION_FRACTION
+    rows = []
+    # beta: a single number, so its residual is its own (a fluctuation can make it outside range)
+    b, res_b = val["beta"]
+    b_se = err["beta"][0]
+    inb = ok and abs(res_b) <= tf * b_se
+    rows.append(Row("qmodel", f"beta of P(v)/v on [{h.tail_lo:g}, {h.tail_hi:g}], Richardson {4 * j}->{16 * j}",
+                    float(b), float(b_se), 1.0, "E1 (E3 at q_M = 1): P/v ~ exp(-2v)", valid=inb, scene=name,
+                    reason=why or ("" if inb else f"estimated residual {res_b:+.2g} (from n={j}) exceeds "
+                                   f"{tf:g} x the error")))
+    # P(v), bin by bin
+    edges = hist.edges
+    counts = np.stack([total[f"counts@{di}"].counts for di in range(3)])
+    floor = np.hypot(2.0 * _poisson_floor(counts[2], hist.width), _poisson_floor(counts[1], hist.width))
+    se = np.maximum(np.nan_to_num(err["P"], nan=np.inf), floor)
+    residual = neighbour_mean(val["P_residual"], NEIGHBOURS)
+    enough = (counts[:, 1:-1] >= MIN_BIN_COUNT).all(axis=0)
+    small = np.abs(residual) <= tf * se
+    use = enough & small
+    exact = _binned_E1(edges)
+    z = (val["P"] - exact) / se
+    nb = int(use.sum())
+    zmax = float(np.abs(z[use]).max()) if nb else math.nan
+    inp = ok and nb >= MIN_BINS
+    rows.append(Row("qmodel", f"P(v) Richardson 2 P({16 * j}) - P({4 * j}): max |z| over {nb} of {z.size} bins "
+                    f"({int((~enough).sum())} with < {MIN_BIN_COUNT} counts, {int((enough & ~small).sum())} with "
+                    f"residual > {tf:g} se)", zmax, math.nan, 0.0, "E1: 4 v exp(-2v) (look-elsewhere z)",
+                    z=look_elsewhere_z(zmax, nb), valid=inp, scene=name,
+                    reason=why or ("" if inp else f"only {nb} bins with >= {MIN_BIN_COUNT} counts and an estimated "
+                                   f"residual <= {tf:g} se (need {MIN_BINS})")))
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    data = {"P_richardson": val["P"], "P_richardson_se": se, "P_residual": residual, "P_limit_binned": exact,
+            "P_limit": T.qmodel_P(centres), "bins_used": use, "beta_richardson": b, "beta_richardson_se": b_se,
+            "beta_residual": res_b}
+    return rows, data
+
+
 def _analyse_qmodel(runs, mode):
     from .. import theory as T
 
     rows, data = [], {}
-    for name, prefactor in (("qmodel_uniform", 1), ("qmodel_bounded", 0)):
+    for name in ("qmodel_uniform", "qmodel_bounded"):
         run = runs[name]
         ok, why = _common_validity(run)
-        plan, m = run.plan, run.plan.model
+        plan = run.plan
         q = plan.scene.model.q
-        val, err = jackknife(run.result, "histogram", _hist_estimator(plan, prefactor))
-        v2, v2e = val[0::3], err[0::3]
-        beta, betae = val[1::3], err[1::3]
-        outside = val[2::3]
         depths = list(plan.depths)
-        W = T.qmodel_two_point(depths[-1], m.L, q.variance)
-        v2x = np.array([W[n][0] / n**2 for n in depths])
-        hi2 = plan.scene.observables.histogram.hi ** 2
-        for di, n in enumerate(depths):
-            # samples beyond the range are missing from the binned moment: each adds > hi^2/total
-            inr = ok and hi2 * outside[di] <= v2e[di]
-            rows.append(Row("qmodel", f"<v^2>, q ~ U[{q.a:g}, {q.b:g}], n={n}", float(v2[di]), float(v2e[di]),
-                            float(v2x[di]), "exact two-point recursion", valid=inr,
-                            reason=why or ("" if inr else f"a fraction {outside[di]:.2g} of the samples lies outside "
-                                           f"the histogram range")))
-        j, j4 = depths[0], depths[-1]
-        if j4 != 4 * j:
-            raise RunError(f"check: {name} needs depths j and 4j for the Richardson extrapolation")
-        hv = plan.scene.observables.histogram
         sec = _section(run.sections, "histogram").quantities
+        beta, betae = sec["beta"].data, sec["beta"].stderr
+        new, d = _v2_rows(run, name, q, f"q ~ U[{q.a:g}, {q.b:g}]")
+        rows += new
+        d.update({"depth": np.asarray(depths), "edges": sec["edges"].data, "P": sec["P"].data,
+                  "P_se": sec["P"].stderr, "beta": beta, "beta_se": betae})
         if name == "qmodel_uniform":
-            edges = sec["edges"].data
-            exact_bins = _binned_E1(edges)
-            est = _hist_estimator(plan, prefactor)
-            wd = edges[1] - edges[0]
-
-            def rich(t):
-                x = est(t)
-                P = [t[f"counts@{di}"].counts[1:-1] / (t[f"counts@{di}"].counts.sum() * wd) for di in (0, 1)]
-                return np.concatenate([[2 * x[4] - x[1]], 2 * P[1] - P[0]])
-            rv, re = jackknife(run.result, "histogram", rich)
-            rows.append(Row("qmodel", f"beta of P(v)/v on [{hv.tail_lo:g}, {hv.tail_hi:g}], Richardson {j}->{j4}",
-                            float(rv[0]), float(re[0]), 1.0, "E1 (E3 at q_M = 1): P/v ~ exp(-2v)",
-                            valid=ok, reason=why))
-            Pr, Pre = rv[1:], re[1:]
-            tot = run.result.merged()["histogram"]
-            # bins with >= 100 samples at both depths: the errors of sparser ones are not Gaussian
-            use = (tot["counts@0"].counts[1:-1] >= 100) & (tot["counts@1"].counts[1:-1] >= 100) & (Pre > 0)
-            zb = (Pr[use] - exact_bins[use]) / Pre[use]
-            zmax = float(np.abs(zb).max())
-            rows.append(Row("qmodel", f"P(v) Richardson 2 P({j4}) - P({j}): max |z| over {use.sum()} bins",
-                            zmax, math.nan, 0.0, "E1: 4 v exp(-2v) (look-elsewhere z)",
-                            z=look_elsewhere_z(zmax, int(use.sum())), valid=ok, reason=why))
-            data[name] = {"depth": np.asarray(depths), "edges": sec["edges"].data, "P": sec["P"].data,
-                          "P_se": sec["P"].stderr, "P_limit": T.qmodel_P(0.5 * (sec["edges"].data[1:] +
-                                                                              sec["edges"].data[:-1])),
-                          "v2": v2, "v2_se": v2e, "v2_exact": v2x, "beta": beta, "beta_se": betae,
-                          "P_richardson": Pr, "P_richardson_se": Pre, "P_limit_binned": exact_bins,
-                          "bins_used": use}
-            v2curve = T.qmodel_two_point(4 * j4, 4096, q.variance)
-            nn = np.unique(np.geomspace(10, 4 * j4, 60).astype(int))
-            data[name]["curve_depth"], data[name]["curve_v2"] = nn, v2curve[nn, 0] / nn**2
+            new, more = _richardson_rows(run, name)
+            rows += new
+            d.update(more)
+            nn = np.unique(np.geomspace(10, 4 * depths[-1], 60).astype(int))
+            v2curve = T.qmodel_two_point(nn[-1], 4096, q.variance)
+            d["curve_depth"], d["curve_v2"] = nn, v2curve[nn, 0] / nn**2
         else:
-            qM = q.b
+            qM, hv = q.b, plan.scene.observables.histogram
+            j, j4 = depths[0], depths[-1]
             conv = abs(beta[-1] - beta[0]) < Z_AGREE * math.hypot(betae[-1], betae[0])
             rows.append(Row("qmodel", f"beta of P(v) on [{hv.tail_lo:g}, {hv.tail_hi:g}], q_M={qM:g}, n={j4}",
                             float(beta[-1]), float(betae[-1]), float(T.qmodel_beta(qM)),
-                            "E3 log 2/log(2 q_M) (asymptotic, mean-field)", valid=ok and conv,
+                            "E3 log 2/log(2 q_M) (asymptotic, mean-field)", valid=ok and conv, scene=name,
                             reason=why or ("" if conv else f"not converged in depth: beta = {beta[0]:.3f} at n={j}, "
                                            f"{beta[-1]:.3f} at n={j4}")))
-            data[name] = {"depth": np.asarray(depths), "edges": sec["edges"].data, "P": sec["P"].data,
-                          "P_se": sec["P"].stderr, "v2": v2, "v2_se": v2e, "v2_exact": v2x, "beta": beta,
-                          "beta_se": betae, "beta_E3": T.qmodel_beta(qM)}
+            d["beta_E3"] = T.qmodel_beta(qM)
+        data[name] = d
     run = runs["qmodel_response"]
     ok, why = _common_validity(run)
     sec = _section(run.sections, "response").quantities
     w, we = sec["width"].data, sec["width"].stderr
     n = run.plan.depths[-1]
     rows.append(Row("qmodel", f"response variance, n={n}", float(w[-1] ** 2), float(2 * w[-1] * we[-1]), float(n),
-                    "E4: binomial walk, variance n", valid=ok, reason=why))
+                    "E4: binomial walk, variance n", valid=ok, reason=why, scene="qmodel_response"))
     return rows, data
 
 

@@ -46,7 +46,7 @@ def report(rows, timing, total, mode, n_ranks):
         out += ["", "outside range / disagreements:"]
         out += [f"  {r.check}: {r.quantity} [{r.theory}]: {r.reason}" for r in notes]
     if refs:
-        out += ["", "PHYSICS.md continuum formulas against the same measurements (superseded by the grid theory):"]
+        out += ["", "docs/physics.md's continuum formulas against the same measurements (superseded by the grid theory):"]
         out += _table(refs, with_time=False)
     counts = {v: sum(r.verdict == v for r in checks) for v in (AGREES, DISAGREES, OUTSIDE, MEASURED)}
     out += ["", "time per check: " + ", ".join(f"{k} {v['wall_s']:.1f} s" for k, v in timing.items()),

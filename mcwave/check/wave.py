@@ -1,15 +1,59 @@
-"""Checks of the stochastic wave equation: c_R against eps for frozen and block noise
-(E10 estimator), white noise (E9), ray peaks and their broadening against the
-same-scheme noiseless run."""
+"""Checks of the stochastic wave equation: c_R against eps for frozen and block noise and
+under white noise (E9), from second moments on the response's own windows against
+theory.wave_ray_speed on the same layers; ray peaks and their broadening against the
+same scheme without noise (the baseline every run stores)."""
 import math
 
 import numpy as np
 
-from .core import (TRUNCATION_FRACTION, Row, _common_validity, _e10_measure, _eps_label, _fake, _obs,
-                   _section, clean_changes, jackknife, slope, widths)
+from .core import (TRUNCATION_FRACTION, Row, _common_validity, _eps_label, _fake, _obs, _section, jackknife,
+                   ray_speeds, resolved_depths, slope, widths)
 
 
-# ---- c_R from E10, frozen noise
+def _cR_rows(check, label, run, what):
+    """c_R/c0 on the headline window of the run's response, against every prediction of
+    theory.wave_ray_speed for the same layers, each with its own validity gate. Returns
+    (rows, measurement): measurement holds the windows, c_R/c0 on each, and the predictions
+    {name: (value, valid)}."""
+    from ..theory import wave_ray_speed
+
+    w = run.plan.scene.model
+    windows, val, err, headline = ray_speeds(run)
+    ok, why = _common_validity(run)
+    meas = {"windows": np.array(windows), "window_c": val, "window_c_se": err, "predictions": {}}
+    if not headline:
+        reason = _obs(run.plan, "response").c_window[1]
+        return [Row(check, f"c_R/c0 (second moments), {what}", math.nan, math.nan, math.nan, "no window",
+                    valid=False, reason=reason, scene=label)], meas
+    a, b = windows[-1]
+    c, se = float(val[-1]), float(err[-1])
+    q = f"c_R/c0 (second moments, layers {a}-{b - 1}), {what}"
+    rows = []
+    for name, pred, _, valid, reason in wave_ray_speed(w.noise, w.courant, w.ell, w.tau, a, b, se):
+        rows.append(Row(check, q, c, se, pred, name, valid=ok and valid, reason=why or reason, scene=label))
+        meas["predictions"][name] = (pred, valid)
+    meas.update(c=c, c_se=se)
+    return rows, meas
+
+
+def _prediction(meas, start):
+    """(value, valid) of the prediction whose name starts with `start`, (nan, False) if none."""
+    return next((v for k, v in meas["predictions"].items() if k.startswith(start)), (math.nan, False))
+
+
+def _shift(c):
+    """1 - c^2/c0^2 from c/c0."""
+    return 1.0 - np.asarray(c, float) ** 2
+
+
+def _negative_row(check, run, label, tag):
+    neg = _section(run.sections, "negative").quantities["point_stress"]
+    row = Row(check, f"negative stress in light cone, n={run.plan.depths[-1]}, {tag}", float(neg.data[-1]),
+              float(neg.stderr[-1]), role="measurement", scene=label)
+    return row, float(neg.data[-1]), float(neg.stderr[-1])
+
+
+# ---- frozen noise
 
 FROZEN_EPS = {"quick": [0.1, 0.3, 0.5, 0.7, 0.9],
               "full": [0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9]}
@@ -20,53 +64,49 @@ def _scenes_cR_frozen(mode):
              {"model.noise.amplitude": e, "ensemble.seed": 1010 + k}) for k, e in enumerate(FROZEN_EPS[mode])]
 
 
-
 def _analyse_cR_frozen(runs, mode):
     from .. import theory as T
 
-    rows, data = [], {"eps": [], "shift": [], "shift_se": [], "hom": [], "second": [], "negative": [],
-                      "negative_se": [], "window_shift": [], "window_se": []}
+    rows = []
+    data = {k: [] for k in ("eps", "shift", "shift_se", "hom", "second", "negative", "negative_se",
+                            "window_c", "window_c_se")}
     for label, run in runs.items():
-        w = run.plan.scene.model
-        eps, ell, r = w.noise, w.ell, w.courant
-        vb = T.vbar2_uniform(eps)
-        windows, val, err = _e10_measure(run)
-        n0, n1 = windows[-1]
-        shift, se = float(val[-1]), float(err[-1])
-        hom = 1.0 - T.cR_homogenised(eps) ** 2
-        second = T.e10_window(T.e10_shift_lattice(vb, r, ell, 0, n1), n0, n1)
-        ok, why = _common_validity(run)
-        c0_cells = r
-        transient = n0 >= 4 * ell / c0_cells
-        q = f"c_R/c0 (E10, layers {n0 + 1}-{n1}), eps={eps:g}"
-        meas, mse = math.sqrt(1 - shift), 0.5 * se / math.sqrt(1 - shift)
-        rows.append(Row("cR_frozen", q, meas, mse, math.sqrt(1 - hom), "homogenised 1/<(1+v)^-1> (exact, k->0)",
-                        valid=ok and transient, scene=label,
-                        reason=why or ("" if transient else f"window starts before 4 ell/c0 = {4 * ell / c0_cells:g} layers")))
-        trunc = abs(hom - second)
-        in2 = ok and 0.5 * trunc / math.sqrt(1 - shift) <= TRUNCATION_FRACTION * mse
-        rows.append(Row("cR_frozen", q, meas, mse, math.sqrt(1 - second), "second order on the grid",
-                        valid=in2, scene=label, reason=why or ("" if in2 else
-                        f"next order (exact: homogenised - 2nd = {hom - second:.2g} in 1-c^2/c0^2) exceeds half the error")))
-        neg = _section(run.sections, "negative").quantities["point_stress"]
-        rows.append(Row("cR_frozen", f"negative stress in light cone, n={run.plan.depths[-1]}, eps={eps:g}",
-                        float(neg.data[-1]), float(neg.stderr[-1]), role="measurement", scene=label))
-        for k, v in (("eps", eps), ("shift", shift), ("shift_se", se), ("hom", hom), ("second", second),
-                     ("negative", float(neg.data[-1])), ("negative_se", float(neg.stderr[-1])),
-                     ("window_shift", val), ("window_se", err)):
+        eps = run.plan.scene.model.noise
+        new, m = _cR_rows("cR_frozen", label, run, f"eps={eps:g}")
+        rows += new
+        neg, f, fe = _negative_row("cR_frozen", run, label, f"eps={eps:g}")
+        rows.append(neg)
+        for k, v in (("eps", eps), ("shift", _shift(m.get("c", math.nan))),
+                     ("shift_se", 2 * m.get("c", math.nan) * m.get("c_se", math.nan)),
+                     ("hom", _shift(_prediction(m, "homogenised")[0])), ("second", _shift(_prediction(m, "second")[0])),
+                     ("negative", f), ("negative_se", fe), ("window_c", m["window_c"]),
+                     ("window_c_se", m["window_c_se"])):
             data[k].append(v)
+        data["windows"] = m["windows"]
     e = np.linspace(0.0, 0.95, 96)
     data["curve_eps"] = e
     data["curve_hom"] = 1.0 - T.cR_homogenised(e) ** 2
     data["curve_second"] = T.vbar2_uniform(e)
-    data["windows"] = np.array(windows)
     return rows, data
 
 
-# ---- c_R from E10, block noise
+# ---- block noise
 
 BLOCK_POINTS = {"quick": [(0.1, 4), (0.2, 4), (0.3, 4), (0.5, 4), (0.7, 4), (0.3, 2), (0.1, 16), (0.3, 16)],
                 "full": [(e, t) for t in (2, 4, 16) for e in (0.05, 0.1, 0.2, 0.3, 0.5, 0.7)]}
+# where the continuum formulas of docs/physics.md (6.4) are set beside the grid theory (reference rows)
+REFERENCE_POINTS = ((0.2, 4), (0.3, 2))
+
+
+def _continuum_block(eps, r, ell, tau):
+    """c_R/c0 of the continuum formulas for block noise: (name, value) pairs."""
+    from .. import theory as T
+
+    vb = T.vbar2_uniform(eps)
+    return (("physics.md 6.4: 1 - vbar2[1 - Si(A)/A] (flat spectrum)", T.cR_block(vb, r, ell, tau)),
+            ("continuum cells (1-|t|/tau)(1-|x|/ell)", T.cR_cells_block(vb, r, ell, tau)),
+            ("continuum time, lattice cells spectrum",
+             T.cR_bourret(r, T.spectrum_lattice_cells(vb, ell), T.time_block(tau))))
 
 
 def _scenes_cR_block(mode):
@@ -75,52 +115,28 @@ def _scenes_cR_block(mode):
             for k, (e, t) in enumerate(BLOCK_POINTS[mode])]
 
 
-def block_truncation(eps, r, ell, tau):
-    """Estimated next-order term of the second-order block shift: the exact frozen one
-    (homogenised - vbar2) times the square of the block-to-frozen ratio at second order
-    (assumed; it bounds the measured fourth order by a factor ~2 at tau = 4 and 16)."""
-    from .. import theory as T
-
-    vb = T.vbar2_uniform(eps)
-    if vb == 0:
-        return 0.0
-    ratio = T.e10_shift_stationary(vb, r, ell, tau) / vb
-    return abs(1.0 - T.cR_homogenised(eps) ** 2 - vb) * ratio**2
-
-
 def _analyse_cR_block(runs, mode):
     from .. import theory as T
 
     rows = []
-    data = {"eps": [], "tau": [], "shift": [], "shift_se": [], "second": [], "si": [], "cells": [],
-            "continuum_lattice": []}
+    data = {k: [] for k in ("eps", "tau", "shift", "shift_se", "second", "si", "cells", "continuum_lattice")}
     for label, run in runs.items():
         w = run.plan.scene.model
-        eps, ell, tau, r = w.noise, w.ell, w.tau, w.courant
-        vb = T.vbar2_uniform(eps)
-        windows, val, err = _e10_measure(run)
-        n0, n1 = windows[-1]
-        shift, se = float(val[-1]), float(err[-1])
-        second = T.e10_window(T.e10_shift_lattice(vb, r, ell, tau, n1), n0, n1)
-        ok, why = _common_validity(run)
-        trunc = block_truncation(eps, r, ell, tau)
-        meas, mse = math.sqrt(1 - shift), 0.5 * se / math.sqrt(1 - shift)
-        in2 = ok and 0.5 * trunc / meas <= TRUNCATION_FRACTION * mse
-        q = f"c_R/c0 (E10, layers {n0 + 1}-{n1}), eps={eps:g} tau={tau}"
-        rows.append(Row("cR_block", q, meas, mse, math.sqrt(1 - second), "second order on the grid",
-                        valid=in2, scene=label, reason=why or ("" if in2 else f"estimated next order {trunc:.2g} in "
-                                                  f"1-c^2/c0^2 exceeds half the error")))
-        si = T.cR_block(vb, r, ell, tau)
-        cells = T.cR_cells_block(vb, r, ell, tau)
-        cont = T.cR_bourret(r, T.spectrum_lattice_cells(vb, ell), T.time_block(tau))
-        if (eps, tau) in ((0.2, 4), (0.3, 2)):
-            for name, pred in (("PHYSICS.md 1 - vbar2[1 - Si(A)/A] (flat spectrum)", si),
-                               ("continuum cells (1-|t|/tau)(1-|x|/ell)", cells),
-                               ("continuum time, lattice cells spectrum", cont)):
-                rows.append(Row("cR_block", q, meas, mse, pred, name, valid=in2, role="reference", scene=label,
-                                reason="" if in2 else "second order out of range"))
-        for k, v in (("eps", eps), ("tau", tau), ("shift", shift), ("shift_se", se), ("second", second),
-                     ("si", 1 - si**2), ("cells", 1 - cells**2), ("continuum_lattice", 1 - cont**2)):
+        eps, tau = w.noise, w.tau
+        new, m = _cR_rows("cR_block", label, run, f"eps={eps:g} tau={tau}")
+        rows += new
+        second, in2 = _prediction(m, "second")
+        continuum = _continuum_block(eps, w.courant, w.ell, tau)
+        if (eps, tau) in REFERENCE_POINTS and "c" in m:
+            ok, why = _common_validity(run)
+            for name, pred in continuum:
+                rows.append(Row("cR_block", new[0].quantity, m["c"], m["c_se"], pred, name, valid=ok and in2,
+                                role="reference", scene=label,
+                                reason=why or ("" if in2 else "second order out of range")))
+        for k, v in (("eps", eps), ("tau", tau), ("shift", _shift(m.get("c", math.nan))),
+                     ("shift_se", 2 * m.get("c", math.nan) * m.get("c_se", math.nan)), ("second", _shift(second)),
+                     ("si", _shift(continuum[0][1])), ("cells", _shift(continuum[1][1])),
+                     ("continuum_lattice", _shift(continuum[2][1]))):
             data[k].append(v)
     e = np.linspace(0.0, 0.8, 81)
     data["curve_eps"] = e
@@ -128,8 +144,8 @@ def _analyse_cR_block(runs, mode):
     data["curve_tau"] = np.array(taus)
     data["curve_second"] = np.array([[T.e10_shift_stationary(T.vbar2_uniform(x), 0.5, 4, t) for x in e]
                                      for t in taus])
-    data["curve_si"] = np.array([[1 - T.cR_block(T.vbar2_uniform(x), 0.5, 4, t) ** 2 for x in e] for t in taus])
-    data["curve_cells"] = np.array([[1 - T.cR_cells_block(T.vbar2_uniform(x), 0.5, 4, t) ** 2 for x in e]
+    data["curve_si"] = np.array([[_shift(T.cR_block(T.vbar2_uniform(x), 0.5, 4, t)) for x in e] for t in taus])
+    data["curve_cells"] = np.array([[_shift(T.cR_cells_block(T.vbar2_uniform(x), 0.5, 4, t)) for x in e]
                                     for t in taus])
     return rows, data
 
@@ -137,40 +153,36 @@ def _analyse_cR_block(runs, mode):
 # ---- white noise, E9
 
 def _scenes_white(mode):
-    return [("white", "wave_white.toml", {}), ("white_clean", "wave_white.toml", clean_changes("wave_white.toml"))]
+    return [("white", "wave_white.toml", {})]
 
 
 def _analyse_white(runs, mode):
-    run, clean = runs["white"], runs["white_clean"]
-    rows = []
+    run = runs["white"]
+    rows, m = _cR_rows("white", "white", run, "white noise")
     ok, why = _common_validity(run)
-    windows, val, err = _e10_measure(run)
-    n0, n1 = windows[-1]
-    rows.append(Row("white", f"1 - c_R^2/c0^2 (E10, layers {n0 + 1}-{n1})", float(val[-1]), float(err[-1]),
-                    0.0, "E9: <sum v s> = 0 exactly", valid=ok, reason=why))
-    resp, resp0 = _obs(run.plan, "response"), _obs(clean.plan, "response")
-    c, ce = jackknife(run.result, "response", lambda t: np.array([resp.ray_speed(t)]))
-    c0 = resp0.ray_speed(clean.result.merged()["response"])
-    rows.append(Row("white", "c_R(peaks) / c_R(same scheme, no noise)", float(c[0] / c0), float(ce[0] / c0),
-                    1.0, "E9: <G> is the noiseless scheme's", valid=ok, reason=why))
-    g = _section(run.sections, "response").quantities
-    data = {"growth_rate": float(g["variance_growth_rate"].data[0]), "snr": g["snr"].data,
-            "depth": np.asarray(run.plan.depths), "window_shift": val, "window_se": err,
-            "windows": np.array(windows), "c_ratio": float(c[0] / c0), "c_ratio_se": float(ce[0] / c0)}
+    sec = _section(run.sections, "response").quantities
+    ps, ps_err = float(sec["peak_speed"].data[0]), float(sec["peak_speed"].stderr[0])
+    ps0 = float(sec["peak_speed_clean"].data[0])
+    use, note = resolved_depths(run)
+    depths = ", ".join(str(run.plan.depths[i]) for i in use)
+    rows.append(Row("white", f"peak speed (depths {depths}) / the same scheme's without noise", ps / ps0, ps_err / ps0,
+                    1.0, "E9: <G> is the noiseless scheme's", valid=ok and not note, reason=why or note,
+                    scene="white"))
+    data = {"growth_rate": float(sec["variance_growth_rate"].data[0]), "snr": sec["snr"].data,
+            "depth": np.asarray(run.plan.depths), "window_c": m["window_c"], "window_c_se": m["window_c_se"],
+            "windows": m["windows"], "c_ratio": ps / ps0, "c_ratio_se": ps_err / ps0}
     return rows, data
-
 
 
 # ---- peaks and broadening
 
 def _scenes_peaks(mode):
-    return [("peaks", "wave_peaks.toml", {}), ("peaks_clean", "wave_peaks.toml", clean_changes("wave_peaks.toml")),
-            ("broadening", "wave_broadening.toml", {}),
-            ("broadening_clean", "wave_broadening.toml", clean_changes("wave_broadening.toml"))]
+    return [("peaks", "wave_peaks.toml", {}), ("broadening", "wave_broadening.toml", {})]
 
 
-def _peak_predictions(run, vbar2):
-    """Peak table and c_R of the lattice Bourret mean response for this scene."""
+def _peak_predictions(run, vbar2, use):
+    """Peak table, peak speed (depth indices `use`) and mean response of the lattice
+    Bourret theory for this scene, through the engine's own peak estimators."""
     from .. import theory as T
 
     w, plan = run.plan.scene.model, run.plan
@@ -178,7 +190,7 @@ def _peak_predictions(run, vbar2):
                                 vbar2, w.ell, w.tau, cells="fixed")
     resp = _obs(plan, "response")
     fake = _fake("G", G)
-    return resp.peak_table(fake), resp.ray_speed(fake), G
+    return resp.peak_table(fake), resp.peak_speed(fake, use), G
 
 
 def _analyse_peaks(runs, mode):
@@ -186,60 +198,61 @@ def _analyse_peaks(runs, mode):
 
     rows, data = [], {}
     for name in ("peaks", "broadening"):
-        run, clean = runs[name], runs[name + "_clean"]
+        run = runs[name]
         ok, why = _common_validity(run)
         w = run.plan.scene.model
         vb = T.vbar2_uniform(w.noise)
         vb_hom = 1.0 - T.cR_homogenised(w.noise) ** 2   # k -> 0 resummed (frozen only)
-        resp, resp0 = _obs(run.plan, "response"), _obs(clean.plan, "response")
+        resp = _obs(run.plan, "response")
+        sec = _section(run.sections, "response")
+        use, refused = resolved_depths(run)
+        if refused:      # the response refused its peak speed: so do the peak rows
+            ok, why = False, why or refused
         depths = np.asarray(run.plan.depths, float)
-        t0 = resp0.peak_table(clean.result.merged()["response"])
-        c0 = resp0.ray_speed(clean.result.merged()["response"])
-        w0sq = widths(t0) ** 2
+        c0 = float(sec.quantities["peak_speed_clean"].data[0])
+        w0sq = sec.quantities["width_clean"].data ** 2
 
         def est(t):
-            tab = resp.peak_table(t)
-            dw2 = widths(tab) ** 2 - w0sq
-            return np.concatenate([[resp.ray_speed(t) / c0, slope(depths, dw2)], dw2, widths(tab)])
+            dw2 = widths(resp.peak_table(t))[use] ** 2 - w0sq[use]
+            return np.concatenate([[resp.peak_speed(t, use) / c0, slope(depths[use], dw2)], dw2,
+                                   np.sqrt(dw2 + w0sq[use])])
         val, err = jackknife(run.result, "response", est)
-        tab_b, c_b, G_b = _peak_predictions(run, vb)
-        tab_h, c_h, _ = _peak_predictions(run, vb_hom)
-        dw2_b, dw2_h = widths(tab_b) ** 2 - w0sq, widths(tab_h) ** 2 - w0sq
+        tab_b, c_b, G_b = _peak_predictions(run, vb, use)
+        tab_h, c_h, _ = _peak_predictions(run, vb_hom, use)
+        dw2_b, dw2_h = widths(tab_b)[use] ** 2 - w0sq[use], widths(tab_h)[use] ** 2 - w0sq[use]
         pred_c, trunc_c = c_b / c0, abs(c_h - c_b) / c0
-        pred_s, trunc_s = slope(depths, dw2_b), abs(slope(depths, dw2_h) - slope(depths, dw2_b))
+        pred_s, trunc_s = slope(depths[use], dw2_b), abs(slope(depths[use], dw2_h) - slope(depths[use], dw2_b))
         gamma_formula = T.gamma_bourret(w.courant, T.spectrum_lattice_cells(vb, w.ell),
                                         T.time_frozen() if w.frozen else T.time_block(w.tau))
         wl = run.plan.scene.load.point_width
-        tag = f"eps={w.noise:g} ell={w.ell} w={wl:g}"
+        tag = f"eps={w.noise:g} ell={w.ell} w={wl:g}, depths {', '.join(str(int(d)) for d in depths[use])}"
         if name == "peaks":
             inc = ok and trunc_c <= TRUNCATION_FRACTION * err[0]
-            rows.append(Row("peaks", f"c_R(peaks)/c_R(no noise), {tag}", float(val[0]), float(err[0]), pred_c,
-                            "lattice Bourret, engine cells", valid=inc, reason=why or ("" if inc else
+            rows.append(Row("peaks", f"peak speed / no noise, {tag}", float(val[0]), float(err[0]), pred_c,
+                            "lattice Bourret, engine cells", valid=inc, scene=name, reason=why or ("" if inc else
                             f"next order (k->0 resummation moves it by {trunc_c:.2g}) exceeds half the error")))
-            rows.append(Row("peaks", f"c_R(peaks)/c_R(no noise), {tag}", float(val[0]), float(err[0]),
-                            T.cR_frozen(vb), "PHYSICS.md sqrt(1 - vbar2) (k->0)", role="reference",
-                            valid=ok, reason=why))
+            rows.append(Row("peaks", f"peak speed / no noise, {tag}", float(val[0]), float(err[0]),
+                            T.cR_frozen(vb), "physics.md 6.2: sqrt(1 - vbar2) (k->0)", role="reference",
+                            valid=ok, reason=why, scene=name))
         ins = ok and trunc_s <= TRUNCATION_FRACTION * err[1]
-        rows.append(Row(name, f"broadening 2 Gamma: w^2 - w0^2 = 2 Gamma n, {tag}", float(val[1]), float(err[1]), pred_s,
-                        "lattice Bourret, engine cells", valid=ins, reason=why or ("" if ins else
+        q = f"broadening 2 Gamma: w^2 - w0^2 = 2 Gamma n, {tag}"
+        rows.append(Row(name, q, float(val[1]), float(err[1]), pred_s, "lattice Bourret, engine cells", valid=ins,
+                        scene=name, reason=why or ("" if ins else
                         f"next order (k->0 resummation moves it by {trunc_s:.2g}) exceeds half the error")))
-        # PHYSICS.md's Gamma is the k -> 0 limit: meant for loads much wider than the cells
+        # the Gamma of docs/physics.md 6.5 is the k -> 0 limit: meant for loads much wider than the cells
         wide = wl >= 4 * w.ell
-        rows.append(Row(name, f"broadening 2 Gamma: w^2 - w0^2 = 2 Gamma n, {tag}", float(val[1]), float(err[1]),
-                        2 * gamma_formula, "PHYSICS.md 2 Gamma, Gamma = c0 vbar2 ell/4 (k->0)",
-                        role="check" if wide else "reference", valid=ok,
-                        reason=why or ("" if wide else "k->0 formula; the load is not wider than 4 cells")))
-        nd = len(depths)
-        data[name] = {"title": f"{name}: {tag}", "depth": depths, "dw2": val[2:2 + nd], "dw2_se": err[2:2 + nd], "dw2_bourret": dw2_b,
-                      "dw2_hom": dw2_h, "dw2_formula": 2 * gamma_formula * depths, "width": val[2 + nd:],
-                      "width_se": err[2 + nd:], "width_clean": widths(t0), "c_ratio": val[0],
-                      "c_ratio_se": err[0], "c_ratio_bourret": pred_c,
-                      "G": _section(run.sections, "response").quantities["G"].data,
-                      "G_se": _section(run.sections, "response").quantities["G"].stderr, "G_bourret": G_b,
-                      "G_clean": _section(clean.sections, "response").quantities["G"].data,
-                      "x": _section(run.sections, "response").quantities["x"].data}
+        rows.append(Row(name, q, float(val[1]), float(err[1]), 2 * gamma_formula,
+                        "physics.md 6.5: 2 Gamma, Gamma = c0 vbar2 ell/4 (k->0)", role="check" if wide else "reference",
+                        valid=ok, scene=name, reason=why or ("" if wide else "k->0 formula; the load is not wider "
+                                                             "than 4 cells")))
+        nd = use.size
+        g = sec.quantities
+        data[name] = {"title": f"{name}: {tag}", "depth": depths[use], "dw2": val[2:2 + nd], "dw2_se": err[2:2 + nd],
+                      "dw2_bourret": dw2_b, "dw2_hom": dw2_h, "dw2_formula": 2 * gamma_formula * depths[use],
+                      "width": val[2 + nd:], "width_se": err[2 + nd:], "width_clean": np.sqrt(w0sq[use]),
+                      "c_ratio": val[0], "c_ratio_se": err[0], "c_ratio_bourret": pred_c,
+                      "G": g["G"].data, "G_se": g["G"].stderr, "G_bourret": G_b, "G_clean": g["G_clean"].data,
+                      "x": g["x"].data}
         if name == "peaks":
-            neg = _section(run.sections, "negative").quantities["point_stress"]
-            rows.append(Row("peaks", f"negative stress in light cone, n={int(depths[-1])}, {tag}",
-                            float(neg.data[-1]), float(neg.stderr[-1]), role="measurement"))
+            rows.append(_negative_row("peaks", run, name, tag)[0])
     return rows, data
