@@ -6,7 +6,7 @@ BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed
 NP     ?= 2
 
-.PHONY: install run test test-slow test-all bench check cost clean
+.PHONY: install run test test-slow test-all bench check check-full cost clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -34,10 +34,14 @@ test-all: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/mcwave bench
 
-# Simulation against theory: the quick suite (a few minutes); CHECK_ARGS= for the full one.
-CHECK_ARGS ?= --quick
+# Simulation against theory (overwrites its check file; CHECK_ARGS adds options, e.g. --only cR_frozen).
+# The quick suite (~30 s on 2 cores) -> results/check.h5:
 check: $(STAMP)
-	$(BIN)/mpirun -n $(NP) $(BIN)/mcwave check $(CHECK_ARGS)
+	$(BIN)/mpirun -n $(NP) $(BIN)/mcwave check --quick --force $(CHECK_ARGS)
+
+# The full suite (16x the realisations, more sweep points; ~8 minutes on 2 cores) -> results/check-full.h5:
+check-full: $(STAMP)
+	$(BIN)/mpirun -n $(NP) $(BIN)/mcwave check --force --output results/check-full.h5 $(CHECK_ARGS)
 
 # What accuracy costs for one scene: make cost SCENE=jobs/wave_frozen.toml
 SCENE ?= jobs/default.toml
