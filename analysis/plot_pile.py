@@ -5,7 +5,7 @@
 
 Upper panel: the reduced normal stress szz/(rho z) at the base against x/(c z); lower panel:
 the reduced shear sxz/(rho z). Each file is drawn as points (every few cells) with its
-closed form (PHYSICS.md section 4, for the scene's closure, c0^2 and mu) as a line of the
+closed form (docs/physics.md section 7.4, for the scene's closure, c0^2 and mu) as a line of the
 same colour. A file with disorder also shows the standard error of the mean (error bars),
 the fluctuations (a band of +-1 standard deviation over realisations), the same scheme
 without noise (dashed), and, in a third panel, the frequency of negative szz per cell.

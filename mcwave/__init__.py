@@ -1,6 +1,6 @@
 """mcwave: parallel Monte Carlo of stress propagation in granular media.
 
-Models (PHYSICS.md): the scalar q-model, the random three-leg lattice and the
+Models (docs/physics.md): the scalar q-model, the random three-leg lattice and the
 stochastic wave equation, and sandpile wedges. See the README for scenes, result
 files and commands.
 """

@@ -1,7 +1,7 @@
 """Plain vectorised numpy versions of every kernel: the independent reference the tests
 compare the numba kernels against, and the baseline `mcwave bench` measures.
 
-Each function transcribes the update rule of PHYSICS.md literally (np.roll for the
+Each function transcribes the update rule of docs/physics.md literally (np.roll for the
 periodic neighbours), on arrays of shape (L, B), and draws its random numbers with the
 numpy twin of the counter-based generator, so it sees the same medium as the kernel.
 """
@@ -41,7 +41,8 @@ def threeleg(Ft, Fx, gravity, key, rid0, n_from, n_to, p_lo, p_hi, tan_psi):
 
 
 def threeleg_legs(Ft, Fx, p, tan_psi):
-    """Vertical components (fR, fL) sent down the right and left legs (PHYSICS.md 1.2)."""
+    """Vertical components (fR, fL) sent down the right and left legs (docs/physics.md
+    section 3.2)."""
     return 0.5 * ((1.0 - p) * Ft + Fx / tan_psi), 0.5 * ((1.0 - p) * Ft - Fx / tan_psi)
 
 
@@ -61,7 +62,8 @@ def wave_noise(key, layer, n_cells, rid0, B, eps):
 
 
 def wave(s0, gravity, key, rid0, n_to, r, eps, ell, tau, history=False):
-    """Leapfrog for d_tt s = d_xx[c0^2 (1+v) s] from s[0] = s0 with zero shear (PHYSICS.md 1.3).
+    """Leapfrog for d_tt s = d_xx[c0^2 (1+v) s] from s[0] = s0 with zero shear
+    (docs/physics.md section 4.2).
 
     v is constant over cells of ell sites and tau layers (tau = 0: frozen). Returns
     s[n_to], or the list of (s[n], 1 + v[n]) for n = 0 .. n_to with history=True."""

@@ -51,7 +51,7 @@ class Dist:
 
 @dataclass(frozen=True)
 class ThreeLeg:
-    """Random three-leg lattice (PHYSICS.md 1.2): p of the emitting grain ~ `p`."""
+    """Random three-leg lattice (docs/physics.md section 3): p of the emitting grain ~ `p`."""
 
     tan_psi: float
     p: Dist
@@ -59,14 +59,14 @@ class ThreeLeg:
 
 @dataclass(frozen=True)
 class QModel:
-    """Scalar q-model (PHYSICS.md 1.1): q+ of the emitting grain ~ `q`."""
+    """Scalar q-model (docs/physics.md section 2): q+ of the emitting grain ~ `q`."""
 
     q: Dist
 
 
 @dataclass(frozen=True)
 class Wave:
-    """Stochastic wave equation (PHYSICS.md 1.3) on a leapfrog grid.
+    """Stochastic wave equation (docs/physics.md section 4) on a leapfrog grid.
 
     `noise` is the half-width eps of v ~ U[-eps, eps], constant over cells of `ell`
     sites and `tau` layers (tau = 0 means frozen, never redrawn)."""
@@ -85,7 +85,7 @@ class Wave:
 
 @dataclass(frozen=True)
 class Pile:
-    """A 2D sandpile (wedge) under its own weight (PHYSICS.md section 4), marched in depth.
+    """A 2D sandpile (wedge) under its own weight (docs/physics.md section 7), marched in depth.
 
     Free surfaces x = +-c z, c = cot(phi); closure sxx = c0sq szz + mu sign(x) sxz
     (bcc: mu = 0; fpa: c0sq = 1, mu = -2 tan(phi)). `noise` is the half-width eps of

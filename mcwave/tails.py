@@ -1,5 +1,5 @@
 """Stress histograms: binning in the kernels' layout, and the tail exponent beta of
-log P(v) ~ -a v^beta (PHYSICS.md E3)."""
+log P(v) ~ -a v^beta (docs/physics.md E3)."""
 import math
 import warnings
 

@@ -6,7 +6,7 @@ layer with a numba kernel, and exposes the stress field that observables read.
 Sites are indexed j = 0..L-1 with horizontal position x = (j - L//2) * dx, so the
 point load sits at j = L//2; layer n lies at depth z = n * dz. Layer 0 is the loaded
 top row; gravity adds its weight to every layer n >= 1, so the mean stress at depth
-n is (top load)/L + n * gravity in every model (PHYSICS.md E2, E7).
+n is (top load)/L + n * gravity in every model (docs/physics.md E2, E7).
 """
 import math
 

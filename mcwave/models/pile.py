@@ -1,4 +1,4 @@
-"""A 2D sandpile (wedge) under its own weight, with a random c0^2 (PHYSICS.md section 4).
+"""A 2D sandpile (wedge) under its own weight, with a random c0^2 (docs/physics.md section 7.5).
 
     d_z szz + d_x sxz = rho chi(x, z),     d_z sxz + d_x sxx = 0,
     sxx = c0^2 (1 + v) szz + mu sign(x) sxz,            chi: the pile |x| < c z,

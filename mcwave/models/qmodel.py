@@ -1,4 +1,4 @@
-"""Scalar q-model (PHYSICS.md 1.1, seed eq. liudiscret).
+"""Scalar q-model (docs/physics.md section 2, seed eq. liudiscret).
 
     w(i, n+1) = w_g + q+(i-1, n) w(i-1, n) + q-(i+1, n) w(i+1, n),   q+ + q- = 1
 

@@ -1,4 +1,4 @@
-"""Random three-leg lattice (PHYSICS.md 1.2, seed eqs. wemicro1/2).
+"""Random three-leg lattice (docs/physics.md section 3, seed eqs. wemicro1/2).
 
 Grain (i, n) rests on (i-1, n+1), (i, n+1), (i+1, n+1). With X = Fx / tan(psi), the
 vertical components sent down its right and left legs are

@@ -1,5 +1,5 @@
-"""Stochastic wave equation d_tt s = d_xx[c0^2 (1 + v) s] (PHYSICS.md 1.3), explicit leapfrog
-in the staggered conservation form.
+"""Stochastic wave equation d_tt s = d_xx[c0^2 (1 + v) s] (docs/physics.md section 4),
+explicit leapfrog in the staggered conservation form.
 
 In grid units (site spacing dx, layer spacing dz = r dx / c0, Courant number r), with
 P = sigma_zz on sites and S = sigma_xz (times dz/dx) on the half sites i + 1/2:
@@ -7,7 +7,7 @@ P = sigma_zz on sites and S = sigma_xz (times dz/dx) on the half sites i + 1/2:
     S[n+1/2, i+1/2] = S[n-1/2, i+1/2] - r^2 (u[i+1] - u[i]),   u = (1 + v[n]) P[n]
     P[n+1, i]       = P[n, i] + g - (S[n+1/2, i+1/2] - S[n+1/2, i-1/2])
 
-Eliminating S gives the leapfrog of PHYSICS.md, P[n+1] - 2 P[n] + P[n-1] = r^2 D2 u,
+Eliminating S gives the leapfrog of docs/physics.md section 4.2, P[n+1] - 2 P[n] + P[n-1] = r^2 D2 u,
 for which mcwave/reference.py is the literal numpy transcription. The staggered form
 is used because sum_i P changes only by the telescoping differences of S plus g L per
 layer: round-off then drifts like a random walk, whereas the two-level leapfrog
@@ -123,7 +123,8 @@ class WaveModel(Model):
         return self.r
 
     def diffusion_cells(self):
-        # frozen-noise broadening 2 Gamma per layer, Gamma = r vbar2 ell / 4 (PHYSICS.md 3)
+        # frozen-noise broadening 2 Gamma per layer, Gamma = r vbar2 ell / 4
+        # (docs/physics.md section 6.5)
         return 0.5 * self.r * self.spec.noise**2 / 3.0 * self.spec.ell
 
     def reach_cells(self, depth):

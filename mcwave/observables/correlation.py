@@ -1,5 +1,5 @@
 """Weight-weight correlation C(D) of the response to the zero-mean part of a random
-overload, without gravity (PHYSICS.md section 3, last bullet; E11, E12).
+overload, without gravity (docs/physics.md section 6.7; E11, E12).
 
 Per realisation C(D) = (1/L) sum_i y_i y_{i+D} (periodic), computed by FFT one
 realisation at a time so that the numbers do not depend on the batch size. The dataset

@@ -1,4 +1,4 @@
-"""Run diagnostics every scene gets: conservation of the load (PHYSICS.md E7).
+"""Run diagnostics every scene gets: conservation of the load (docs/physics.md E7).
 
 In every model with periodic x, sum_i s(i, n) equals the top load plus n times the
 weight per grain times L, per realisation, to round-off. Each batch checks it at every

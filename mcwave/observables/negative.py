@@ -3,7 +3,7 @@
 Point-load channel: the fraction of sites inside the light cone |x| <= c0 z where the
 unaveraged response is negative (models without rays: inside the stencil cone |i| <= n).
 Body channel (gravity and/or overload): the fraction of all sites. The three-leg lattice
-adds the fraction of tensile diagonal legs (physics.md, three-leg lattice).
+adds the fraction of tensile diagonal legs (docs/physics.md section 3.5).
 
 Each fraction comes at three levels: any tension beyond round-off (below -1e-12 times the
 region's mean |stress|, per realisation), and below -1% and -10% of the mean stress of the
@@ -11,8 +11,9 @@ region, which is exact and fixed by the scene: F / (sites in the cone) for the p
 model.mean_body_stress for the body (legs: of the mean diagonal-leg force, (1 - <p>)/2 of
 that). Much of the tension is not the disorder's: the leapfrog at Courant number < 1
 rings, and on the pure three-leg lattice the trailing leg of every ray is tensile,
-f_L = [(1 - p) - sqrt(1 - p)] Ft / 2. So beside every fraction stands the same fraction for
-the same scheme and load without disorder (plan.baseline), and the excess over it."""
+f_L = [(1 - p) - sqrt(1 - p)] Ft / 2 (docs/physics.md section 9.4). So beside every
+fraction stands the same fraction for the same scheme and load without disorder
+(plan.baseline), and the excess over it."""
 import math
 
 import numpy as np

@@ -1,5 +1,5 @@
 """Base profiles of a sandpile: szz and sxz against x/(c z) at the recorded depths, with the
-closed forms of PHYSICS.md section 4 beside them (the seed's figure "comp").
+closed forms of docs/physics.md section 7.4 beside them (the seed's figure "comp").
 
 Per realisation, at each recorded depth: the cell averages szz(x), sxz(x) (their mean,
 standard error and spread over realisations), which cells carry negative szz (below

@@ -28,8 +28,8 @@ peak speed is the least-squares slope of the half separation over those depths.
 
 Also how well the mean is resolved: the spread of single responses (sqrt of the summed
 per-site variances), its growth rate per layer (parametric growth under noise redrawn in
-time, physics.md), and the signal-to-noise ratio of the mean, ||<G>|| / ||stderr||. Below
-SNR_BURIED the mean is buried in noise and the peak estimates refuse (NaN and a note)."""
+time, docs/physics.md section 8.3), and the signal-to-noise ratio of the mean,
+||<G>|| / ||stderr||. Below SNR_BURIED the mean is buried in noise and the peak estimates refuse (NaN and a note)."""
 import math
 
 import numpy as np

@@ -1,6 +1,6 @@
 """Sandpile (2D wedge) stresses: closed forms, a depth-marching solver, Edwards' arching.
 
-PHYSICS.md section 4; seed equations bcc, osl, fpa, epe, ife. See each module's docstring:
+docs/physics.md section 7; seed equations bcc, osl, fpa, epe, ife. See each module's docstring:
 ``closed_form`` (exact BCC/OSL/FPA wedge stresses and their validity conditions), ``solver``
 (a depth-marching finite-volume solver that does not use them, ``march_wedge`` its core on an
 explicit grid with an optional random c0^2, the numpy twin of the engine's kernel, and the

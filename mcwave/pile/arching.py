@@ -1,4 +1,4 @@
-"""Edwards' scalar arching in a 2D sandpile (seed eq. epe, PHYSICS.md 1.1 and 4).
+"""Edwards' scalar arching in a 2D sandpile (seed eq. epe, docs/physics.md section 7.6).
 
     d_z w + d_x[V0 sign(x) w] = rho + D0 d_xx w,    |x| < c z,    w = 0 on x = +-c z,
 

@@ -1,4 +1,5 @@
-"""Closed-form stresses in a 2D sandpile (wedge) for the linear closures of PHYSICS.md section 4.
+"""Closed-form stresses in a 2D sandpile (wedge) for the linear closures of docs/physics.md
+section 7.4.
 
 Geometry: apex at the origin, ``z`` downward, free surfaces ``x = +-c z`` with ``c = cot(phi)``
 (``phi`` the repose angle), zero stress on and outside them, weight density ``rho``. Equilibrium::

@@ -1,10 +1,10 @@
 """Theory the Monte Carlo runs are compared with: exact results and perturbation theory.
 
-Pure functions of numpy and scipy. Section numbers refer to PHYSICS.md, E-numbers to its
-table of exact results. Grid units throughout: x in sites (cells), depth in layers, so a
+Pure functions of numpy and scipy. Section numbers refer to docs/physics.md, E-numbers to its
+table of exact results (section 5). Grid units throughout: x in sites (cells), depth in layers, so a
 speed that mixes the two, like c0, is in cells per layer; ratios c_R/c0 are dimensionless.
 
-Noise model of the wave equation (PHYSICS.md 1.3, 3): v(x, t) with <v^2> = vbar2 and
+Noise model of the wave equation (docs/physics.md sections 4.3, 6): v(x, t) with <v^2> = vbar2 and
 Dhat(q, t) = Shat(q) g(t), where Shat is a spatial spectrum normalised so that
 int dq/(2 pi) Shat = vbar2 and g(0) = 1 a time correlation. Second-order (Bourret) theory:
 

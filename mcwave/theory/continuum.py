@@ -1,4 +1,4 @@
-"""Closed forms of second-order theory for the wave equation (PHYSICS.md section 3):
+"""Closed forms of second-order theory for the wave equation (docs/physics.md section 6):
 noise statistics, c_R for frozen, block and exponential noise (flat band-limited and
 cells spectra), the homogenised c_R, the broadening Gamma, and validity conditions."""
 import math
@@ -167,7 +167,7 @@ def peak_variance_growth(gamma, H):
 
 def localisation_depth(vbar2, ell, c0=1.0):
     """Depth (layers) ~ ell / (c0 vbar2) beyond which frozen 1D disorder localises the
-    coherent peaks (PHYSICS.md 5.5); an order of magnitude, not a sharp value."""
+    coherent peaks (docs/physics.md section 8.5); an order of magnitude, not a sharp value."""
     return _out(np.asarray(ell, float) / (np.asarray(c0, float) * _check_vbar2(vbar2)))
 
 
@@ -184,10 +184,12 @@ def second_order_valid(eps, ell, depth, c0=1.0, vbar2_max=0.05, depth_fraction=1
 
 
 def in_range_cfl(r, eps):
-    """PHYSICS.md 5.1-5.2: hyperbolic (eps < 1) and stable leapfrog, r^2 (1 + eps) <= 1."""
+    """Hyperbolic (eps < 1) and stable leapfrog, r^2 (1 + eps) <= 1 (docs/physics.md
+    sections 8.1-8.2)."""
     return bool(eps < 1 and r * r * (1 + eps) <= 1)
 
 
 def in_range_wraparound(L, c0, H, width=0.0, n_widths=5.0):
-    """PHYSICS.md 5.4: periodic width L (cells) holds both peaks: L > 2 c0 H + n_widths * width."""
+    """Periodic width L (cells) holds both peaks: L > 2 c0 H + n_widths * width
+    (docs/physics.md section 8.4)."""
     return bool(L > 2.0 * c0 * H + n_widths * width)

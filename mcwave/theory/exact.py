@@ -1,4 +1,4 @@
-"""Exact results (PHYSICS.md E1-E12): the q-model's P(v), mean, beta, binomial response
+"""Exact results (docs/physics.md E1-E12): the q-model's P(v), mean, beta, binomial response
 and exact two-point recursion; the pure three-leg lattice; the leapfrog at Courant 1;
 the correlation without disorder."""
 import math

@@ -1,5 +1,6 @@
-"""Second-order theory on the leapfrog grid itself (derived): the E10 shift with the
-engine's fixed cells and redraw layers, and the Bourret mean response of the scheme."""
+"""Second-order theory on the leapfrog grid itself (derived; docs/physics.md section 9.2):
+the E10 shift with the engine's fixed cells and redraw layers, and the Bourret mean
+response of the scheme."""
 import math
 
 import numpy as np
@@ -12,7 +13,7 @@ from ._util import _check_vbar2
 # The engine integrates s[n+1] = 2 s[n] - s[n-1] + r^2 D2((1 + v[n]) s[n]) (first step
 # s[1] = s[0] + r^2/2 D2 u[0]), with v constant on cells [c ell, (c+1) ell) and redrawn at
 # the layers n = 0, tau, 2 tau, ... (the same layers in every realisation). The formulas of
-# PHYSICS.md section 3 are for the continuum in space and time with stationary noise; the
+# docs/physics.md section 6 are for the continuum in space and time with stationary noise; the
 # functions below are the same second-order theory done on the grid, in discrete time, with
 # the engine's redraw layers. Space is made stationary by a random cell offset: the cell
 # correlation is then vbar2 (1 - |d|/ell)+ on the integers (spectrum_lattice_cells).
