@@ -1,4 +1,4 @@
-"""Hard cases stay numerically stable (PHYSICS.md section 5): strong frozen noise,
+"""Hard cases stay numerically stable (docs/physics.md section 8): strong frozen noise,
 Courant number 1, 10^4 layers, p_M = 1, q_M = 1, parametric growth under white noise,
 conservation to round-off in all of them, and non-finite values caught by name."""
 import numpy as np
@@ -90,7 +90,7 @@ def test_q_equal_one_is_a_pure_shift(tmp_path):
 
 def test_white_noise_growth_is_measured_and_flagged(tmp_path):
     """Strong white-in-time noise over many layers: the ensemble variance grows like
-    exp(~0.1 eps^2 n) (PHYSICS.md 5.3). The run finishes without overflow, stores the
+    exp(~0.1 eps^2 n) (docs/physics.md section 8.3). The run finishes without overflow, stores the
     growth rate, and flags the mean as buried in noise at the bottom, not above."""
     eps = 0.8
     sec = run(tmp_path, "white", f'kind = "wave"\ncourant = 0.5\nnoise = {{amplitude = {eps}, ell = 1, tau = 1}}',

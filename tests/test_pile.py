@@ -1,6 +1,6 @@
 """Sandpile (2D wedge) stresses: closed forms, the marching solver and Edwards' arching.
 
-PHYSICS.md section 4; seed equations bcc, osl, fpa, epe. Everything here is deterministic.
+docs/physics.md section 7; seed equations bcc, osl, fpa, epe. Everything here is deterministic.
 """
 
 import math
@@ -27,8 +27,8 @@ CASES = {
 }
 
 
-def _physics_md_osl(x, z, c, c0, mu, rho):
-    """PHYSICS.md section 4, transcribed literally (x >= 0 only)."""
+def _reference_osl(x, z, c, c0, mu, rho):
+    """docs/physics.md section 7.4, transcribed literally (x >= 0 only)."""
     lp = (mu + math.sqrt(mu * mu + 4 * c0 * c0)) / 2
     lm = (mu - math.sqrt(mu * mu + 4 * c0 * c0)) / 2
     K = c * c - mu * c - c0 * c0
@@ -91,12 +91,12 @@ def test_residual_check_detects_a_wrong_formula():
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
-def test_closed_form_matches_physics_md_text(name):
+def test_closed_form_matches_docs_physics_text(name):
     c, c0, mu = CASES[name]
     z, rho = 1.3, 0.9
     x = np.linspace(0.0, 1.1 * c * z, 97)
     szz, sxz = osl_profile(x, z, c, c0, mu, rho)
-    ref = np.array([_physics_md_osl(xi, z, c, c0, mu, rho) for xi in x])
+    ref = np.array([_reference_osl(xi, z, c, c0, mu, rho) for xi in x])
     np.testing.assert_allclose(szz, ref[:, 0], rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(sxz, ref[:, 1], rtol=1e-12, atol=1e-14)
 

@@ -1,5 +1,5 @@
 """Sandpiles through the engine (issue 8): the numba kernel against its numpy twin
-(pile/solver.py), the closed forms of PHYSICS.md section 4 under grid refinement with the
+(pile/solver.py), the closed forms of docs/physics.md section 7.4 under grid refinement with the
 measured order, conservation of the pile's weight per realisation (E7), disorder, rank
 invariance under mpirun, validation, and the plot script."""
 import math

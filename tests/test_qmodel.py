@@ -1,5 +1,5 @@
 """Scalar q-model: kernel against the numpy reference and the exact results E1, E2, E4,
-E7, E12 of PHYSICS.md."""
+E7, E12 of docs/physics.md."""
 import numpy as np
 import pytest
 from scipy.special import gammaln
@@ -86,7 +86,7 @@ def v2_per_realisation(depth, L=256, B=1024, seed=0):
 
 
 def test_E1_weight_distribution_deep_lattice():
-    """P(v) -> 4 v exp(-2v) (E1), approached like j^(-1/2) (PHYSICS.md section 2).
+    """P(v) -> 4 v exp(-2v) (E1), approached like j^(-1/2) (docs/physics.md section 5).
 
     The tolerance follows from that approach: with v2(j) = 3/2 - a j^(-1/2), the
     Richardson combination 2 v2(4j) - v2(j) removes the leading correction, and must

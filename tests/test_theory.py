@@ -1,6 +1,6 @@
 """mcwave.theory against limits, series expansions and independent evaluations.
 
-Closed forms are checked against the general Bourret quadrature (PHYSICS.md 3), the
+Closed forms are checked against the general Bourret quadrature (docs/physics.md section 6.1), the
 quadrature against real-space forms, and the lattice responses against direct iteration."""
 import math
 

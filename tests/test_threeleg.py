@@ -1,5 +1,5 @@
 """Random three-leg lattice: kernel against the numpy reference, and the exact results
-E5, E6, E7 of PHYSICS.md, plus the tensile-leg count of section 1.2."""
+E5, E6, E7 of docs/physics.md, plus the tensile-leg count of section 3.5."""
 import numpy as np
 import pytest
 

@@ -95,7 +95,7 @@ def test_E9_white_noise_mean_obeys_noiseless_scheme(tmp_path):
 
 def test_negative_stress_needs_noise(tmp_path):
     """At Courant number 1 without noise the response is two positive rays: no negative
-    stress; with frozen noise, much of the light cone is negative (PHYSICS.md 3)."""
+    stress; with frozen noise, much of the light cone is negative (docs/physics.md section 6.6)."""
     s = parse_scene(scene_text('kind = "wave"\ncourant = 1.0', lattice="width = 256\ndepth = 90",
                                observables="depths = [90]\nnegative = true",
                                ensemble="realisations = 16\nblock = 16", output=str(tmp_path / "a.h5")))
