@@ -53,7 +53,7 @@ def test_small_coverage_run_end_to_end(tmp_path):
     """Four seeds of two scenes: the file holds every seed's estimate and quoted error, and
     the ratio is their scatter over their mean error."""
     r = mcwave(["check", "--coverage", "--seeds", "4", "--only", "qmodel_correlation,wave_white",
-                "--scale", "0.25", "--output", str(tmp_path / "cov.h5")], cwd=tmp_path, np_=2, timeout=300)
+                "--scale", "0.25", "--force", "--output", str(tmp_path / "cov.h5")], cwd=tmp_path, np_=2, timeout=300)
     assert r.returncode in (0, 4), r.stderr
     assert "ratio" in r.stdout and "wave_white" in r.stdout
     with h5py.File(tmp_path / "cov.h5") as f:
@@ -63,7 +63,7 @@ def test_small_coverage_run_end_to_end(tmp_path):
         assert v.shape == (4,) and (e > 0).all()
         assert g.attrs["ratio"] == pytest.approx(v.std(ddof=1) / e.mean())
         assert g.attrs["exact"] == 1.0
-        assert "response.c_R" in f["wave_white"] and "correlation.central_height[n=50]" in f["qmodel_correlation"]
+        assert "response.c_R" in f["wave_white"] and "correlation.central_height" in f["qmodel_correlation"]
 
 
 @pytest.mark.slow
@@ -71,6 +71,6 @@ def test_small_coverage_run_end_to_end(tmp_path):
 def test_full_coverage_every_error_bar_is_honest(tmp_path):
     """The README's coverage table: 64 seeds of every coverage scene, each headline scalar's
     scatter/stderr in [0.75, 1.3] and each known bias within 3 standard errors."""
-    r = mcwave(["check", "--coverage", "--output", str(tmp_path / "cov.h5")], cwd=tmp_path, np_=2, timeout=3000)
+    r = mcwave(["check", "--coverage", "--force", "--output", str(tmp_path / "cov.h5")], cwd=tmp_path, np_=2, timeout=3000)
     assert r.returncode == 0, r.stdout + r.stderr
     assert " 0 fail" in r.stdout

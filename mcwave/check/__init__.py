@@ -83,14 +83,19 @@ SUITE = [
 def configure(parser):
     parser.add_argument("--quick", action="store_true",
                         help="the quick suite (under ~2 minutes on 2 ranks); default: the full suite")
-    parser.add_argument("--output", default=os.path.join("results", "check.h5"), metavar="PATH",
-                        help="check file (HDF5; default results/check.h5); the scenes' result files go "
-                             "to a folder beside it named after it")
+    parser.add_argument("--output", metavar="PATH",
+                        help="check file (HDF5; default results/check.h5, with --coverage "
+                             "results/coverage.h5); the scenes' result files go to a folder beside it")
     parser.add_argument("--force", action="store_true", help="overwrite an existing check file")
     parser.add_argument("--only", metavar="NAMES", help="comma-separated check names to run (see --list)")
     parser.add_argument("--list", action="store_true", help="list the checks and their scenes, and exit")
     parser.add_argument("--scale", type=float, default=1.0, metavar="F",
                         help="multiply every scene's realisations by F (errors shrink like 1/sqrt(F))")
+    parser.add_argument("--coverage", action="store_true",
+                        help="instead of the suite: rerun the coverage scenes over many seeds and compare each "
+                             "headline estimate's scatter with its quoted error (--only: coverage scene names)")
+    parser.add_argument("--seeds", type=int, default=64, metavar="N",
+                        help="seeds per coverage scene (default 64: the ratio to about +-0.09)")
 
 
 def _selected(args):
@@ -115,9 +120,16 @@ def main(args, comm):
     from ..store import check_writable
 
     root = comm.Get_rank() == 0
-    mode = "quick" if args.quick else "full"
     if not args.scale > 0:
         raise RunError(f"--scale: must be > 0, got {args.scale:g}")
+    if args.coverage:
+        from . import coverage
+
+        args.output = args.output or os.path.join("results", "coverage.h5")
+        collective(comm, lambda: check_writable(args.output, overwrite=args.force) if root else None)
+        return coverage.main(args, comm)
+    args.output = args.output or os.path.join("results", "check.h5")
+    mode = "quick" if args.quick else "full"
     checks = _selected(args)
     scale = args.scale * (1.0 if args.quick else FULL_FACTOR)
     out_dir = scene_dir(args.output)
