@@ -6,7 +6,7 @@ BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed
 NP     ?= 2
 
-.PHONY: install run test test-slow test-all bench check check-full cost clean
+.PHONY: install run test test-slow test-all bench check check-full coverage cost clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -42,6 +42,10 @@ check: $(STAMP)
 # The full suite (16x the realisations, more sweep points; ~8 minutes on 2 cores) -> results/check-full.h5:
 check-full: $(STAMP)
 	$(BIN)/mpirun -n $(NP) $(BIN)/mcwave check --force --output results/check-full.h5 $(CHECK_ARGS)
+
+# Error bars against the scatter over 64 seeds, every headline estimate (~5 min) -> results/coverage.h5:
+coverage: $(STAMP)
+	$(BIN)/mpirun -n $(NP) $(BIN)/mcwave check --coverage --force $(CHECK_ARGS)
 
 # What accuracy costs for one scene: make cost SCENE=jobs/wave_frozen.toml
 SCENE ?= jobs/default.toml
