@@ -184,32 +184,41 @@ NEGATIVE_RTOL = 1e-12  # a value counts as negative below -NEGATIVE_RTOL * mean 
 
 
 @njit(cache=True)
+def tension_floor(field, i0, i1):
+    """Per realisation, NEGATIVE_RTOL times the mean |field| over sites [i0, i1): a value
+    below minus this is tension beyond round-off."""
+    B = field.shape[1]
+    floor = np.zeros(B)
+    for i in range(i0, i1):
+        for b in range(B):
+            floor[b] += abs(field[i, b])
+    for b in range(B):
+        floor[b] *= NEGATIVE_RTOL / (i1 - i0)
+    return floor
+
+
+@njit(inline="always")
+def count_tension(out, b, v, floor, cuts):
+    """Count v in column b of out: row 0 if below -floor, row j if below -cuts[j-1]."""
+    if v < -floor:
+        out[0, b] += 1.0
+    for j in range(cuts.shape[0]):
+        if v < -cuts[j]:
+            out[j + 1, b] += 1.0
+
+
+@njit(cache=True)
 def negative_levels(field, i0, i1, cuts):
     """Fractions of sites i0 <= i < i1 per realisation b (shape (1 + len(cuts), B)): row 0
     with field[i, b] < -NEGATIVE_RTOL * mean |field[., b]| over the region, row j with
     field[i, b] < -cuts[j-1]. Sites are visited in order, whatever B."""
-    L, B = field.shape
-    nc = cuts.shape[0]
-    scale = np.zeros(B)
+    B = field.shape[1]
+    floor = tension_floor(field, i0, i1)
+    out = np.zeros((cuts.shape[0] + 1, B))
     for i in range(i0, i1):
         for b in range(B):
-            scale[b] += abs(field[i, b])
-    out = np.zeros((nc + 1, B))
-    n = i1 - i0
-    for b in range(B):
-        scale[b] *= NEGATIVE_RTOL / n
-    for i in range(i0, i1):
-        for b in range(B):
-            v = field[i, b]
-            if v < -scale[b]:
-                out[0, b] += 1.0
-            for j in range(nc):
-                if v < -cuts[j]:
-                    out[j + 1, b] += 1.0
-    for j in range(nc + 1):
-        for b in range(B):
-            out[j, b] /= n
-    return out
+            count_tension(out, b, field[i, b], floor[b], cuts)
+    return out / (i1 - i0)
 
 
 _NO_CUTS = np.zeros(0)

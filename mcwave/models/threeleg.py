@@ -18,7 +18,7 @@ from numba import njit
 
 from .. import rng
 from ..scene import Dist
-from .base import NEGATIVE_RTOL, Model, negative_levels, skewed_arrays, weighted_site_sums
+from .base import Model, count_tension, negative_levels, skewed_arrays, tension_floor, weighted_site_sums
 
 
 @njit(inline="always")
@@ -86,15 +86,9 @@ def tensile_levels(F, X, key, rid0, n, p_lo, p_hi, i0, i1, cuts):
     that are tensile, shape (1 + len(cuts), B): row 0 with R or Lg below -NEGATIVE_RTOL
     times the region's mean |Ft|, row j below -cuts[j-1] (absolute)."""
     B = F.shape[1]
-    nc = cuts.shape[0]
     kn = rng.layer_key(key, n)
-    scale = np.zeros(B)
-    for i in range(i0, i1):
-        for b in range(B):
-            scale[b] += abs(F[i, b])
-    for b in range(B):
-        scale[b] *= NEGATIVE_RTOL / (i1 - i0)
-    out = np.zeros((nc + 1, B))
+    floor = tension_floor(F, i0, i1)
+    out = np.zeros((cuts.shape[0] + 1, B))
     for i in range(i0, i1):
         ki = rng.site_key(kn, i)
         for b in range(B):
@@ -102,16 +96,9 @@ def tensile_levels(F, X, key, rid0, n, p_lo, p_hi, i0, i1, cuts):
             if p_hi > p_lo:
                 p = p_lo + (p_hi - p_lo) * rng.uniform01(ki, rid0 + b)
             a = (1.0 - p) * F[i, b]
-            for leg in (0.5 * (a + X[i, b]), 0.5 * (a - X[i, b])):
-                if leg < -scale[b]:
-                    out[0, b] += 1.0
-                for j in range(nc):
-                    if leg < -cuts[j]:
-                        out[j + 1, b] += 1.0
-    for j in range(nc + 1):
-        for b in range(B):
-            out[j, b] /= 2.0 * (i1 - i0)
-    return out
+            count_tension(out, b, 0.5 * (a + X[i, b]), floor[b], cuts)
+            count_tension(out, b, 0.5 * (a - X[i, b]), floor[b], cuts)
+    return out / (2.0 * (i1 - i0))
 
 
 class ThreeLegModel(Model):
