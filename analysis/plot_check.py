@@ -67,7 +67,7 @@ def plot_cR(g, out):
             vb = eps[sel] ** 2 / 3
             line = ax.plot(ce, _g(b, "curve_second")[k][1:] / (ce**2 / 3), "-", label=f"grid second order, tau={t}")
             ax.plot(ce, _g(b, "curve_si")[k][1:] / (ce**2 / 3), ":", color=line[0].get_color(),
-                    label=f"physics.md Si formula, tau={t}")
+                    label=f"docs/physics.md 6.4 Si formula, tau={t}")
             if "curve_cells" in b:
                 ax.plot(ce, _g(b, "curve_cells")[k][1:] / (ce**2 / 3), "--", color=line[0].get_color(),
                         label=f"continuum cells formula, tau={t}")
@@ -90,7 +90,7 @@ def plot_broadening(g, out):
         depth = _g(d, "depth")
         ax.errorbar(depth, _g(d, "dw2"), _g(d, "dw2_se"), fmt="o", color="k", label="measured - same scheme, no noise")
         ax.plot(depth, _g(d, "dw2_bourret"), "-s", label="lattice Bourret (engine cells)")
-        ax.plot(np.r_[0, depth], np.r_[0, _g(d, "dw2_formula")], "--", label="physics.md 2 Gamma n")
+        ax.plot(np.r_[0, depth], np.r_[0, _g(d, "dw2_formula")], "--", label="docs/physics.md 6.5: 2 Gamma n")
         ax.set_xlabel("depth n (layers)")
         ax.set_ylabel("w^2 - w0^2 (sites^2)")
         ax.set_title(d.attrs.get("title", n))

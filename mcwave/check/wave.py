@@ -103,7 +103,7 @@ def _continuum_block(eps, r, ell, tau):
     from .. import theory as T
 
     vb = T.vbar2_uniform(eps)
-    return (("physics.md 6.4: 1 - vbar2[1 - Si(A)/A] (flat spectrum)", T.cR_block(vb, r, ell, tau)),
+    return (("docs/physics.md 6.4: 1 - vbar2[1 - Si(A)/A] (flat spectrum)", T.cR_block(vb, r, ell, tau)),
             ("continuum cells (1-|t|/tau)(1-|x|/ell)", T.cR_cells_block(vb, r, ell, tau)),
             ("continuum time, lattice cells spectrum",
              T.cR_bourret(r, T.spectrum_lattice_cells(vb, ell), T.time_block(tau))))
@@ -232,7 +232,7 @@ def _analyse_peaks(runs, mode):
                             "lattice Bourret, engine cells", valid=inc, scene=name, reason=why or ("" if inc else
                             f"next order (k->0 resummation moves it by {trunc_c:.2g}) exceeds half the error")))
             rows.append(Row("peaks", f"peak speed / no noise, {tag}", float(val[0]), float(err[0]),
-                            T.cR_frozen(vb), "physics.md 6.2: sqrt(1 - vbar2) (k->0)", role="reference",
+                            T.cR_frozen(vb), "docs/physics.md 6.2: sqrt(1 - vbar2) (k->0)", role="reference",
                             valid=ok, reason=why, scene=name))
         ins = ok and trunc_s <= TRUNCATION_FRACTION * err[1]
         q = f"broadening 2 Gamma: w^2 - w0^2 = 2 Gamma n, {tag}"
@@ -242,7 +242,7 @@ def _analyse_peaks(runs, mode):
         # the Gamma of docs/physics.md 6.5 is the k -> 0 limit: meant for loads much wider than the cells
         wide = wl >= 4 * w.ell
         rows.append(Row(name, q, float(val[1]), float(err[1]), 2 * gamma_formula,
-                        "physics.md 6.5: 2 Gamma, Gamma = c0 vbar2 ell/4 (k->0)", role="check" if wide else "reference",
+                        "docs/physics.md 6.5: 2 Gamma, Gamma = c0 vbar2 ell/4 (k->0)", role="check" if wide else "reference",
                         valid=ok, scene=name, reason=why or ("" if wide else "k->0 formula; the load is not wider "
                                                              "than 4 cells")))
         nd = use.size
