@@ -4,7 +4,16 @@ Models (docs/physics.md): the scalar q-model, the random three-leg lattice and t
 stochastic wave equation, and sandpile wedges. See the README for scenes, result
 files and commands.
 """
-from .vectors import prefer_full_width
+import os as _os
+import sys as _sys
+
+if _os.path.basename(_sys.argv[0] if _sys.argv else "") == "mcwave":
+    # the console script: note stop signals before the slow imports below (mcwave.signals)
+    from . import signals as _signals
+
+    _signals.install()
+
+from .vectors import prefer_full_width  # noqa: E402
 
 __version__ = "0.1.0"
 

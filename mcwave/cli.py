@@ -62,7 +62,21 @@ def _normalise(argv):
 
 
 def main(argv=None):
-    """Entry point of the `mcwave` console script; returns the exit code."""
+    """Entry point of the `mcwave` console script; returns the exit code.
+
+    Stop signals are noted from the first line on (mcwave.signals); a caller that passes
+    `argv` (a script, a test) gets its own handlers back afterwards."""
+    from . import signals
+
+    previous = signals.install()
+    try:
+        return _main(argv)
+    finally:
+        if argv is not None:
+            signals.restore(previous)
+
+
+def _main(argv):
     argv = _normalise(sys.argv[1:] if argv is None else argv)
     tool = None
     if argv[0] in TOOLS:
@@ -171,6 +185,7 @@ def _with_cli_target(scene, target):
 def _run(args, comm):
     import time
 
+    from . import signals
     from .ensemble import RunOptions, collective
     from .runner import run_scene
     from .scene import default_scene_path, load_scene
@@ -198,15 +213,21 @@ def _run(args, comm):
     t0 = time.perf_counter()
     for i, s in enumerate(scenes):
         left = None if args.max_time is None else args.max_time - (time.perf_counter() - t0)
-        if left is not None and left <= 0:
+        why = signals.caught_anywhere(comm) or ("--max-time used up" if left is not None and left <= 0 else None)
+        if why:
             if root:
-                print(f"mcwave: --max-time used up; not started: {', '.join(x.source for x in scenes[i:])}",
-                      file=sys.stderr)
+                why = why if why.startswith("--") else f"stopped by {why}"
+                print(f"mcwave: {why}; not started: {', '.join(x.source for x in scenes[i:])}", file=sys.stderr)
             return EXIT_STOPPED
         opts = RunOptions(progress=progress, max_time=left, checkpoint_every=args.checkpoint_every,
                           label=os.path.basename(s.source))
         _, result, sections = run_scene(s, comm, opts, force=args.force, resume=args.resume)
         stopped = comm.bcast(root and not result.complete and "target" not in result.stop_reason, root=0)
+        if stopped and root and "before any block" in result.stop_reason:
+            rest = "" if i + 1 == len(scenes) else f"; not started: {', '.join(x.source for x in scenes[i + 1:])}"
+            print(f"mcwave: {s.source}: {result.stop_reason.replace(' before any block', '')} before it started; "
+                  f"nothing written{rest}", file=sys.stderr)
+            return EXIT_STOPPED
         if root and not args.quiet:
             print(run_header(s, result))
             print(table(section_rows(sections)))

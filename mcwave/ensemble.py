@@ -8,12 +8,12 @@ the same error instead of hanging. Because the final estimates merge the block t
 in block-id order, the result does not depend on the number of ranks.
 """
 import math
-import signal
 import sys
 import time
 import traceback
 from dataclasses import dataclass, field
 
+from . import signals
 from .errors import McwaveError, RunError
 from .stats import merge_all
 
@@ -50,29 +50,6 @@ class EnsembleResult:
 
     def merged(self):
         return merge_all(self.ordered())
-
-
-class _Signals:
-    """Turns SIGTERM/SIGINT into a flag checked at the next block boundary."""
-
-    def __init__(self):
-        self.caught = None
-        self.saved = {}
-
-    def __enter__(self):
-        for s in (signal.SIGTERM, signal.SIGINT):
-            try:
-                self.saved[s] = signal.signal(s, self._handle)
-            except ValueError:  # not the main thread
-                pass
-        return self
-
-    def _handle(self, signum, frame):
-        self.caught = signal.Signals(signum).name
-
-    def __exit__(self, *exc):
-        for s, h in self.saved.items():
-            signal.signal(s, h)
 
 
 def _describe(exc):
@@ -115,37 +92,40 @@ def run_ensemble(plan, comm, opts=None, done=None, on_checkpoint=None):
     compile_s = max(comm.allgather(collective(comm, lambda: _timed(plan.warmup))))
     t_run = time.perf_counter()
     result = EnsembleResult(blocks, n_blocks, False, "", size, resumed=resumed)
+    early = signals.caught_anywhere(comm)       # during start-up: stop before any block
+    if early:
+        result.stop_reason = f"stopped by {early} before any block"
+        pending = []
     last_checkpoint = time.perf_counter()
     progress = _Progress(plan, opts, len(blocks)) if rank == 0 and opts.progress else None
-    with _Signals() as sig:
-        for r0 in range(0, len(pending), size):
-            mine = pending[r0 + rank] if r0 + rank < len(pending) else None
+    for r0 in range(0, len(pending), size):
+        mine = pending[r0 + rank] if r0 + rank < len(pending) else None
+        try:
+            payload, err = (mine, plan.compute_block(mine) if mine is not None else None), None
+        except Exception as e:  # noqa: BLE001 - sent to root, raised everywhere
+            payload, err = (mine, None), _describe(e)
+        gathered = comm.gather((payload, err, signals.caught()), root=0)
+        decision = None
+        if rank == 0:
             try:
-                payload, err = (mine, plan.compute_block(mine) if mine is not None else None), None
-            except Exception as e:  # noqa: BLE001 - sent to root, raised everywhere
-                payload, err = (mine, None), _describe(e)
-            gathered = comm.gather((payload, err, sig.caught), root=0)
-            decision = None
-            if rank == 0:
-                try:
-                    decision = _decide(gathered, blocks, opts, t_run, r0 + size >= len(pending))
-                    if progress:
-                        progress.update(len(blocks))
-                    if decision[0] == "go" and opts.checkpoint_every is not None and on_checkpoint \
-                            and time.perf_counter() - last_checkpoint >= opts.checkpoint_every:
-                        _finish_timings(result, plan, compile_s, t_start, t_run)
-                        on_checkpoint(result)
-                        last_checkpoint = time.perf_counter()
-                except Exception as e:  # noqa: BLE001 - every rank must hear of it
-                    decision = ("error", _describe(e).splitlines()[0])
-            decision = comm.bcast(decision, root=0)
-            if decision[0] == "error":
+                decision = _decide(gathered, blocks, opts, t_run, r0 + size >= len(pending))
                 if progress:
-                    progress.close()
-                raise RunError(decision[1])
-            if decision[0] == "stop":
-                result.stop_reason = decision[1]
-                break
+                    progress.update(len(blocks))
+                if decision[0] == "go" and opts.checkpoint_every is not None and on_checkpoint \
+                        and time.perf_counter() - last_checkpoint >= opts.checkpoint_every:
+                    _finish_timings(result, plan, compile_s, t_start, t_run)
+                    on_checkpoint(result)
+                    last_checkpoint = time.perf_counter()
+            except Exception as e:  # noqa: BLE001 - every rank must hear of it
+                decision = ("error", _describe(e).splitlines()[0])
+        decision = comm.bcast(decision, root=0)
+        if decision[0] == "error":
+            if progress:
+                progress.close()
+            raise RunError(decision[1])
+        if decision[0] == "stop":
+            result.stop_reason = decision[1]
+            break
     if progress:
         progress.close()
     if rank != 0:
@@ -154,7 +134,10 @@ def run_ensemble(plan, comm, opts=None, done=None, on_checkpoint=None):
     if result.complete and not result.stop_reason:
         result.stop_reason = "complete"
     _finish_timings(result, plan, compile_s, t_start, t_run)
-    if on_checkpoint:
+    if on_checkpoint and not early:      # stopped before any block: nothing to write
+        from .plan import inject_fault
+
+        inject_fault("final")
         on_checkpoint(result)
     return result
 

@@ -201,7 +201,7 @@ class Plan:
 
     def compute_block(self, block_id):
         """Block tallies {observable: tally} of one block, realisations in id order."""
-        _inject_fault(block_id)
+        inject_fault(block_id)
         start, stop = self.scene.ensemble.block_range(block_id)
         tallies = self.new_tallies()
         step = self.scene.ensemble.batch
@@ -259,14 +259,20 @@ def check_memory(need):
                          f"or fewer blocks (a larger ensemble.block)")
 
 
-def _inject_fault(block_id):
-    """Fault injection for the MPI failure tests: MCWAVE_INJECT_FAULT = "raise:B" raises
-    in block B, "exit:B" kills the rank computing it without a word. Unset in real runs."""
+def inject_fault(where):
+    """Fault injection for the failure tests: MCWAVE_INJECT_FAULT = "raise:B" raises in
+    block B, "exit:B" kills the rank computing it without a word, "signal:final" sends root
+    a SIGTERM as it starts the final write. Unset in real runs."""
     spec = os.environ.get("MCWAVE_INJECT_FAULT")
     if not spec:
         return
-    how, _, where = spec.partition(":")
-    if where and int(where) == block_id:
-        if how == "exit":
+    how, _, at = spec.partition(":")
+    if at == str(where):
+        if how == "signal":
+            import signal
+
+            os.kill(os.getpid(), signal.SIGTERM)
+        elif how == "exit":
             os._exit(17)
-        raise RuntimeError(f"injected fault in block {block_id}")
+        else:
+            raise RuntimeError(f"injected fault in block {where}")

@@ -91,4 +91,5 @@ def run_scene(scene, comm, opts=None, force=False, resume=False):
     result = run_ensemble(plan, comm, opts, done=done, on_checkpoint=save if root else None)
     if not root:
         return plan, None, None
-    return plan, result, written["sections"]   # run_ensemble saved the final result last
+    # run_ensemble saved the final result last (nothing, if stopped before any block)
+    return plan, result, written["sections"] if "sections" in written else finalize(plan, result)

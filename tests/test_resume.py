@@ -36,6 +36,45 @@ def start(d, *extra, np_=2):
                             start_new_session=True)
 
 
+def job_pids(root):
+    """The pid of `root` and of every process below it (mpich's hydra starts each rank in
+    a session of its own, so killing mpirun's process group does not reach the ranks)."""
+    children = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+            children.setdefault(ppid, []).append(int(entry))
+    out, todo = [], [root]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        todo += children.get(p, [])
+    return out
+
+
+def ranks_of(proc):
+    """The mcwave rank processes of a job started by `start`."""
+    out = []
+    for p in job_pids(proc.pid)[1:]:
+        try:
+            with open(f"/proc/{p}/cmdline", "rb") as f:
+                cmd = f.read()
+        except OSError:
+            continue
+        if b"mcwave" in cmd and b"mpirun" not in cmd and b"hydra" not in cmd:
+            out.append(p)
+    return out
+
+
+def temporary_exists(d):
+    """Whether root is writing: a file beside out.h5 other than the scene, the result and a lock."""
+    return any(p.name not in ("scene.toml", "out.h5") and not p.name.endswith(".lock") for p in d.iterdir())
+
+
 def wait_for(path, timeout=30, poll=0.005):
     """Wait until `path` exists; False on timeout."""
     t_end = time.time() + timeout
@@ -47,7 +86,12 @@ def wait_for(path, timeout=30, poll=0.005):
 
 
 def kill9(proc):
-    os.killpg(proc.pid, signal.SIGKILL)
+    """kill -9 every process of the job at once (mpirun, its proxy, every rank)."""
+    for p in job_pids(proc.pid):
+        try:
+            os.kill(p, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
     proc.communicate(timeout=30)
 
 
@@ -69,8 +113,10 @@ def test_kill9_at_random_moments_then_resume(tmp_path):
         assert wait_for(d / "out.h5"), "no first checkpoint"
         if kind == "random":
             time.sleep(rs.uniform(0.0, 1.5))
-        else:   # kill while root is writing a later checkpoint: its .tmp file exists
-            wait_for(d / "out.h5.tmp", poll=0.0005)
+        else:   # kill while root is writing a later checkpoint: its temporary file exists
+            t_end = time.time() + 30
+            while not temporary_exists(d) and time.time() < t_end:
+                time.sleep(0.0005)
             time.sleep(rs.uniform(0.0, 0.004))
         kill9(proc)
         out = d / "out.h5"
@@ -194,3 +240,98 @@ def test_failing_rank_aborts_the_job_and_keeps_the_checkpoint(tmp_path, how, blo
     r = mcwave(["run", "--quiet", "--resume", "scene.toml"], cwd=d, np_=2)
     assert r.returncode == 0, r.stderr
     assert_files_identical(ref, d / "out.h5")
+
+
+# ---- stop signals at every moment (mcwave.signals)
+
+def test_sigterm_to_one_rank_stops_the_whole_job(tmp_path):
+    """A signal delivered to a single rank (not to mpirun) stops every rank at the next
+    block boundary, with a checkpoint that resumes to the same bits."""
+    ref = reference_file(tmp_path)
+    d = tmp_path / "one"
+    d.mkdir()
+    (d / "scene.toml").write_text(SLOW_SCENE)
+    proc = start(d, "--checkpoint-every", "0.2")
+    assert wait_for(d / "out.h5")
+    ranks = ranks_of(proc)
+    assert len(ranks) == 2, ranks
+    os.kill(ranks[-1], signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 3, err
+    assert "stopped by SIGTERM" in err and "BAD TERMINATION" not in out + err
+    r = mcwave(["run", "--quiet", "--resume", "scene.toml"], cwd=d, np_=2)
+    assert r.returncode == 0, r.stderr
+    assert_files_identical(ref, d / "out.h5")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_during_start_up_exits_3_with_one_line(tmp_path, sig):
+    """Before the first block (imports, MPI start-up, numba's cache): exit 3, one line, no
+    traceback, no hang, nothing written."""
+    d = tmp_path / "early"
+    d.mkdir()
+    (d / "scene.toml").write_text(SLOW_SCENE)
+    proc = start(d)
+    time.sleep(0.3)
+    os.kill(proc.pid, sig)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 3, err
+    lines = [x for x in err.splitlines() if x.startswith("mcwave")]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert f"stopped by {signal.Signals(sig).name}" in lines[0]
+    assert "before it started; nothing written" in lines[0] or "not started: scene.toml" in lines[0]
+    assert not (d / "out.h5").exists()
+
+
+def test_signal_during_the_final_write_finishes_it(tmp_path):
+    """A SIGTERM landing as root starts the final write: the write completes (the result is
+    whole and equal to an uninterrupted run) and the job exits 0; in a queue the next scene
+    does not start and the job exits 3, naming it."""
+    ref = reference_file(tmp_path)
+    d = tmp_path / "final"
+    d.mkdir()
+    (d / "scene.toml").write_text(SLOW_SCENE)
+    (d / "second.toml").write_text(SLOW_SCENE.replace("out.h5", "second.h5"))
+    env = dict(os.environ, MCWAVE_INJECT_FAULT="signal:final")
+    r = subprocess.run([MPIRUN, "-n", "2", os.path.join(BIN, "mcwave"), "run", "--quiet", "scene.toml"],
+                       cwd=d, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert_files_identical(ref, d / "out.h5")
+    assert status(d / "out.h5")[0] == "complete"
+    (d / "out.h5").unlink()
+    r = subprocess.run([MPIRUN, "-n", "2", os.path.join(BIN, "mcwave"), "run", "--quiet", "scene.toml",
+                        "second.toml"], cwd=d, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 3, r.stderr
+    assert_files_identical(ref, d / "out.h5")
+    assert not (d / "second.h5").exists() and "second.toml" in r.stderr
+
+
+@pytest.mark.slow
+def test_sigterm_at_random_moments_always_leaves_a_result_or_a_resumable_checkpoint(tmp_path):
+    """20 SIGTERMs to mpirun at random moments of a run (start-up, the block loop,
+    checkpoints, the final write): the job exits 0 with the complete result, or 3 with a
+    checkpoint (or, before the first block, nothing) that resumes bitwise equal."""
+    ref = reference_file(tmp_path)
+    t0 = time.time()
+    r = mcwave(["run", "--quiet", "--force", "scene.toml"], cwd=ref.parent, np_=2)
+    assert r.returncode == 0
+    wall = time.time() - t0
+    rs = random.Random(12)
+    codes = []
+    for trial in range(20):
+        d = tmp_path / f"t{trial}"
+        d.mkdir()
+        (d / "scene.toml").write_text(SLOW_SCENE)
+        proc = start(d, "--checkpoint-every", "0.1")
+        # from 0.1 s: the first ~50 ms are the interpreter's own start-up, before mcwave runs
+        time.sleep(rs.uniform(0.1, wall + 0.3))
+        os.kill(proc.pid, signal.SIGTERM)
+        out, err = proc.communicate(timeout=120)
+        assert proc.returncode in (0, 3), (trial, proc.returncode, err)
+        assert "Traceback" not in err and "BAD TERMINATION" not in out + err, err
+        codes.append(proc.returncode)
+        if proc.returncode == 3:
+            r = mcwave(["run", "--quiet", "--resume", "scene.toml"], cwd=d, np_=2)
+            assert r.returncode == 0, r.stderr
+        assert_files_identical(ref, d / "out.h5")
+    assert codes.count(3) >= 5
