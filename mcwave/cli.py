@@ -77,6 +77,8 @@ def main(argv=None):
 
 
 def _main(argv):
+    from . import signals
+
     argv = _normalise(sys.argv[1:] if argv is None else argv)
     tool = None
     if argv[0] in TOOLS:
@@ -96,6 +98,10 @@ def _main(argv):
                 _show(args.file)
             return 0
         return _run(args, comm)
+    except signals.Stopped as e:
+        if root:
+            print(f"mcwave: {e}", file=sys.stderr)
+        return EXIT_STOPPED
     except McwaveError as e:
         if root:
             print(f"mcwave: error: {e}", file=sys.stderr)

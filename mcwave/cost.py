@@ -27,7 +27,7 @@ import tomllib
 import h5py
 import numpy as np
 
-from . import tomlw
+from . import signals, tomlw
 from .ensemble import RunOptions, collective
 from .errors import RunError
 from .observables.base import MAX_JACKKNIFE_GROUPS, jackknife_groups
@@ -205,6 +205,7 @@ def main(args, comm):
     opts = RunOptions(checkpoint_every=1e9, label="cost")
     t0 = time.perf_counter()
     plan, result, sections = run_scene(base, comm, opts, force=True)
+    signals.stop_if_caught(comm, "mcwave cost interrupted; no cost file written")
     rep = None
     if root:
         rep = _statistics(plan, result, sections)
@@ -216,6 +217,7 @@ def main(args, comm):
             s = parse_scene(refined_text(scene, f, n_disc, os.path.join(work, f"grid{f}.h5")),
                             source=f"{scene.source} x{f}")
             runs.append(run_scene(s, comm, opts, force=True))
+            signals.stop_if_caught(comm, "mcwave cost interrupted; no cost file written")
         if root:
             rep["disc"] = _discretisation(runs, levels, rep["quantities"])
     if root:

@@ -50,3 +50,16 @@ def caught_anywhere(comm):
     names = [n for n in comm.allgather(caught()) if n]
     return names[0] if names else None
 
+
+
+class Stopped(Exception):
+    """A tool (check, cost, coverage) stops its queue on a stop signal; the CLI prints the
+    message as one line and exits 3."""
+
+
+def stop_if_caught(comm, what):
+    """Raise Stopped on every rank if any rank of `comm` noted a stop signal (collective);
+    `what` says what is left undone."""
+    name = caught_anywhere(comm)
+    if name:
+        raise Stopped(f"stopped by {name}; {what}")

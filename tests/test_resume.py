@@ -335,3 +335,14 @@ def test_sigterm_at_random_moments_always_leaves_a_result_or_a_resumable_checkpo
             assert r.returncode == 0, r.stderr
         assert_files_identical(ref, d / "out.h5")
     assert codes.count(3) >= 5
+
+
+def test_a_stop_signal_stops_the_tools_queue_too(tmp_path):
+    """mcwave check stops after the scene in hand: exit 3, one line, no check file."""
+    env = dict(os.environ, MCWAVE_INJECT_FAULT="signal:final")
+    r = subprocess.run([MPIRUN, "-n", "2", os.path.join(BIN, "mcwave"), "check", "--quick", "--only", "negative",
+                        "--output", str(tmp_path / "c.h5")], cwd=tmp_path, env=env, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 3, r.stderr
+    assert r.stderr.count("mcwave:") == 1 and "stopped by SIGTERM" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "c.h5").exists()

@@ -115,6 +115,7 @@ def scene_dir(output):
 
 
 def main(args, comm):
+    from .. import signals
     from ..ensemble import RunOptions, collective
     from ..runner import run_scene
     from ..store import check_writable
@@ -155,6 +156,7 @@ def main(args, comm):
                 sys.stderr.write(f"\rcheck {c.name}: {lab} ...".ljust(60))
                 sys.stderr.flush()
             plan, result, sections = run_scene(s, comm, RunOptions(label=lab), force=True)
+            signals.stop_if_caught(comm, f"check {c.name} interrupted at {lab}; no check file written")
             runs[lab] = Run(s, plan, result, sections, time.perf_counter() - ts)
 
         def analyse():

@@ -59,12 +59,14 @@ def coverage_scene(name, seed, scale=1.0):
 def run_once(scene, comm):
     """Headline (name, value, stderr, exact) of every observable of one run, on root
     (None elsewhere). Nothing is written to disk."""
+    from .. import signals
     from ..ensemble import RunOptions, collective, run_ensemble
     from ..plan import Plan
     from ..runner import finalize
 
     plan = collective(comm, lambda: Plan(scene))
     result = run_ensemble(plan, comm, RunOptions())
+    signals.stop_if_caught(comm, f"coverage interrupted at {scene.source}; no coverage file written")
     if comm.Get_rank() != 0:
         return None
     sections = {s.name: s for s in finalize(plan, result)}
