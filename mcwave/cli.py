@@ -189,14 +189,9 @@ def _with_cli_target(scene, target):
 
 
 def _run(args, comm):
-    import time
-
-    from . import signals
-    from .ensemble import RunOptions, collective
-    from .runner import run_scene
+    from .ensemble import collective
+    from .runner import claim_outputs
     from .scene import default_scene_path, load_scene
-    from .store import check_writable
-    from .summary import run_header, section_rows, table
 
     root = comm.Get_rank() == 0
     for flag, value in (("--max-time", args.max_time), ("--checkpoint-every", args.checkpoint_every)):
@@ -207,14 +202,25 @@ def _run(args, comm):
     scenes = [load_scene(p) for p in paths]
     if target is not None:
         scenes = [_with_cli_target(s, target) for s in scenes]
-    outputs = [os.path.abspath(s.output) for s in scenes]
-    for i, o in enumerate(outputs):
-        if o in outputs[:i]:
-            raise RunError(f"{scenes[i].source}: output.path {scenes[i].output} is also the output of "
-                           f"{scenes[outputs.index(o)].source}")
-    if not args.resume:
-        collective(comm, lambda: [check_writable(s.output, overwrite=args.force) for s in scenes]
-                   if root else None)
+    # every output resolved, checked and locked (root) before anything runs
+    locks = collective(comm, lambda: claim_outputs(scenes, args.force, args.resume) if root else None)
+    try:
+        return _run_queue(args, comm, scenes, locks)
+    finally:
+        for lock in locks or ():
+            lock.release()
+
+
+def _run_queue(args, comm, scenes, locks):
+    """Run the scenes of a queue in turn, each holding its output's lock (root)."""
+    import time
+
+    from . import signals
+    from .ensemble import RunOptions
+    from .runner import run_scene
+    from .summary import run_header, section_rows, table
+
+    root = comm.Get_rank() == 0
     progress = root and not args.quiet and (args.progress or stderr_is_terminal())
     t0 = time.perf_counter()
     for i, s in enumerate(scenes):
@@ -227,7 +233,12 @@ def _run(args, comm):
             return EXIT_STOPPED
         opts = RunOptions(progress=progress, max_time=left, checkpoint_every=args.checkpoint_every,
                           label=os.path.basename(s.source))
-        _, result, sections = run_scene(s, comm, opts, force=args.force, resume=args.resume)
+        lock = locks[i] if root else None
+        try:
+            _, result, sections = run_scene(s, comm, opts, force=args.force, resume=args.resume, lock=lock)
+        finally:
+            if lock is not None:
+                lock.release()             # the next job on this output may start now
         stopped = comm.bcast(root and not result.complete and "target" not in result.stop_reason, root=0)
         if stopped and root and "before any block" in result.stop_reason:
             rest = "" if i + 1 == len(scenes) else f"; not started: {', '.join(x.source for x in scenes[i + 1:])}"

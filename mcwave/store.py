@@ -11,8 +11,9 @@ Layout (README, "Result files"):
     /<obs>/<name>_stderr  their standard errors
     /summary          the summary table (label, value, stderr, reference, note)
 
-Every write goes to PATH.tmp and is renamed over PATH, so an interrupted write never
-leaves a damaged file behind.
+Every write goes to a temporary file of its own next to PATH (mcwave.outputs: created
+exclusively, never through a link) renamed over PATH, so an interrupted write never leaves a
+damaged file behind.
 """
 import datetime
 import functools
@@ -25,6 +26,8 @@ import numpy as np
 
 from . import __version__
 from .errors import RunError
+from .outputs import check_target, resolve
+from .outputs import write_h5 as _write_h5
 from .stats import Counts, Extreme, Moments
 
 FORMAT = "mcwave-result"
@@ -108,32 +111,37 @@ def scene_attrs(scene):
     return out
 
 
-def check_writable(path, overwrite=False):
-    """Raise RunError unless `path` can be (over)written; touches nothing on disk."""
-    if os.path.isdir(path):
-        raise RunError(f"output.path: {path} is a directory")
-    if os.path.exists(path) and not overwrite:
-        raise RunError(f"output.path: {path} exists; pass --force to overwrite it or --resume to continue it")
-    parent = os.path.dirname(os.path.abspath(path))
-    probe = parent
-    while not os.path.exists(probe):
-        probe = os.path.dirname(probe)
-    if not os.path.isdir(probe) or not os.access(probe, os.W_OK | os.X_OK):
-        raise RunError(f"output.path: cannot write to {parent} (no permission or not a directory)")
+def check_writable(path, overwrite=False, existing_ok=False):
+    """Raise RunError unless `path` can be (over)written (see outputs.check_target);
+    leaves nothing on disk. Returns the resolved path, the one to write."""
+    real = resolve(path)
+    check_target(path, real, overwrite=overwrite, existing_ok=existing_ok)
+    return real
+
+
+def write_h5(path, fill, key="output.path"):
+    """Write any HDF5 file safely (outputs.write_h5), the path resolved first."""
+    _write_h5(resolve(path), fill, key)
 
 
 def write_result(path, scene, result, sections, status):
-    """Write the whole result file atomically (root only)."""
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = path + ".tmp"
-    try:
-        with h5py.File(tmp, "w") as f:
-            _write(f, scene, result, sections, status)
-        os.replace(tmp, path)
-    except OSError as e:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise RunError(f"output.path: cannot write {path}: {e.strerror or e}") from None
+    """Write the whole result file atomically (root only) at `path`, already resolved."""
+    _write_h5(path, lambda f: _write(f, scene, result, sections, status))
+
+
+def check_format(f, path, what="--resume"):
+    """Refuse a result file of another format or of a format version this code does not know."""
+    fmt, version = f.attrs.get("format"), f.attrs.get("format_version")
+    if isinstance(version, np.generic):
+        version = version.item()
+    if fmt != FORMAT:
+        raise RunError(f"{what}: {path} is not an mcwave result file (format {fmt!r}); refusing to touch it")
+    if version != FORMAT_VERSION:
+        newer = isinstance(version, int) and version > FORMAT_VERSION
+        shown = version if isinstance(version, int) else repr(version)
+        raise RunError(f"{what}: {path} has format_version {shown}, "
+                       f"{'newer than' if newer else 'unknown to'} this mcwave (which writes "
+                       f"{FORMAT_VERSION}); refusing to touch it")
 
 
 def _write(f, scene, result, sections, status):
