@@ -33,7 +33,7 @@ from .errors import RunError
 from .observables.base import MAX_JACKKNIFE_GROUPS, jackknife_groups
 from .runner import run_scene
 from .scene import load_scene, parse_scene
-from .store import check_writable, provenance
+from .store import check_writable, provenance, write_h5
 
 LEVELS = (1, 2, 4)
 DEFAULT_EPS = (1e-2, 1e-3, 1e-4)     # relative errors
@@ -322,36 +322,36 @@ def report_text(scene, rep):
 
 
 def _write(path, scene, rep, n_ranks):
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = path + ".tmp"
-    with h5py.File(tmp, "w") as f:
-        f.attrs.update({"format": "mcwave-cost", "scene_source": scene.source, "model": scene.kind,
-                        "core_s_per_realisation": rep["core_s_per_realisation"], "wall_s": rep["wall_s"]})
-        f.attrs.update(provenance(n_ranks))
-        f.create_dataset("scene", data=scene.text)
-        g = f.create_group("statistical")
-        g.create_dataset("realisations", data=rep["n"])
-        g.create_dataset("core_seconds", data=rep["n"] * rep["core_s_per_realisation"])
-        names = [label(q) for q in rep["quantities"]]
-        g.create_dataset("quantities", data=np.array(names, dtype=h5py.string_dtype()))
-        g.create_dataset("stderr", data=rep["errs"])
-        g.create_dataset("rate", data=np.array([r for r, _ in rep["rates"]]))
-        g.create_dataset("rate_stderr", data=np.array([e for _, e in rep["rates"]]))
-        g.create_dataset("value", data=np.array([v for v, _ in rep["values"]]))
-        disc = rep.get("disc")
-        if disc:
-            d = f.create_group("discretisation")
-            d.create_dataset("levels", data=np.array(disc["levels"]))
-            d.create_dataset("core_s_per_realisation", data=np.array(disc["core_s_per_realisation"]))
-            for name, x in disc["quantities"].items():
-                qg = d.create_group(name)
-                for k in ("values", "stderr", "diffs", "diff_stderr"):
-                    qg.create_dataset(k, data=np.array(x[k]))
-                if x["richardson"]:
-                    p, qi, errs, measured = x["richardson"]
-                    qg.attrs.update({"order": p, "order_measured": measured, "continuum": qi})
-                    qg.create_dataset("grid_error", data=np.array(errs))
-        dt = np.dtype([("quantity", h5py.string_dtype()), ("eps", "f8"), ("grid", "f8"),
-                       ("realisations", "f8"), ("core_seconds", "f8"), ("note", h5py.string_dtype())])
-        f.create_dataset("table", data=np.array(rep["table"], dtype=dt))
-    os.replace(tmp, path)
+    write_h5(path, lambda f: _fill(f, scene, rep, n_ranks), key="--output")
+
+
+def _fill(f, scene, rep, n_ranks):
+    f.attrs.update({"format": "mcwave-cost", "scene_source": scene.source, "model": scene.kind,
+                    "core_s_per_realisation": rep["core_s_per_realisation"], "wall_s": rep["wall_s"]})
+    f.attrs.update(provenance(n_ranks))
+    f.create_dataset("scene", data=scene.text)
+    g = f.create_group("statistical")
+    g.create_dataset("realisations", data=rep["n"])
+    g.create_dataset("core_seconds", data=rep["n"] * rep["core_s_per_realisation"])
+    names = [label(q) for q in rep["quantities"]]
+    g.create_dataset("quantities", data=np.array(names, dtype=h5py.string_dtype()))
+    g.create_dataset("stderr", data=rep["errs"])
+    g.create_dataset("rate", data=np.array([r for r, _ in rep["rates"]]))
+    g.create_dataset("rate_stderr", data=np.array([e for _, e in rep["rates"]]))
+    g.create_dataset("value", data=np.array([v for v, _ in rep["values"]]))
+    disc = rep.get("disc")
+    if disc:
+        d = f.create_group("discretisation")
+        d.create_dataset("levels", data=np.array(disc["levels"]))
+        d.create_dataset("core_s_per_realisation", data=np.array(disc["core_s_per_realisation"]))
+        for name, x in disc["quantities"].items():
+            qg = d.create_group(name)
+            for k in ("values", "stderr", "diffs", "diff_stderr"):
+                qg.create_dataset(k, data=np.array(x[k]))
+            if x["richardson"]:
+                p, qi, errs, measured = x["richardson"]
+                qg.attrs.update({"order": p, "order_measured": measured, "continuum": qi})
+                qg.create_dataset("grid_error", data=np.array(errs))
+    dt = np.dtype([("quantity", h5py.string_dtype()), ("eps", "f8"), ("grid", "f8"),
+                   ("realisations", "f8"), ("core_seconds", "f8"), ("note", h5py.string_dtype())])
+    f.create_dataset("table", data=np.array(rep["table"], dtype=dt))

@@ -143,15 +143,11 @@ def report(results, seeds, times, total):
 
 
 def write(path, results, seeds, times, total, n_ranks):
-    import os
-
     import h5py
 
-    from ..store import provenance
+    from ..store import provenance, write_h5
 
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = path + ".tmp"
-    with h5py.File(tmp, "w") as f:
+    def fill(f):
         f.attrs.update({"format": "mcwave-coverage", "seeds": seeds, "first_seed": FIRST_SEED,
                         "ratio_range": list(RATIO_RANGE), "z_bias": Z_BIAS, "wall_s": total})
         f.attrs.update(provenance(n_ranks))
@@ -164,7 +160,7 @@ def write(path, results, seeds, times, total, n_ranks):
                 d.create_dataset("stderr", data=np.asarray(r["errors"]))
                 d.attrs.update({k: r[k] for k in ("ratio", "ratio_se", "mean", "mean_se", "exact", "bias_z",
                                                   "verdict", "reason")})
-    os.replace(tmp, path)
+    write_h5(path, fill, key="--output")
     return path
 
 

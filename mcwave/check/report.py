@@ -1,6 +1,5 @@
 """The check table as text, and the check file (HDF5)."""
 import math
-import os
 
 import numpy as np
 
@@ -73,37 +72,32 @@ def write_check(path, rows, data, timing, total, mode, plans, n_ranks):
     arrays the plots need), /scenes/<label> (scene text and result file), timing."""
     import h5py
 
-    from ..store import provenance
+    from ..store import provenance, write_h5
 
-    os.makedirs(os.path.dirname(os.path.abspath(path)) or ".", exist_ok=True)
-    tmp = path + ".tmp"
     s = h5py.string_dtype()
     dt = np.dtype([("check", s), ("quantity", s), ("theory", s), ("prediction", "f8"), ("se_theory", "f8"),
                    ("measured", "f8"), ("stderr", "f8"), ("z", "f8"), ("verdict", s), ("reason", s),
                    ("role", s), ("time_s", "f8"), ("scene", s)])
     table = np.array([(r.check, r.quantity, r.theory, r.prediction, r.se_theory, r.measured, r.se, r.zscore,
                        r.verdict, r.reason, r.role, r.time_s, r.scene) for r in rows], dtype=dt)
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs.update({"format": FORMAT, "format_version": FORMAT_VERSION, "mode": mode, "total_s": total,
-                            "z_agree": Z_AGREE})
-            f.attrs.update(provenance(n_ranks))
-            f.create_dataset("table", data=table)
-            _write_tree(f.create_group("checks"), data)
-            sg = f.create_group("scenes")
-            for c, scenes in plans:
-                for lab, sc in scenes:
-                    ds = sg.create_dataset(lab, data=sc.text)
-                    ds.attrs.update({"check": c.name, "result": sc.output,
-                                     "wall_s": timing.get(c.name, {}).get("scenes", {}).get(lab, math.nan)})
-            tg = f.create_group("timing")
-            for k, v in timing.items():
-                tg.attrs[k] = v["wall_s"]
-        os.replace(tmp, path)
-    except OSError as e:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise RunError(f"--output: cannot write {path}: {e.strerror or e}") from None
+
+    def fill(f):
+        f.attrs.update({"format": FORMAT, "format_version": FORMAT_VERSION, "mode": mode, "total_s": total,
+                        "z_agree": Z_AGREE})
+        f.attrs.update(provenance(n_ranks))
+        f.create_dataset("table", data=table)
+        _write_tree(f.create_group("checks"), data)
+        sg = f.create_group("scenes")
+        for c, scenes in plans:
+            for lab, sc in scenes:
+                ds = sg.create_dataset(lab, data=sc.text)
+                ds.attrs.update({"check": c.name, "result": sc.output,
+                                 "wall_s": timing.get(c.name, {}).get("scenes", {}).get(lab, math.nan)})
+        tg = f.create_group("timing")
+        for k, v in timing.items():
+            tg.attrs[k] = v["wall_s"]
+
+    write_h5(path, fill, key="--output")
     return path
 
 
