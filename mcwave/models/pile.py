@@ -297,7 +297,7 @@ class PileModel(Model):
         if self.L < need:
             raise SceneError(
                 f"lattice.width: {self.L} does not cover the pile's base 2 c H = "
-                f"{2 * s.c * self.height / self.dx:.1f} sites (H = depth * dz = {self.height:.6g}) "
+                f"{2 * s.c * self.height / self.dx:.6g} sites (H = depth * dz = {self.height:.6g}) "
                 f"plus {PAD} empty cells each side: need width >= {need}")
 
     # ---- state and kernels

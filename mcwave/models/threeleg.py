@@ -18,6 +18,7 @@ from numba import njit
 
 from .. import rng
 from ..scene import Dist
+from ..errors import SceneError
 from .base import Model, count_tension, negative_levels, skewed_arrays, tension_floor, weighted_site_sums
 
 
@@ -117,6 +118,13 @@ class ThreeLegModel(Model):
     @property
     def c0_cells(self):
         return math.sqrt(1.0 - self.spec.p.mean)
+
+    def check(self):
+        super().check()
+        if self.scene.observables.response and not self.spec.p.mean < 1.0:
+            raise SceneError("model.p: <p> = 1 sends all of every grain's force down its middle leg: "
+                             "c0 = sqrt(1 - <p>) tan(psi) = 0, no rays, and c_R and the peak estimates "
+                             "(which divide by c0) are undefined; the response needs <p> < 1")
 
     def diffusion_cells(self):
         # per-peak variance ~ p n / 2 (E5); the largest p bounds the spread of one realisation

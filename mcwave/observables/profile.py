@@ -73,8 +73,30 @@ class Profile(Observable):
                              f"centre value uses two cells each side), got {self.depths[0]}")
         m = self.model
         self.spec = m.spec
+        self._check_cells()
         self.rho = self.scene.load.gravity
         self.z = np.asarray(self.depths, dtype=np.float64) * m.dz
+
+    def _check_cells(self):
+        """The centre value reads two cells each side of the axis, so at every recorded depth
+        the pile must cover them: pile_cells gives ceil(h - 1/2) cells a side, h = c n dz / dx,
+        so h > 3/2 at the shallowest depth. With dz = courant dx / max(l+, |l-|) that is
+        n courant c / max(l+, |l-|) > 3/2; for fpa (l+ l- = -1, l+ = tan(pi/4 - phi/2))
+        c / |l-| = (1 - sin phi) / sin phi, so phi < arcsin(1 / (1 + 3 / (2 courant n)))."""
+        m, s, n = self.model, self.spec, self.depths[0]
+        h = s.c * n * m.dz / m.dx
+        i0, i1 = m.pile_cells(n)
+        if i1 - i0 >= 4:
+            return
+        need = int(math.floor(1.5 * m.dx / (s.c * m.dz))) + 1
+        hint = f"record depths >= {need}"
+        if s.closure == "fpa":
+            limit = math.degrees(math.asin(1.0 / (1.0 + 1.5 / (s.courant * n))))
+            hint = f"use phi < {limit:.4g} degrees at this depth and courant, or " + hint
+        raise SceneError(f"model.phi: at the shallowest recorded depth n = {n} the pile's half-base c z covers "
+                         f"{h:.3g} cells (phi = {math.degrees(s.phi):.6g} degrees, c = {s.c:.4g}, dz = courant dx "
+                         f"/ max(l+, |l-|) = {m.dz:.3g}), and the profile needs more than 1.5 (two cells each "
+                         f"side of the axis); {hint}")
 
     def new_tally(self):
         t = {}
