@@ -10,18 +10,31 @@ import argparse
 import os
 import sys
 
-from .errors import McwaveError, RunError
+from .errors import McwaveError, RunError, one_line
 
 TOOLS = {"bench": "throughput of every kernel against plain numpy, and on 2 ranks",
          "check": "simulation against theory, side by side, with verdicts",
          "cost": "how the error of a scene's estimates falls with computing time"}
 COMMANDS = ("run", "show") + tuple(TOOLS)
 EXIT_STOPPED = 3   # stopped cleanly before the end (signal, --max-time): resume later
+EXIT_BROKEN_PIPE = 141   # stdout closed by its reader: what a shell reports for SIGPIPE
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors as one line `mcwave: error: ...` and exit code 2 (no usage
+    block), printed by rank 0 only when run under an MPI launcher."""
+
+    def error(self, message):
+        rank = next((os.environ[k] for k in ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "PMIX_RANK")
+                     if k in os.environ), "0")
+        if rank.strip() in ("", "0"):
+            print(f"mcwave: error: {one_line(f'{message} (see {self.prog} --help)')}", file=sys.stderr)
+        self.exit(2)
 
 
 def _parser():
-    p = argparse.ArgumentParser(prog="mcwave", description="Monte Carlo of stress propagation "
-                                "in granular media (q-model, three-leg lattice, stochastic wave equation).")
+    p = _Parser(prog="mcwave", description="Monte Carlo of stress propagation "
+                "in granular media (q-model, three-leg lattice, stochastic wave equation).")
     sub = p.add_subparsers(dest="command")
     r = sub.add_parser("run", help="run scenes in turn (default: the built-in default scene)")
     r.add_argument("scenes", nargs="*", metavar="SCENE.toml")
@@ -49,7 +62,7 @@ def _tool_parser(name):
     import importlib
 
     module = importlib.import_module(f"mcwave.{name}")
-    p = argparse.ArgumentParser(prog=f"mcwave {name}", description=TOOLS[name])
+    p = _Parser(prog=f"mcwave {name}", description=TOOLS[name])
     module.configure(p)
     return module, p
 
@@ -104,8 +117,13 @@ def _main(argv):
         return EXIT_STOPPED
     except McwaveError as e:
         if root:
-            print(f"mcwave: error: {e}", file=sys.stderr)
+            print(f"mcwave: error: {one_line(e)}", file=sys.stderr)
         return 2
+    except BrokenPipeError:      # the reader of stdout went away (`mcwave run ... | head`)
+        _discard_stdout()
+        if comm.Get_size() > 1:  # the other ranks may wait in the next scene: end them too
+            comm.Abort(EXIT_BROKEN_PIPE)
+        return EXIT_BROKEN_PIPE
     except Exception:
         import traceback
 
@@ -117,11 +135,41 @@ def _main(argv):
 
 
 def _show(path):
+    """Print the summary of a result file. Only a readable regular file is opened (a
+    directory, FIFO or device is refused unopened); a reader that closes the pipe early
+    (`mcwave show FILE | head`) ends it quietly."""
+    import stat
+
     from .store import open_result
     from .summary import describe_file
 
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError) as e:
+        raise RunError(f"{path}: cannot read result file ({getattr(e, 'strerror', None) or e})") from None
+    if not stat.S_ISREG(st.st_mode):
+        what = "a directory" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+        raise RunError(f"{path}: not a result file ({what})")
+    if not os.access(path, os.R_OK):
+        raise RunError(f"{path}: cannot read result file (permission denied)")
     with open_result(path) as f:
-        print(describe_file(f))
+        text = describe_file(f)
+    try:
+        print(text)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _discard_stdout()
+
+
+def _discard_stdout():
+    """After the reader of stdout went away: send what is still buffered to /dev/null, so
+    that flushing at exit raises nothing."""
+    try:
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.stdout.fileno())
+        os.close(fd)
+    except (OSError, ValueError):
+        pass
 
 
 MPI_LAUNCHERS = ("mpiexec", "mpirun", "orterun", "prterun")
@@ -151,11 +199,13 @@ def stderr_is_terminal():
 
 def parse_target(text):
     """--target OBS.NAME=SE (absolute) or OBS.NAME=P% (relative)."""
+    from .errors import shorten
     from .scene import Target
 
     quantity, sep, bound = text.partition("=")
+    name = quantity.partition(".")[2]
     try:
-        if not sep:
+        if not sep or quantity.count(".") != 1 or not quantity.split(".")[0] or not name:
             raise ValueError
         if bound.endswith("%"):
             value = float(bound[:-1]) / 100.0
@@ -167,7 +217,7 @@ def parse_target(text):
             raise ValueError
     except ValueError:
         raise RunError(f"--target: expected OBSERVABLE.NAME=STDERR or OBSERVABLE.NAME=PERCENT%, "
-                       f"got {text!r}") from None
+                       f"got {shorten(repr(text))}") from None
     return target
 
 

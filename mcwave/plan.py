@@ -16,7 +16,7 @@ import os
 import numpy as np
 from numba import njit
 
-from . import rng
+from . import environment, rng
 from .errors import RunError, SceneError
 from .models import model_for
 from .observables import diagnostics_for, observables_for
@@ -98,6 +98,7 @@ class Plan:
     """Everything needed to compute blocks of a scene."""
 
     def __init__(self, scene):
+        environment.check()     # the MCWAVE_* variables, validated like scene keys
         self.scene = scene
         self.model = model_for(scene)
         self.depths = scene.observables.depths
@@ -237,9 +238,9 @@ class Plan:
 
 def available_memory():
     """Bytes this process may use: MCWAVE_MEMORY_LIMIT if set, else MemAvailable."""
-    limit = os.environ.get("MCWAVE_MEMORY_LIMIT")
-    if limit:
-        return float(limit)
+    limit = environment.memory_limit()
+    if limit is not None:
+        return limit
     try:
         with open("/proc/meminfo") as f:
             for line in f:

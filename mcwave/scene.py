@@ -6,7 +6,9 @@ returns a frozen `Scene` or raises `SceneError` naming the offending key. The fu
 key reference is in the README ("Scene files").
 """
 import dataclasses
+import math
 import os
+import stat
 from dataclasses import dataclass, field
 from importlib import resources
 
@@ -15,7 +17,7 @@ try:
 except ImportError:  # Python 3.10
     import tomli as tomllib
 
-from .errors import SceneError
+from .errors import SceneError, shorten
 from .schema import Table
 
 MODEL_KINDS = ("threeleg", "qmodel", "wave", "pile")
@@ -23,6 +25,15 @@ OBSERVABLES = ("response", "negative", "histogram", "correlation", "profile")
 PILE_CLOSURES = ("bcc", "osl", "fpa")
 PILE_LIMITERS = ("none", "minmod", "superbee", "mc", "vanleer")
 MAX_SEED = 2**63 - 1
+MAX_SCENE_BYTES = 1 << 20      # a scene file is a page of TOML; anything larger is refused unread
+# The smallest load a scene may have, other than 0: 2^-242 (about 1.4e-73). Every tallied quantity
+# is a load times factors of order one, and the tallies keep second moments; the correlation
+# tallies C = y y', a product of two stresses, and its square: the load's fourth power. With
+# loads >= 2^-242 that stays >= 2^-968, a normal float with 53 bits to spare, so nothing a run
+# stores underflows (a point load spreads over at most the width: |point| / width counts).
+TINY_LOAD = 2.0**-242
+MAX_OVERLOAD = 1e60            # the overload's variance and fourth moment stay finite
+GRID_RANGE = (1e-6, 1e6)       # dx, c0, c: spacings and speeds, so dz and every length is normal
 
 
 @dataclass(frozen=True)
@@ -236,12 +247,33 @@ def default_scene_path():
 
 
 def load_scene(path):
-    """Read and validate a scene file; raises SceneError naming the problem."""
+    """Read and validate a scene file; raises SceneError naming the problem.
+
+    Only a regular file of at most MAX_SCENE_BYTES is read: a FIFO, a device (/dev/zero)
+    or a directory is refused before reading (the file is opened non-blocking, so a FIFO
+    without a writer does not hang the open)."""
     try:
-        with open(path, "rb") as f:
-            raw = f.read()
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except OSError as e:
         raise SceneError(f"{path}: cannot read scene ({e.strerror or e})") from None
+    except ValueError:    # a NUL in the name
+        raise SceneError(f"{path}: cannot read scene (the file name contains a NUL character)") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            what = "a directory" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+            raise SceneError(f"{path}: cannot read scene ({what})")
+        if st.st_size > MAX_SCENE_BYTES:
+            raise SceneError(f"{path}: scene file is {st.st_size} bytes, more than the limit of "
+                             f"{MAX_SCENE_BYTES} (1 MiB)")
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            raw = f.read(MAX_SCENE_BYTES + 1)
+    except OSError as e:
+        raise SceneError(f"{path}: cannot read scene ({e.strerror or e})") from None
+    finally:
+        os.close(fd)
+    if len(raw) > MAX_SCENE_BYTES:
+        raise SceneError(f"{path}: scene file is more than the limit of {MAX_SCENE_BYTES} bytes (1 MiB)")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
@@ -254,6 +286,10 @@ def parse_scene(text, source="<string>"):
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"{source}: TOML syntax error: {e}") from None
+    except RecursionError:
+        raise SceneError(f"{source}: TOML syntax error: tables or arrays nested too deeply") from None
+    except ValueError as e:     # an integer of more digits than Python converts (4300)
         raise SceneError(f"{source}: TOML syntax error: {e}") from None
     try:
         scene = _build(Table(data, ""), text, source)
@@ -297,7 +333,7 @@ def _dist(t, lo, hi, kinds=("fixed", "uniform")):
             raise SceneError(f"{t.key('hi')}: must be >= {t.key('lo')} ({a:g}), got {b:g}")
         d = Dist("uniform", a, b)
     else:
-        d = Dist("exponential", t.number("mean", lo=0.0, lo_open=True))
+        d = Dist("exponential", t.number("mean", lo=0.0, lo_open=True, hi=hi))
     t.finish()
     return d
 
@@ -319,9 +355,9 @@ def _model(t):
 
 
 def _wave(t):
-    c0 = t.number("c0", 1.0, lo=0.0, lo_open=True, hi=1e6)
-    r = t.number("courant", 0.5, lo=0.0, lo_open=True, hi=1.0)
-    dx = t.number("dx", 1.0, lo=0.0, lo_open=True, hi=1e6)
+    c0 = t.number("c0", 1.0, lo=GRID_RANGE[0], hi=GRID_RANGE[1])
+    r = t.number("courant", 0.5, lo=GRID_RANGE[0], hi=1.0)
+    dx = t.number("dx", 1.0, lo=GRID_RANGE[0], hi=GRID_RANGE[1])
     eps, ell, tau = _noise(t.sub("noise", {}))
     if r * r * (1.0 + eps) > 1.0 + 1e-12:
         raise SceneError(f"model.courant: CFL violated: courant^2 * (1 + noise.amplitude) = "
@@ -344,15 +380,13 @@ def _noise(n):
         tau = tau_raw
     else:
         raise SceneError(f"{n.key('tau')}: expected a positive integer (layers) or \"frozen\", "
-                         f"got {tau_raw!r}")
+                         f"got {shorten(repr(tau_raw))}")
     n.finish()
     return eps, ell, tau
 
 
 def _pile(t):
     """model.kind = "pile": geometry, closure, grid and noise of a 2D sandpile."""
-    import math
-
     from .pile.closed_form import characteristic_slopes, fpa_params, slip_plane_c0sq
 
     if t.has("phi") == t.has("c"):
@@ -365,7 +399,7 @@ def _pile(t):
         phi = math.radians(deg)
         c = 1.0 / math.tan(phi)
     else:
-        c = t.number("c", lo=0.0, lo_open=True, hi=1e6)
+        c = t.number("c", lo=GRID_RANGE[0], hi=GRID_RANGE[1])
         phi = math.atan(1.0 / c)
     closure = t.string("closure", choices=PILE_CLOSURES)
     given = [k for k in ("c0", "c0sq", "slip_plane") if t.has(k)]
@@ -388,9 +422,9 @@ def _pile(t):
                              f"(got {', '.join(given) or 'none'})")
         c0_key = given[0]
         if c0_key == "c0":
-            c0sq = t.number("c0", lo=0.0, lo_open=True, hi=1e6) ** 2
+            c0sq = t.number("c0", lo=GRID_RANGE[0], hi=GRID_RANGE[1]) ** 2
         elif c0_key == "c0sq":
-            c0sq = t.number("c0sq", lo=0.0, lo_open=True, hi=1e12)
+            c0sq = t.number("c0sq", lo=GRID_RANGE[0] ** 2, hi=GRID_RANGE[1] ** 2)
         else:
             slip_plane = t.boolean("slip_plane")
             if not slip_plane:
@@ -400,10 +434,11 @@ def _pile(t):
                 raise SceneError(f"{t.key('mu')}: no slip-plane closure for mu tan(phi) = "
                                  f"{mu * math.tan(phi):.6g} >= 1 (c0^2 would be <= 0)")
             c0sq = slip_plane_c0sq(phi, mu)
-    courant = t.number("courant", 0.9, lo=0.0, lo_open=True, hi=1.0)
-    dx = t.number("dx", 1.0, lo=0.0, lo_open=True, hi=1e6)
+    courant = t.number("courant", 0.9, lo=GRID_RANGE[0], hi=1.0)
+    dx = t.number("dx", 1.0, lo=GRID_RANGE[0], hi=GRID_RANGE[1])
     limiter = t.string("limiter", "mc", choices=PILE_LIMITERS)
     eps, ell, tau = _noise(t.sub("noise", {}))
+    _check_slopes(t, closure, c0_key, c0sq, mu, phi)
     lp, lm = characteristic_slopes(math.sqrt(c0sq), mu)
     if not c > lp * (1.0 + 1e-12):
         raise SceneError(f"{t.key(c0_key)}: the wedge is ill-posed: the characteristic through the apex "
@@ -420,6 +455,28 @@ def _pile(t):
     return Pile(closure, phi, c, c0sq, mu, slip_plane, courant, dx, limiter, eps, ell, tau)
 
 
+# l+ = (mu + sqrt(mu^2 + 4 c0^2)) / 2 (pile/closed_form.py, models/pile.py, the solver) cancels
+# for mu < 0: l+ ~ c0^2/|mu| comes out with a relative error ~ 2^-53 mu^2 / c0^2, and is 0 (then
+# l- = -c0^2/l+ divides by zero) once mu^2 > 2^53 c0^2. Refused where that error would pass 1e-8.
+MAX_MU_OVER_C0 = math.sqrt(1e-8 * 2.0**53)     # about 9.5e3
+
+
+def _check_slopes(t, closure, c0_key, c0sq, mu, phi):
+    """Refuse closures whose apex ray slope l+ cannot be computed to 8 digits."""
+    if mu >= 0 or -mu <= MAX_MU_OVER_C0 * math.sqrt(c0sq):
+        return
+    if closure == "fpa":    # mu / c0 = -2 tan(phi)
+        limit = math.degrees(math.atan(0.5 * MAX_MU_OVER_C0))
+        key = t.key("phi") if t.has("phi") else t.key("c")
+        raise SceneError(f"{key}: the fpa closure at phi = {math.degrees(phi):.10g} degrees has |mu| / c0 = "
+                         f"2 tan(phi) = {-mu:.6g}, above {MAX_MU_OVER_C0:.3g}: its apex ray slope l+ would "
+                         f"lose its digits (need phi < {limit:.6g} degrees)")
+    key = t.key("mu") if closure == "osl" and not t.has("slip_plane") else t.key(c0_key)
+    raise SceneError(f"{key}: |mu| / c0 = {-mu / math.sqrt(c0sq):.6g} is above {MAX_MU_OVER_C0:.3g}: the apex ray "
+                     f"slope l+ = (mu + sqrt(mu^2 + 4 c0^2)) / 2 would lose its digits; use a smaller |mu| "
+                     f"or a larger c0")
+
+
 def _lattice(t):
     width = t.integer("width", lo=4, hi=10**8)
     depth = t.integer("depth", lo=1, hi=10**8)
@@ -434,9 +491,17 @@ def _load(t):
     if 0.0 < point_width < 0.1:
         raise SceneError(f"{t.key('point_width')}: must be 0 (a point) or at least 0.1 sites, got {point_width:g}")
     gravity = t.number("gravity", 0.0, lo=0.0)
+    if 0.0 < gravity < TINY_LOAD:
+        raise SceneError(f"{t.key('gravity')}: {gravity:g} is so small that the stresses it makes would "
+                         f"underflow; use 0 or at least {TINY_LOAD:.3g} (2^-242)")
     overload = None
     if t.has("overload"):
-        overload = _dist(t.sub("overload"), None, None, kinds=("fixed", "uniform", "exponential"))
+        o = t.sub("overload")
+        overload = _dist(o, -MAX_OVERLOAD, MAX_OVERLOAD, kinds=("fixed", "uniform", "exponential"))
+        scale = max(abs(overload.a), abs(overload.b))
+        if 0.0 < scale < TINY_LOAD:
+            raise SceneError(f"{o.path}: its values (at most {scale:g}) are so small that the stresses and "
+                             f"their correlation would underflow; use 0 or at least {TINY_LOAD:.3g} (2^-242)")
     t.finish()
     return Load(point, gravity, overload, point_width)
 
@@ -523,6 +588,12 @@ def _check_loads(scene):
     """Each observable needs a load that produces it."""
     load, obs = scene.load, scene.observables
     body = load.gravity > 0 or load.overload is not None
+    least = TINY_LOAD * scene.lattice.width
+    if 0.0 < abs(load.point) < least:
+        raise SceneError(f"load.point: {load.point:g} is so small that the stress per site (at least "
+                         f"|point| / width once spread) would underflow and the estimates with it; use 0 "
+                         f"or |point| >= {least:.3g} (width x 2^-242; the response is per unit load, so "
+                         f"any larger value gives the same)")
     if obs.response and load.point == 0.0:
         raise SceneError("observables.response: needs a point load (set load.point, e.g. 1.0)")
     if obs.histogram is not None and load.gravity == 0.0:

@@ -5,22 +5,37 @@ Every getter takes the table, the key and the dotted path of the table, and rais
 `finish()` can reject the unknown ones.
 """
 import math
+import re
 
-from .errors import SceneError
+from .errors import SceneError, is_control, printable, shorten
 
 _MISSING = object()
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]{1,60}")
 
 
 def _describe(value):
+    """A value as a message shows it: short, on one line."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
-        return repr(value)
+        return repr(value) if len(value) <= 60 and printable(value) == value else f"'{shorten(value)}'"
     if isinstance(value, dict):
         return "a table"
     if isinstance(value, list):
         return "a list"
+    if isinstance(value, int) and abs(value) >= 10**60:
+        return "an integer of more than 60 digits"
     return str(value)
+
+
+def _number(value):
+    """A number inside a range message, as %g."""
+    return _describe(value) if isinstance(value, int) and abs(value) >= 10**60 else f"{value:g}"
+
+
+def _key_text(name):
+    """A key as a message shows it: bare if TOML allows it bare, else quoted, escaped and cut."""
+    return name if _BARE_KEY.fullmatch(name) else f'"{shorten(name)}"'
 
 
 class Table:
@@ -34,6 +49,7 @@ class Table:
         self.seen = set()
 
     def key(self, name):
+        name = _key_text(name)
         return f"{self.path}.{name}" if self.path else name
 
     def has(self, name):
@@ -52,11 +68,17 @@ class Table:
         return Table(self.raw(name, default), self.key(name))
 
     def string(self, name, default=_MISSING, choices=None):
+        """A string without control characters (no NUL, newline, escape, ...: they would end a
+        path early, or rewrite the terminal a summary is printed on; a tab is allowed)."""
         value = self.raw(name, default)
         if not isinstance(value, str):
             raise SceneError(f"{self.key(name)}: expected a string, got {_describe(value)}")
         if choices is not None and value not in choices:
-            raise SceneError(f"{self.key(name)}: {value!r} is not one of {', '.join(map(repr, choices))}")
+            raise SceneError(f"{self.key(name)}: {_describe(value)} is not one of {', '.join(map(repr, choices))}")
+        bad = next((i for i, ch in enumerate(value) if ch != "\t" and is_control(ch)), None)
+        if bad is not None:
+            raise SceneError(f"{self.key(name)}: must not contain control characters, got "
+                             f"'{printable(value[bad])}' at position {bad} of {_describe(value)}")
         return value
 
     def boolean(self, name, default=_MISSING):
@@ -76,7 +98,7 @@ class Table:
         value = self.raw(name, default)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise SceneError(f"{self.key(name)}: expected a number, got {_describe(value)}")
-        value = float(value)
+        value = _float(value)
         if not math.isfinite(value):
             raise SceneError(f"{self.key(name)}: must be finite, got {value}")
         if lo_open and lo is not None and value <= lo:
@@ -99,7 +121,7 @@ class Table:
         if (not isinstance(value, list) or len(value) != 2
                 or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
             raise SceneError(f"{self.key(name)}: expected a list of two numbers, got {_describe(value)}")
-        a, b = float(value[0]), float(value[1])
+        a, b = _float(value[0]), _float(value[1])
         if not (math.isfinite(a) and math.isfinite(b)):
             raise SceneError(f"{self.key(name)}: must be finite, got [{a}, {b}]")
         if not a < b:
@@ -113,8 +135,16 @@ class Table:
             raise SceneError(f"{self.key(unknown[0])}: unknown key")
 
 
+def _float(value):
+    """float(value), infinite for an integer too large for a float (TOML integers are unbounded)."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
+
+
 def _check_range(key, value, lo, hi):
     if lo is not None and value < lo:
-        raise SceneError(f"{key}: must be >= {lo:g}, got {value:g}")
+        raise SceneError(f"{key}: must be >= {lo:g}, got {_number(value)}")
     if hi is not None and value > hi:
-        raise SceneError(f"{key}: must be <= {hi:g}, got {value:g}")
+        raise SceneError(f"{key}: must be <= {hi:g}, got {_number(value)}")

@@ -1,6 +1,8 @@
 """Readable text for the terminal: the summary of a run or of a result file."""
 import math
 
+from .errors import RunError, printable
+
 
 def fmt(value, err=math.nan):
     """'value +- err' with the error to two significant digits."""
@@ -41,37 +43,68 @@ def section_rows(sections):
 
 
 def describe_file(f):
-    """The summary `mcwave show` prints for an open result file."""
+    """The summary `mcwave show` prints for an open result file; RunError naming what is
+    missing or malformed when the file is not a whole mcwave result. Text read from the
+    file is printed with its control characters escaped."""
+    try:
+        return _describe_file(f)
+    except _Missing as e:
+        raise RunError(f"{f.filename}: not a complete mcwave result file: {e}") from None
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError, OSError) as e:
+        raise RunError(f"{f.filename}: damaged mcwave result file ({type(e).__name__}: {e})") from None
+
+
+class _Missing(Exception):
+    pass
+
+
+def _need(obj, name, where):
+    if name not in obj:
+        raise _Missing(f"{where}{name} is missing")
+    return obj[name]
+
+
+def _describe_file(f):
     a = f.attrs
+    for name in ("model", "status", "stop_reason", "seed", "n_ranks"):
+        _need(a, name, "attribute /")
+    for name in ("timing", "ensemble", "summary"):
+        _need(f, name, "/")
     t = f["timing"].attrs
     e = f["ensemble"].attrs
-    out = [f"{f.filename}: {a.get('title') or '(untitled)'}",
-           f"  model {a['model']}, status {a['status']} ({a['stop_reason']}), seed {a['seed']}",
-           f"  {e['blocks_done']}/{e['n_blocks']} blocks of {e['block']} realisations "
-           f"({t.get('realisations', 0)} done) on {a['n_ranks']} rank(s)",
-           f"  wall {t.get('wall_s', math.nan):.2f} s, compile {t.get('compile_s', math.nan):.2f} s, "
-           f"{t.get('site_updates_per_s', math.nan):.3g} site updates/s",
-           f"  mcwave {a['mcwave_version']}, numpy {a['numpy_version']}, numba {a['numba_version']}, "
-           f"mpi4py {a['mpi4py_version']}, h5py {a['h5py_version']}; {a['mpi_library']}",
-           f"  created {a['created']} on {a['host']}", ""]
-    rows = [(r["observable"].decode() if isinstance(r["observable"], bytes) else r["observable"],
-             _s(r["label"]), float(r["value"]), float(r["stderr"]), float(r["reference"]), _s(r["note"]),
-             bool(r["reference_exact"]) if "reference_exact" in r.dtype.names else False)
-            for r in f["summary"][()]]
+    for name in ("blocks_done", "n_blocks", "block"):
+        _need(e, name, "attribute /ensemble/")
+    v = {k: _s(a.get(k, "?")) for k in ("mcwave_version", "numpy_version", "numba_version", "mpi4py_version",
+                                         "h5py_version", "mpi_library", "created", "host")}
+    num = lambda k: float(t.get(k, math.nan))  # noqa: E731
+    out = [f"{printable(f.filename)}: {_s(a.get('title', '')) or '(untitled)'}",
+           f"  model {_s(a['model'])}, status {_s(a['status'])} ({_s(a['stop_reason'])}), seed {_s(a['seed'])}",
+           f"  {_s(e['blocks_done'])}/{_s(e['n_blocks'])} blocks of {_s(e['block'])} realisations "
+           f"({_s(t.get('realisations', 0))} done) on {_s(a['n_ranks'])} rank(s)",
+           f"  wall {num('wall_s'):.2f} s, compile {num('compile_s'):.2f} s, "
+           f"{num('site_updates_per_s'):.3g} site updates/s",
+           f"  mcwave {v['mcwave_version']}, numpy {v['numpy_version']}, numba {v['numba_version']}, "
+           f"mpi4py {v['mpi4py_version']}, h5py {v['h5py_version']}; {v['mpi_library']}",
+           f"  created {v['created']} on {v['host']}", ""]
+    summary = f["summary"][()]
+    rows = [(_s(r["observable"]), _s(r["label"]), float(r["value"]), float(r["stderr"]), float(r["reference"]),
+             _s(r["note"]), bool(r["reference_exact"]) if "reference_exact" in r.dtype.names else False)
+            for r in summary]
     out.append(table(rows) if rows else "(no estimates)")
     out.append("")
     out.append("datasets:")
     for name in f:
-        if name in ("scene", "timing", "ensemble", "blocks", "summary"):
+        if name in ("scene", "timing", "ensemble", "blocks", "summary") or not hasattr(f[name], "items"):
             continue
         for k, ds in f[name].items():
-            if k.endswith("_stderr"):
+            if k.endswith("_stderr") or not hasattr(ds, "shape"):
                 continue
             err = " +- stderr" if f"{k}_stderr" in f[name] else ""
-            out.append(f"  /{name}/{k} {ds.shape}{err} [{ds.attrs.get('units', '')}] "
-                       f"{ds.attrs.get('description', '')}")
+            out.append(f"  /{printable(name)}/{printable(k)} {ds.shape}{err} [{_s(ds.attrs.get('units', ''))}] "
+                       f"{_s(ds.attrs.get('description', ''))}")
     return "\n".join(out)
 
 
 def _s(x):
-    return x.decode() if isinstance(x, bytes) else str(x)
+    """A value read from a file as printable text."""
+    return printable(x.decode("utf-8", "replace") if isinstance(x, bytes) else str(x))
