@@ -203,3 +203,49 @@ def test_fit_peak_exact_for_a_gaussian_and_continuous():
     mb, wb = peaks.fit_peak(below, 60, 200)
     ma, wa = peaks.fit_peak(above, 60, 200)
     assert abs(mb - ma) < 1e-6 and abs(wb - wa) < 1e-6
+
+
+# ---- refusals of c_R (issue 12): never a number with an error bar where it means nothing
+
+
+def test_buried_mean_refuses_c_R(tmp_path):
+    """White noise eps = 0.99 at the CFL limit: the mean is buried in noise, so c_R and every
+    window's c_R are NaN with the note, not a number with a tiny error bar."""
+    s, sec = run(tmp_path, f'kind = "wave"\ncourant = {1 / math.sqrt(1.99)!r}\nnoise = {{amplitude = 0.99, ell = 1, tau = 1}}',
+                 "width = 256\ndepth = 100", "point = 1.0", "depths = [50, 100]\nresponse = true",
+                 "realisations = 256\nblock = 16\nseed = 1")
+    resp = sec["response"]
+    q = resp.quantities
+    assert resp.attrs["mean_buried_in_noise"] is True
+    assert np.isnan(q["c_R"].data).all() and np.isnan(q["c_R"].stderr).all()
+    assert np.isnan(q["c_R_windows"].data).all() and np.isnan(q["c_R_windows"].stderr).all()
+    assert resp.attrs["c_R_note"] == "REFUSED: mean response buried in noise"
+    row = next(r for r in resp.rows if r.label.startswith("c_R ("))
+    assert row.note == "REFUSED: mean response buried in noise" and not row.exact
+    with open_result(s.output) as f:
+        assert np.isnan(f["response/c_R"][()]).all()
+
+
+def test_non_positive_c_R_squared_refuses_c_R():
+    """If <J> does not grow (c_R^2 <= 0, here forced by flipping the moments' sign), c_R is
+    NaN with a note saying so, never a negative or imaginary speed."""
+    from mcwave.observables.base import key
+    from mcwave.plan import Plan
+    from mcwave.stats import merge_all
+
+    s = parse_scene(scene_text('kind = "threeleg"\np = {dist = "uniform", lo = 0.0, hi = 1.0}',
+                               observables="depths = [20, 40]\nresponse = true",
+                               ensemble="realisations = 64\nblock = 16\nseed = 3"))
+    plan = Plan(s)
+    resp = next(o for o in plan.observables if o.name == "response")
+    blocks = [plan.compute_block(b)["response"] for b in range(s.ensemble.n_blocks)]
+    for b in blocks:
+        for di in range(len(s.observables.depths)):
+            b[key("J", di)].mean *= -1.0
+    sec = resp.finalize(merge_all(blocks), blocks)
+    q = sec.quantities
+    assert np.isnan(q["c_R"].data).all() and np.isnan(q["c_R"].stderr).all()
+    assert sec.attrs["c_R_note"].startswith("REFUSED: c_R^2 = -") and "<= 0" in sec.attrs["c_R_note"]
+    assert np.isnan(q["c_R_windows"].data).all()
+    row = next(r for r in sec.rows if r.label.startswith("c_R ("))
+    assert row.note.startswith("REFUSED: c_R^2")

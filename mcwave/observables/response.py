@@ -106,15 +106,18 @@ class Response(Observable):
         return past[0], b
 
     def speeds(self, tally, windows):
-        """c_R (physical: horizontal length per unit depth) on each window (a, b]."""
+        """c_R (physical: horizontal length per unit depth) on each window (a, b]; NaN where
+        c_R^2 <= 0 (no real ray speed)."""
+        m = self.model
+        return np.array([math.sqrt(c2) * m.dx / m.dz if c2 > 0 else math.nan
+                         for c2 in self.squared_speeds(tally, windows)])
+
+    def squared_speeds(self, tally, windows):
+        """c_R^2 in cells per layer, squared, on each window (a, b]: the growth of <J>."""
         m = self.model
         J = {0: 0.0}
         J.update({n: float(tally[key("J", di)].mean[0]) for di, n in enumerate(self.depths)})
-        out = []
-        for a, b in windows:
-            c2 = (J[b] - J[a]) / (m.moment_time(b) - m.moment_time(a))
-            out.append(math.sqrt(c2) * m.dx / m.dz if c2 > 0 else math.nan)
-        return np.array(out)
+        return np.array([(J[b] - J[a]) / (m.moment_time(b) - m.moment_time(a)) for a, b in windows])
 
     # ---- peaks
     def _profiles(self, tally):
@@ -227,6 +230,14 @@ class Response(Observable):
         else:
             c_note = self.c_window[1]
         table, table_err = val["table"], err["table"]
+        c_refused = self._c_refusal(total, head, val["c_R"], err["c_R"], buried, len(blocks))
+        if c_refused:
+            val["c_R"], err["c_R"] = np.array([np.nan]), np.array([np.nan])
+            attrs["c_R_note"] = c_refused
+            c_note = c_refused[len("REFUSED: "):]
+        if buried:       # every window's c_R too
+            val["windows"], err["windows"] = (np.full_like(val["windows"], np.nan),) * 2
+            attrs["c_R_windows_note"] = c_refused
         q["c_R"] = Quantity(val["c_R"], "1", f"renormalised ray speed (horizontal length per unit depth) "
                             f"from the growth of the second moment of <G> ({c_note})", err["c_R"], n,
                             "jackknife over blocks")
@@ -258,8 +269,10 @@ class Response(Observable):
         q["width_clean"] = Quantity(np.where(resolved, 0.5 * (ref[:, 2] + ref[:, 3]), np.nan), "length",
                                     "mean Gaussian width of the baseline's peaks (NaN where not resolved)")
         what = m.baseline_name() + (", exact" if exact else "")
-        rows.append(Row(f"c_R ({c_note})", val["c_R"][0], err["c_R"][0], m.c0 if head else math.nan,
-                        f"reference: c0, {what}" if head else "REFUSED: " + c_note, exact and bool(head)))
+        rows.append(Row(f"c_R ({c_note})" if not c_refused else "c_R (second moments)", val["c_R"][0], err["c_R"][0],
+                        m.c0 if head else math.nan,
+                        c_refused or (f"reference: c0, {what}" if head else "REFUSED: " + c_note),
+                        exact and bool(head) and not c_refused))
         if head and self.scene.kind == "wave":
             rows += self._theory_rows(val["c_R"][0], err["c_R"][0])
         deepest = use[-1] if use.size else None
@@ -271,6 +284,23 @@ class Response(Observable):
             rows.append(Row(f"peak width at n={self.depths[deepest]}", w,
                             0.5 * math.hypot(table_err[deepest, 2], table_err[deepest, 3]),
                             float(q["width_clean"].data[deepest]), f"reference: {what}", exact))
+
+    def _c_refusal(self, total, head, c, c_err, buried, n_blocks):
+        """'REFUSED: ...' when the headline c_R must not be stored as a number: the mean is
+        buried in noise, or c_R^2 <= 0 (on all the data or in a jackknife replicate, where
+        the error of c_R^2 is as large as c_R^2 itself); '' otherwise."""
+        if not head:
+            return ""       # no window: refused with its own reason already
+        if buried:
+            return "REFUSED: mean response buried in noise"
+        c2 = float(self.squared_speeds(total, head)[0])
+        if not c2 > 0:
+            return (f"REFUSED: c_R^2 = {c2:.3g} <= 0 (cells^2 per layer^2): no real ray speed; record deeper "
+                    f"depths or more realisations")
+        if n_blocks >= 2 and not (np.isfinite(c[0]) and np.isfinite(c_err[0])):
+            return ("REFUSED: c_R^2 <= 0 in a jackknife replicate: its error is as large as c_R^2 itself; "
+                    "use more realisations")
+        return ""
 
     def headline(self, section):
         q, exact = section.quantities, self.model.mean_equals_baseline()
@@ -307,8 +337,9 @@ class Response(Observable):
         for name, value, exact, valid, reason in wave_ray_speed(s.noise, s.courant, s.ell, s.tau, a, b, se / m.c0):
             pred = value * m.c0
             z = (c - pred) / se if se > 0 else math.nan
+            z_note = f"z = {z:+.2f}" if math.isfinite(z) else "no z-score: c_R refused" if not math.isfinite(c) else ""
             out.append(Row(f"c_R theory: {name}", pred if valid else math.nan,
-                           note=f"z = {z:+.2f}" if valid else f"out of range: {reason}"))
+                           note=z_note if valid else f"out of range: {reason}"))
         return out
 
 
