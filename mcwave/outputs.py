@@ -1,13 +1,13 @@
 """Output files that nothing can damage: resolved paths, up-front checks, one job per
 output, and writes through a temporary file of our own renamed over the target.
 
-* Every output path is resolved (`os.path.realpath`: symlinks, `..`) once, before a run,
-  and the run writes to the resolved path only; two scenes of a queue that resolve to the
-  same file are refused before anything runs.
-* `check_target` refuses, up front and without leaving anything on disk, a target that
-  exists and is not a regular file, an existing file unless it may be overwritten, and a
-  directory where files cannot be created (read-only, /proc, /sys, no permission): it
-  creates and removes a probe file there (O_EXCL).
+* Every output path is resolved (`os.path.realpath` of its directory: symlinks, `..`) once,
+  before a run, and the run writes to the resolved path only; two scenes of a queue that
+  resolve to the same file are refused before anything runs.
+* `check_target` refuses, up front and without leaving anything on disk, a target that is a
+  symlink (neither followed nor replaced), one that exists and is not a regular file, an
+  existing file unless it may be overwritten, and a directory where files cannot be created
+  (read-only, /proc, /sys, no permission): it creates and removes a probe file there (O_EXCL).
 * `Lock` is an advisory `fcntl.flock` on `PATH.lock` next to the resolved output, held by
   root for the whole run of a scene; the file says which host and pid hold it. A second
   job on the same output is refused at once (`--force` never overrides a live lock); a
@@ -48,9 +48,14 @@ def reason(exc):
 
 
 def resolve(path):
-    """The absolute path with every symlink and `..` resolved (the file a run writes)."""
+    """The absolute path of the file a run writes: its directory with every symlink and
+    `..` resolved, and its own name (a symlink there is refused by check_target, never
+    followed)."""
     try:
-        return os.path.realpath(path)
+        head, tail = os.path.split(path)
+        if tail in ("", ".", ".."):
+            return os.path.realpath(path)
+        return os.path.join(os.path.realpath(head or "."), tail)
     except (OSError, ValueError) as e:
         raise RunError(f"output.path: {path}: cannot resolve it ({reason(e)})") from None
 
@@ -90,6 +95,9 @@ def check_target(shown, path, overwrite=False, existing_ok=False):
     user gave it) that cannot be written: an existing non-regular file, an existing file
     unless `overwrite` (or `existing_ok`, for a resume), a parent that is not a
     directory, or a directory where no file can be created (probed)."""
+    if os.path.islink(path):
+        raise RunError(f"output.path: {shown} is a symbolic link; refusing to write through it or replace it "
+                       f"(give the path of the file itself)")
     try:
         st = os.stat(path)
     except FileNotFoundError:

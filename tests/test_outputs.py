@@ -99,6 +99,22 @@ def test_symlinked_output_writes_the_file_it_resolves_to(tmp_path):
     assert leftovers(tmp_path / "real") == []
 
 
+def test_output_that_is_a_symlink_is_refused(tmp_path):
+    """`out.h5 -> important.txt` planted in a shared directory: neither written through
+    (even with --force) nor replaced; a dangling link likewise."""
+    (tmp_path / "B.toml").write_text(B)
+    (tmp_path / "important.txt").write_text("important\n")
+    os.symlink("important.txt", tmp_path / "out.h5")
+    for flags in ([], ["--force"], ["--resume"]):
+        r = mcwave(["run", "--quiet", *flags, "B.toml"], cwd=tmp_path)
+        assert r.returncode == 2 and "output.path: out.h5 is a symbolic link" in one_line(r.stderr)
+    assert (tmp_path / "important.txt").read_text() == "important\n"
+    os.unlink(tmp_path / "important.txt")
+    r = mcwave(["run", "--quiet", "B.toml"], cwd=tmp_path)
+    assert r.returncode == 2 and "is a symbolic link" in one_line(r.stderr)
+    assert sorted(os.listdir(tmp_path)) == ["B.toml", "out.h5"] and os.path.islink(tmp_path / "out.h5")
+
+
 @pytest.mark.parametrize("force", [False, True], ids=["plain", "force"])
 def test_queue_with_one_file_under_two_names_is_refused_before_anything_runs(tmp_path, force):
     """Reproduction (d): `real/x.h5` and `link/x.h5` are one file; so are `x.h5` and `sub/../x.h5`."""
