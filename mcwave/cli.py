@@ -113,7 +113,7 @@ def _main(argv):
         return _run(args, comm)
     except signals.Stopped as e:
         if root:
-            print(f"mcwave: {e}", file=sys.stderr)
+            _say(str(e))
         return EXIT_STOPPED
     except McwaveError as e:
         if root:
@@ -132,6 +132,11 @@ def _main(argv):
         if comm.Get_size() > 1:
             comm.Abort(1)
         return 1
+
+
+def _say(message):
+    """A notice on stderr (not an error): one bounded line, control characters escaped."""
+    print(f"mcwave: {one_line(message)}", file=sys.stderr)
 
 
 def _show(path):
@@ -279,7 +284,7 @@ def _run_queue(args, comm, scenes, locks):
         if why:
             if root:
                 why = why if why.startswith("--") else f"stopped by {why}"
-                print(f"mcwave: {why}; not started: {', '.join(x.source for x in scenes[i:])}", file=sys.stderr)
+                _say(f"{why}; not started: {', '.join(x.source for x in scenes[i:])}")
             return EXIT_STOPPED
         opts = RunOptions(progress=progress, max_time=left, checkpoint_every=args.checkpoint_every,
                           label=os.path.basename(s.source))
@@ -292,8 +297,8 @@ def _run_queue(args, comm, scenes, locks):
         stopped = comm.bcast(root and not result.complete and "target" not in result.stop_reason, root=0)
         if stopped and root and "before any block" in result.stop_reason:
             rest = "" if i + 1 == len(scenes) else f"; not started: {', '.join(x.source for x in scenes[i + 1:])}"
-            print(f"mcwave: {s.source}: {result.stop_reason.replace(' before any block', '')} before it started; "
-                  f"nothing written{rest}", file=sys.stderr)
+            _say(f"{s.source}: {result.stop_reason.replace(' before any block', '')} before it started; "
+                 f"nothing written{rest}")
             return EXIT_STOPPED
         if root and not args.quiet:
             print(run_header(s, result))
@@ -301,7 +306,6 @@ def _run_queue(args, comm, scenes, locks):
             print()
         if stopped:
             if root:
-                print(f"mcwave: {s.source}: {result.stop_reason}; partial result in {s.output}, "
-                      f"continue with --resume", file=sys.stderr)
+                _say(f"{s.source}: {result.stop_reason}; partial result in {s.output}, continue with --resume")
             return EXIT_STOPPED
     return 0
