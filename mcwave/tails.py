@@ -1,6 +1,5 @@
 """Stress histograms: binning in the kernels' layout, and the tail exponent beta of
 log P(v) ~ -a v^beta (docs/physics.md E3)."""
-import math
 import warnings
 
 import numpy as np
@@ -77,9 +76,3 @@ def tail_fit(centres, counts, total, width, lo, hi, prefactor=0.0, p0=None):
     except (RuntimeError, ValueError):
         return None
     return tuple(float(x) for x in popt)
-
-
-def tail_exponent(centres, counts, total, width, lo, hi, prefactor=0.0, p0=None):
-    """beta of `tail_fit` (nan where the fit is not possible)."""
-    fit = tail_fit(centres, counts, total, width, lo, hi, prefactor, p0)
-    return math.nan if fit is None else fit[2]

@@ -121,7 +121,10 @@ def test_frozen_noise_c_R_is_the_homogenised_speed(tmp_path):
     c, se = q["c_R"].data[0], q["c_R"].stderr[0]
     hom = theory.cR_homogenised(0.3)
     assert abs(c - hom) < 3 * se and se < 5e-4
-    assert abs(c - theory.cR_frozen(theory.vbar2_uniform(0.3))) > 0 and c < 1.0
+    # second order misses the exact homogenised value by 3.8e-4 > se/2: shown as out of range
+    second = next(r for r in resp.rows if r.label.startswith("c_R theory: second order"))
+    assert math.isnan(second.value) and "out of range" in second.note
+    assert abs(hom - theory.cR_frozen(theory.vbar2_uniform(0.3))) > 0.5 * se
     assert list(q["resolved"].data) == [False, True, True, True]
     assert math.isnan(q["peak_right"].data[0]) and np.isfinite(q["peak_right"].data[1:]).all()
     assert resp.attrs["peak_speed_depths"] == [100, 200, 400]

@@ -130,17 +130,26 @@ def test_kill9_at_random_moments_then_resume(tmp_path):
     assert partials >= 3    # the kills did interrupt runs that had checkpointed
 
 
-def test_sigterm_stops_cleanly_with_a_checkpoint(tmp_path):
+@pytest.mark.parametrize("to", ["mpirun", "one rank"])
+def test_sigterm_stops_cleanly_with_a_checkpoint(tmp_path, to):
+    """SIGTERM to mpirun's group (what a batch system sends), or to a single rank only:
+    every rank stops at the next block boundary, exit 3 with one line and no hydra banner,
+    and the checkpoint resumes to the same bits."""
     ref = reference_file(tmp_path)
     d = tmp_path / "term"
     d.mkdir()
     (d / "scene.toml").write_text(SLOW_SCENE)
     proc = start(d, "--checkpoint-every", "0.2")
     assert wait_for(d / "out.h5")
-    os.killpg(proc.pid, signal.SIGTERM)
+    if to == "mpirun":
+        os.killpg(proc.pid, signal.SIGTERM)
+    else:
+        ranks = ranks_of(proc)
+        assert len(ranks) == 2, ranks
+        os.kill(ranks[-1], signal.SIGTERM)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 3, err
-    assert "stopped by SIGTERM" in err and "--resume" in err
+    assert "stopped by SIGTERM" in err and "--resume" in err and "BAD TERMINATION" not in out + err
     st, done = status(d / "out.h5")
     assert st == "partial" and 0 < done < 48
     r = mcwave(["run", "--quiet", "--resume", "scene.toml"], cwd=d, np_=2)
@@ -243,26 +252,6 @@ def test_failing_rank_aborts_the_job_and_keeps_the_checkpoint(tmp_path, how, blo
 
 
 # ---- stop signals at every moment (mcwave.signals)
-
-def test_sigterm_to_one_rank_stops_the_whole_job(tmp_path):
-    """A signal delivered to a single rank (not to mpirun) stops every rank at the next
-    block boundary, with a checkpoint that resumes to the same bits."""
-    ref = reference_file(tmp_path)
-    d = tmp_path / "one"
-    d.mkdir()
-    (d / "scene.toml").write_text(SLOW_SCENE)
-    proc = start(d, "--checkpoint-every", "0.2")
-    assert wait_for(d / "out.h5")
-    ranks = ranks_of(proc)
-    assert len(ranks) == 2, ranks
-    os.kill(ranks[-1], signal.SIGTERM)
-    out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 3, err
-    assert "stopped by SIGTERM" in err and "BAD TERMINATION" not in out + err
-    r = mcwave(["run", "--quiet", "--resume", "scene.toml"], cwd=d, np_=2)
-    assert r.returncode == 0, r.stderr
-    assert_files_identical(ref, d / "out.h5")
-
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_during_start_up_exits_3_with_one_line(tmp_path, sig):

@@ -53,7 +53,8 @@ class Negative(Observable):
         return m.centre - h, m.centre + h + 1
 
     def mean_stress(self, channel, n):
-        """The exact mean stress per site of the region (the scale of the levels)."""
+        """The scale of the levels, fixed by the scene: the exact mean body stress (E2, E7), or
+        the point load spread evenly over the light cone's sites."""
         if channel == "body":
             return self.model.mean_body_stress(n)
         i0, i1 = self.region(channel, n)

@@ -149,10 +149,10 @@ class Response(Observable):
 
     def first_resolved_depth(self):
         """Smallest depth at which the peaks would be resolved (a hint for the user):
-        2 c0 n >= RESOLVED_WIDTHS sqrt(w^2 + D n), w the load's width, D the growth rate of
-        a peak's variance."""
+        2 c0 n >= RESOLVED_WIDTHS sqrt(w^2 + D n), w the load's width, D the model's rough
+        growth rate of a peak's variance (the disorder's broadening included)."""
         m = self.model
-        c, D, w2 = m.c0_cells, m.diffusion_cells() + m.broadening_cells(), self.scene.load.point_width ** 2
+        c, D, w2 = m.c0_cells, m.diffusion_cells(), self.scene.load.point_width ** 2
         k2 = RESOLVED_WIDTHS**2
         # 4 c^2 n^2 - k^2 D n - k^2 w^2 >= 0
         return int(math.ceil((k2 * D + math.sqrt(k2 * k2 * D * D + 16 * c * c * k2 * w2)) / (8 * c * c)))
@@ -269,11 +269,11 @@ class Response(Observable):
         q["width_clean"] = Quantity(np.where(resolved, 0.5 * (ref[:, 2] + ref[:, 3]), np.nan), "length",
                                     "mean Gaussian width of the baseline's peaks (NaN where not resolved)")
         what = m.baseline_name() + (", exact" if exact else "")
-        rows.append(Row(f"c_R ({c_note})" if not c_refused else "c_R (second moments)", val["c_R"][0], err["c_R"][0],
-                        m.c0 if head else math.nan,
-                        c_refused or (f"reference: c0, {what}" if head else "REFUSED: " + c_note),
-                        exact and bool(head) and not c_refused))
-        if head and self.scene.kind == "wave":
+        ok = bool(head) and not c_refused
+        rows.append(Row(f"c_R ({c_note})" if ok else "c_R (second moments)", val["c_R"][0], err["c_R"][0],
+                        m.c0 if ok else math.nan,
+                        f"reference: c0, {what}" if ok else c_refused or "REFUSED: " + c_note, exact and ok))
+        if ok and self.scene.kind == "wave":      # a refused c_R has nothing to compare
             rows += self._theory_rows(val["c_R"][0], err["c_R"][0])
         deepest = use[-1] if use.size else None
         rows.append(Row(f"peak speed (depths {', '.join(str(self.depths[i]) for i in use) or 'none'})", ps[0], ps_err[0],
@@ -306,11 +306,12 @@ class Response(Observable):
         q, exact = section.quantities, self.model.mean_equals_baseline()
         if not self.model.has_rays:
             return [("width", -1, float(q["width_clean"].data[-1]) if exact else math.nan)]
-        ok = np.flatnonzero(q["resolved"].data)
         out = [("c_R", 0, self.model.c0 if exact else math.nan),
                ("peak_speed", 0, float(q["peak_speed_clean"].data[0]) if exact else math.nan)]
-        if ok.size:
-            out.append(("width_right", int(ok[-1]), float(q["width_clean"].data[ok[-1]]) if exact else math.nan))
+        used = section.attrs["peak_speed_depths"]
+        if used:                        # the deepest depth whose peaks were fitted
+            i = list(self.depths).index(used[-1])
+            out.append(("width_right", i, float(q["width_clean"].data[i]) if exact else math.nan))
         return out
 
     def _peak_note(self, use, resolved, failed, buried):
