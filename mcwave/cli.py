@@ -266,6 +266,23 @@ def _run(args, comm):
             lock.release()
 
 
+def balance_note(ensemble, ranks):
+    """A line when the groups do not spread evenly over the ranks (each rank computes its
+    own groups, so the busiest sets the run's time), else None."""
+    import numpy as np
+
+    sizes = ensemble.group_sizes()
+    work = np.array([sizes[r::ranks].sum() for r in range(ranks)])
+    share = work.mean() / work.max()
+    if share >= 0.95:
+        return None
+    idle = int((work == 0).sum())
+    return (f"{ensemble.groups} jackknife groups over {ranks} ranks: the busiest rank has "
+            f"{work.max()} blocks, the mean {work.mean():.3g}" + (f", {idle} ranks have none" if idle else "")
+            + f"; at most {100 * share:.0f}% of the ranks' time is used (set ensemble.groups to a "
+            f"multiple of {ranks}, at most the number of blocks)")
+
+
 def _run_queue(args, comm, scenes, locks):
     """Run the scenes of a queue in turn, each holding its output's lock (root)."""
     import time
@@ -289,6 +306,9 @@ def _run_queue(args, comm, scenes, locks):
         opts = RunOptions(progress=progress, max_time=left, checkpoint_every=args.checkpoint_every,
                           label=os.path.basename(s.source))
         lock = locks[i] if root else None
+        note = balance_note(s.ensemble, comm.Get_size())
+        if root and note and not args.quiet:
+            _say(f"{s.source}: note: {note}")
         try:
             _, result, sections = run_scene(s, comm, opts, force=args.force, resume=args.resume, lock=lock)
         finally:

@@ -1,8 +1,8 @@
 """`mcwave cost SCENE`: what accuracy costs in time, measured on the scene itself.
 
-1. Statistical error against realisations and core-seconds: the scene runs once; its
-   blocks, cut into disjoint groups of 1, 2, 4, ... blocks, give independent estimates
-   whose scatter is the error at that number of realisations; it is fitted to N^rate
+1. Statistical error against realisations and core-seconds: the scene runs once, one
+   block per jackknife group (up to MAX_COST_GROUPS); its groups, cut into disjoint
+   sets of 1, 2, 4, ... groups, give independent estimates whose scatter is the error at that number of realisations; it is fitted to N^rate
    (rate = -1/2 for a healthy estimator) and converted to core-seconds with the
    measured time per realisation (compile time excluded).
 2. Discretisation error (wave equation): the scene is rerun with the grid refined by
@@ -11,7 +11,7 @@
    (cell, noise layer), so every grid sees the *same* medium realisation by
    realisation, and the differences between grids, which share that medium's
    fluctuations, are measured more precisely than the estimates themselves (a paired
-   jackknife over blocks). Richardson's rule gives
+   jackknife over the jackknife groups). Richardson's rule gives
    the order p, the continuum value and each grid's error.
 3. The table: for a range of target errors eps, the grid needed (discretisation error
    below eps/sqrt 2) and the realisations needed (standard error below eps/sqrt 2),
@@ -30,12 +30,13 @@ import numpy as np
 from . import signals, tomlw
 from .ensemble import RunOptions, collective
 from .errors import RunError
-from .observables.base import MAX_JACKKNIFE_GROUPS, jackknife_groups
+from .observables.base import jackknife_groups
 from .runner import run_scene
 from .scene import load_scene, parse_scene
 from .store import check_writable, provenance, write_h5
 
 LEVELS = (1, 2, 4)
+MAX_COST_GROUPS = 1024   # cost runs one block per jackknife group, up to this many groups
 DEFAULT_EPS = (1e-2, 1e-3, 1e-4)     # relative errors
 
 
@@ -72,28 +73,28 @@ def pick(sections, q):
 
 def statistical_curves(plan, result, sections, quantities):
     """The error of each quantity as a function of the number of realisations, measured
-    as the scatter of independent estimates: the blocks are cut into disjoint groups of
-    k = 1, 2, 4, ... blocks (at least 4 groups), each group gives an estimate, and their
-    standard deviation is the error at N = k blocks' realisations. Returns
-    (N[k], error[q, k], m[k]) with m the number of independent estimates behind each
-    error (the full run's own jackknife error, from its `sections`, is the last column)."""
-    from .runner import finalize
+    as the scatter of independent estimates: the jackknife groups (one block each, see
+    refined_text) are cut into disjoint sets of k = 1, 2, 4, ... groups (at least 4
+    sets), each set gives an estimate, and their standard deviation is the error at N = k
+    groups' realisations. Returns (N[k], error[q, k], m[k]) with m the number of
+    independent estimates behind each error (the full run's own jackknife error, from its
+    `sections`, is the last column)."""
+    from .runner import finalize_groups
 
-    ens = plan.scene.ensemble
-    blocks = result.ordered()
+    groups = result.ordered()
+    per_group = result.state.realisations() / len(groups)
     ns, cols, ms = [], [], []
     k = 1
-    while len(blocks) // k >= 4:
-        groups = [blocks[g * k:(g + 1) * k] for g in range(len(blocks) // k)]
-        est = np.array([[pick(finalize(plan, type(result)(dict(enumerate(grp)), k, True, "", 1)), q)[0]
-                         for grp in groups] for q in quantities])
-        ns.append(k * ens.block)
+    while len(groups) // k >= 4:
+        sets = [groups[g * k:(g + 1) * k] for g in range(len(groups) // k)]
+        est = np.array([[pick(finalize_groups(plan, grp), q)[0] for grp in sets] for q in quantities])
+        ns.append(k * per_group)
         cols.append(est.std(axis=1, ddof=1))
-        ms.append(len(groups))
+        ms.append(len(sets))
         k *= 2
-    ns.append(float(ens.realisations_in(result.blocks)))
+    ns.append(float(result.state.realisations()))
     cols.append(np.array([pick(sections, q)[1] for q in quantities]))
-    ms.append(min(len(blocks), MAX_JACKKNIFE_GROUPS))
+    ms.append(len(groups))
     return np.array(ns, dtype=float), np.stack(cols, axis=1), np.array(ms)
 
 
@@ -141,26 +142,32 @@ def refined_text(scene, f, realisations, output):
     obs = d.setdefault("observables", {})
     if "depths" in obs:
         obs["depths"] = [int(n) * f for n in obs["depths"]]
-    d.setdefault("ensemble", {})["realisations"] = realisations
+    e = d.setdefault("ensemble", {})
+    e["realisations"] = realisations
+    e["groups"] = min(-(-realisations // scene.ensemble.block), MAX_COST_GROUPS)   # one block each
     d["output"] = {"path": output}
     d.pop("run", None)
     return tomlw.dumps(d, header=f"{scene.source} refined x{f} by mcwave cost (same physics, dx/{f})")
 
 
 def paired_differences(plans, results, q):
-    """Q(f) and Q(f) - Q(2f) with jackknife errors over the blocks the grids share."""
-    ids = sorted(set.intersection(*[set(r.blocks) for r in results]))
+    """Q(f) and Q(f) - Q(2f) with jackknife errors over the groups the grids share (the
+    grids run the same ensemble, so group g holds the same realisation ids on each)."""
+    states = [r.state for r in results]
+    ids = [g for g in range(states[0].ensemble.groups)
+           if all(st.ensemble.groups == states[0].ensemble.groups and st.counts[g] == states[0].counts[g] > 0
+                  for st in states)]
     obs = q[0]
 
-    def estimator(merged_blocks):
+    def estimator(merged_groups):
         vals = []
-        for plan, tallies in zip(plans, merged_blocks):
+        for plan, tallies in zip(plans, merged_groups):
             o = next(x for x in plan.observables if x.name == obs)
             s = o.finalize(tallies, [tallies])
             vals.append(float(np.atleast_1d(s.quantities[q[1]].data)[q[2]]))
         return np.array(vals + [a - b for a, b in zip(vals[:-1], vals[1:])])
 
-    joined = [{level: r.blocks[i][obs] for level, r in enumerate(results)} for i in ids]
+    joined = [{level: st.tallies[g][obs] for level, st in enumerate(states)} for g in ids]
     return jackknife_groups(joined, lambda merged: estimator([merged[level] for level in range(len(results))]))
 
 
@@ -293,7 +300,7 @@ def _table(rep, eps_list):
 def report_text(scene, rep):
     lines = [f"what accuracy costs: {scene.source} ({scene.kind}), {rep['realisations']} realisations "
              f"on {rep['n_ranks']} rank(s), {rep['core_s_per_realisation']:.3g} core-s per realisation",
-             "", "statistical error against realisations (scatter of independent estimates from groups of blocks)"]
+             "", "statistical error against realisations (scatter of independent estimates from sets of blocks)"]
     lines.append(f"  {'quantity':34s} {'value':>12s} {'stderr':>10s} {'rate (N^r)':>14s}")
     for i, q in enumerate(rep["quantities"]):
         (v, e), (r, re) = rep["values"][i], rep["rates"][i]

@@ -25,6 +25,7 @@ from .scene import Run
 
 CHANNELS = ("point", "body", "fluct")
 MEMORY_FRACTION = 0.8   # of the memory available when the scene is validated
+GROUP_COPIES = 7         # group tallies root may hold at once, per group (memory_estimate)
 BASELINE_OBSERVABLES = ("response", "negative", "profile")   # compared with no disorder
 BASELINE_REALISATIONS = 256   # of a baseline whose loads are random (the run's first ids)
 _DIST_CODES = {"fixed": 0, "uniform": 1, "exponential": 2}
@@ -73,7 +74,7 @@ def baseline_scene(scene, model):
         return None
     random_load = scene.load.overload is not None and scene.load.overload.random
     n = min(scene.ensemble.realisations, BASELINE_REALISATIONS) if random_load else 1
-    ens = dataclasses.replace(scene.ensemble, realisations=n, block=n, batch=min(n, scene.ensemble.batch))
+    ens = dataclasses.replace(scene.ensemble, realisations=n, block=n, batch=min(n, scene.ensemble.batch), groups=1)
     keep = dataclasses.replace(obs, histogram=None, correlation=False)
     return scene.replace(model=model.clean_spec(), observables=keep, ensemble=ens, run=Run())
 
@@ -139,13 +140,14 @@ class Plan:
                              f"choose one of {', '.join(t.observable + '.' + n for n in obs.estimates)}")
 
     def memory_estimate(self):
-        """Bytes root needs at most: the batch state and temporaries, plus every block's
-        tally (kept for the jackknife and checkpoints) and the jackknife's merged groups."""
+        """Bytes root needs at most: the batch state and temporaries, plus the group
+        tallies a few times over (the assembled state, the parts the ranks send, the
+        jackknife's prefix and suffix merges); none of it grows with the realisations."""
         ens = self.scene.ensemble
         K, L, B = len(self.channel_names), self.model.L, ens.batch
         batch = 8.0 * L * B * (self.model.state_arrays(K) + 3)
         tally = float(sum(o.tally_bytes() for o in self.observables))
-        return batch + tally * (ens.n_blocks + 2 * min(ens.n_blocks, 100) + 4)
+        return batch + tally * (GROUP_COPIES * ens.groups + 4)
 
     @property
     def n_layers(self):
@@ -257,7 +259,7 @@ def check_memory(need):
     if need > have:
         raise SceneError(f"ensemble: the run needs about {need / 2**30:.3g} GiB of memory, more than the "
                          f"{have / 2**30:.3g} GiB available; use a smaller lattice or batch, fewer depths, "
-                         f"or fewer blocks (a larger ensemble.block)")
+                         f"or fewer jackknife groups (ensemble.groups)")
 
 
 def inject_fault(where):

@@ -7,19 +7,25 @@ from .errors import McwaveError, RunError
 from .plan import Plan
 from .stopping import TargetRule
 from .outputs import Lock, check_target, remove_dirs, resolve
-from .store import check_format, code_fingerprint, open_result, read_blocks, write_result
+from .store import check_format, code_fingerprint, open_result, read_groups, write_result
 
 
 FINISHED = ("complete", "target_reached")   # statuses a resume has nothing to add to
 
 
 def finalize(plan, result):
-    """Sections of estimates from the done blocks of an EnsembleResult (root)."""
-    blocks = result.ordered()
-    if not blocks:
+    """Sections of estimates from the group tallies of an EnsembleResult (root)."""
+    return finalize_groups(plan, result.ordered())
+
+
+def finalize_groups(plan, groups):
+    """Sections of estimates from group tallies (non-empty, in group order)."""
+    if not groups:
         return []
-    total = result.merged()
-    return [o.finalize(total[o.name], [b[o.name] for b in blocks]) for o in plan.observables]
+    from .stats import merge_all
+
+    total = merge_all(groups)
+    return [o.finalize(total[o.name], [g[o.name] for g in groups]) for o in plan.observables]
 
 
 def _check_header(f, path, scene):
@@ -45,14 +51,14 @@ def check_resumable(path, scene):
 
 
 def load_checkpoint(path, scene):
-    """Block tallies, earlier timings and status of a checkpoint, refused unless it is a
+    """Group tallies, earlier timings and status of a checkpoint, refused unless it is a
     result file of this format version written for the same scene text (hence seed) by
     the same code."""
     with open_result(path) as f:
         _check_header(f, path, scene)
         try:
-            return read_blocks(f), dict(f["timing"].attrs), str(f.attrs["status"])
-        except (KeyError, ValueError, IndexError):
+            return read_groups(f, scene.ensemble), dict(f["timing"].attrs), str(f.attrs["status"])
+        except (KeyError, ValueError, IndexError, TypeError):
             raise RunError(f"--resume: {path} is incomplete (no block tallies, timing or status); "
                            f"refusing to resume it (use --force to start again)") from None
 
@@ -153,7 +159,7 @@ def _run_locked(plan, scene, comm, opts, force, resume, lock, own):
 
     def prepare():
         if not root:
-            return {}, {}, ""
+            return None, {}, ""
         held = lock
         if held is None:
             real = resolve(scene.output)
@@ -164,12 +170,10 @@ def _run_locked(plan, scene, comm, opts, force, resume, lock, own):
         check_target(scene.output, path, overwrite=force, existing_ok=resume)
         if resume and os.path.exists(path):
             return load_checkpoint(path, scene)
-        return {}, {}, ""
+        return None, {}, ""
 
     done, prior, status = collective(comm, prepare)
-    ids, finished = comm.bcast((sorted(done), status in FINISHED) if root else None, root=0)
-    if not root:
-        done = {b: None for b in ids}
+    finished = comm.bcast(status in FINISHED if root else None, root=0)
 
     written = {}      # the sections of the last file written; the final one is the result's
 
@@ -186,8 +190,7 @@ def _run_locked(plan, scene, comm, opts, force, resume, lock, own):
     if finished:       # a resume of a finished run: nothing left to do
         if not root:
             return plan, None, None
-        result = EnsembleResult(done, scene.ensemble.n_blocks, True, f"{status} (already)",
-                                comm.Get_size(), dict(prior), set(ids))
+        result = EnsembleResult(done, True, f"{status} (already)", comm.Get_size(), dict(prior), done.counts)
         return plan, result, finalize(plan, result)
     result = _everywhere(comm, lambda: run_ensemble(plan, comm, opts, done=done,
                                                     on_checkpoint=save if root else None))

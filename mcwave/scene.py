@@ -12,6 +12,8 @@ import stat
 from dataclasses import dataclass, field
 from importlib import resources
 
+import numpy as np
+
 try:
     import tomllib
 except ImportError:  # Python 3.10
@@ -25,6 +27,8 @@ OBSERVABLES = ("response", "negative", "histogram", "correlation", "profile")
 PILE_CLOSURES = ("bcc", "osl", "fpa")
 PILE_LIMITERS = ("none", "minmod", "superbee", "mc", "vanleer")
 MAX_SEED = 2**63 - 1
+DEFAULT_GROUPS = 128           # jackknife groups (and units of checkpointed state); >= the ranks
+MAX_GROUPS = 1 << 16
 MAX_SCENE_BYTES = 1 << 20      # a scene file is a page of TOML; anything larger is refused unread
 # The smallest load a scene may have, other than 0: 2^-242 (about 1.4e-73). Every tallied quantity
 # is a load times factors of order one, and the tallies keep second moments; the correlation
@@ -171,14 +175,28 @@ class Observables:
 
 @dataclass(frozen=True)
 class Ensemble:
+    """Realisations cut into blocks (the unit of work), blocks dealt into `groups` fixed
+    jackknife groups: block b belongs to group b mod groups (docs/physics.md, "Errors")."""
+
     realisations: int
     block: int
     batch: int
     seed: int
+    groups: int = 1
 
     @property
     def n_blocks(self):
         return -(-self.realisations // self.block)
+
+    def group_sizes(self):
+        """Blocks in each group: group g holds blocks g, g + groups, g + 2 groups, ..."""
+        g = np.arange(self.groups)
+        return (self.n_blocks - g + self.groups - 1) // self.groups
+
+    def prefix_counts(self, k):
+        """Blocks of each group among the first k blocks (ids 0 .. k-1)."""
+        g = np.arange(self.groups)
+        return np.maximum(0, (k - g + self.groups - 1) // self.groups)
 
     def block_range(self, block_id):
         """Realisation ids [start, stop) of one block."""
@@ -550,8 +568,10 @@ def _ensemble(t):
     block = t.integer("block", min(realisations, 64), lo=1, hi=10**9)
     batch = t.integer("batch", min(block, 64), lo=1, hi=block)
     seed = t.integer("seed", 0, lo=0, hi=MAX_SEED)
+    groups = t.integer("groups", DEFAULT_GROUPS, lo=1, hi=MAX_GROUPS)
     t.finish()
-    return Ensemble(realisations, block, batch, seed)
+    n_blocks = -(-realisations // block)
+    return Ensemble(realisations, block, batch, seed, min(groups, n_blocks))
 
 
 def _run(t, observables):

@@ -113,14 +113,23 @@ def merge_all(tallies):
     return out
 
 
-def jackknife(estimates):
-    """Mean and standard error of leave-one-out estimates (axis 0 = left-out block).
+def jackknife(full, leave_out, sizes=None):
+    """Standard error of an estimate from its delete-a-group replicates.
 
-    Returns (mean of the estimates, jackknife standard error); NaN error with fewer
-    than two blocks."""
-    est = np.asarray(estimates, dtype=np.float64)
+    `full` is the estimate on all groups, `leave_out[j]` the estimate without group j
+    (axis 0), `sizes[j]` group j's number of samples. With equal sizes this is the
+    textbook (m-1)/m sum (theta_-j - mean)^2; with unequal ones (a run stopped between
+    two full rounds of the groups) the weighted delete-m_j jackknife of Busing, Meijer
+    and van der Leeden (Statistics and Computing 9, 3, 1999): pseudo-values
+    tau_j = h_j full - (h_j - 1) theta_-j with h_j = n / m_j, error^2 =
+    (1/m) sum (tau_j - theta_J)^2 / (h_j - 1). NaN with fewer than two groups."""
+    est = np.asarray(leave_out, dtype=np.float64)
+    full = np.asarray(full, dtype=np.float64)
     m = est.shape[0]
-    centre = est.mean(axis=0)
     if m < 2:
-        return centre, np.full_like(centre, np.nan)
-    return centre, np.sqrt((m - 1) / m * ((est - centre) ** 2).sum(axis=0))
+        return np.full(np.shape(full), np.nan)
+    w = np.ones(m) if sizes is None else np.asarray(sizes, dtype=np.float64)
+    h = (w.sum() / w).reshape((m,) + (1,) * full.ndim)
+    theta = m * full - ((1.0 - 1.0 / h) * est).sum(axis=0)
+    tau = h * full - (h - 1.0) * est
+    return np.sqrt((((tau - theta) ** 2) / (h - 1.0)).sum(axis=0) / m)

@@ -1,10 +1,11 @@
 """Target accuracy: stop the ensemble once a chosen estimate is precise enough.
 
-The rule is evaluated on prefixes of blocks (blocks 0..k-1) at prefix lengths from a
-fixed geometric schedule, and the first length whose estimate meets the target is the
-result; blocks beyond it are dropped. Blocks are completed in id order, so the same
-prefix wins whatever the number of ranks: a target-accuracy run is as reproducible as
-a complete one.
+The rule is evaluated on the first k blocks of the ensemble (every group holding its
+blocks below k, mcwave.groups) at prefix lengths k from a fixed geometric schedule, and
+the first k whose estimate meets the target is the result. Every rank pauses when its
+groups reach the next scheduled k until root has judged that state (mcwave.ensemble), so
+the same k wins whatever the number of ranks, and across a resume: a target-accuracy run
+is as reproducible as a complete one.
 """
 import math
 
@@ -27,18 +28,25 @@ def schedule(n_blocks, first=MIN_BLOCKS, growth=1.25):
 
 
 class TargetRule:
-    """Callable on root's {block id: tally}; returns the winning prefix length or None."""
+    """Judges scheduled prefix states on root: `points(state)` lists the prefix lengths
+    still to judge from a state, `rule(k, state)` whether the state of the first k blocks
+    meets the target."""
 
     def __init__(self, plan, target):
         self.target = target
         self.observable = next(o for o in plan.observables if o.name == target.observable)
-        self.todo = schedule(plan.scene.ensemble.n_blocks)
+        self.schedule = schedule(plan.scene.ensemble.n_blocks)[:-1]   # all blocks: the run is over
         self.reached = None      # (prefix length, worst stderr) once met
         self.history = []        # (prefix length, worst stderr, bound) of every evaluation
 
-    def worst(self, blocks):
+    def points(self, state):
+        """The scheduled prefix lengths not yet judged in `state`: those no group has gone
+        beyond (a state exactly at k is judged again: the verdict is the same)."""
+        return [k for k in self.schedule if state.at_or_before(k)]
+
+    def worst(self, groups):
         """Largest (stderr - bound) margin over the quantity's elements, and its stderr."""
-        tallies = [b[self.observable.name] for b in blocks]
+        tallies = [t[self.observable.name] for t in groups]
         section = self.observable.finalize(merge_all(tallies), tallies)
         q = section.quantities[self.target.name]
         err = np.atleast_1d(np.asarray(q.stderr, dtype=np.float64))
@@ -51,12 +59,10 @@ class TargetRule:
         i = int(np.argmax(np.where(ok, err - bound, -np.inf)))
         return err[i] - bound[i], err[i], bound[i]
 
-    def __call__(self, blocks):
-        while self.todo and all(b in blocks for b in range(self.todo[0])):
-            k = self.todo.pop(0)
-            margin, err, bound = self.worst([blocks[b] for b in range(k)])
-            self.history.append((k, err, bound))
-            if margin <= 0:
-                self.reached = (k, err)
-                return k
-        return None
+    def __call__(self, k, state):
+        margin, err, bound = self.worst(state.ordered())
+        self.history.append((k, err, bound))
+        if margin <= 0:
+            self.reached = (k, err)
+            return True
+        return False

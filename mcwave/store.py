@@ -5,13 +5,15 @@ Layout (README, "Result files"):
     /                 attrs: format, status, stop_reason, provenance (versions, ranks, seed)
     /scene            the scene's TOML text
     /timing           attrs: wall_s, compile_s, run_s, site_updates, site_updates_per_s, ...
-    /ensemble         done[n_blocks] (bool); attrs realisations, block, batch, n_blocks
-    /blocks/<obs>/<key>/{n, mean, m2 | counts | maximum}   per-block tallies, block id first
+    /ensemble         group_blocks[groups] (blocks merged per group); attrs realisations,
+                      block, batch, n_blocks, groups, blocks_done
+    /groups/<obs>/<key>/{n, mean, m2 | counts | maximum}   per-group tallies, group first
     /<obs>/<name>     estimates, attrs units, description, n_samples, stderr_method;
     /<obs>/<name>_stderr  their standard errors
     /summary          the summary table (label, value, stderr, reference, note)
 
-Every write goes to a temporary file of its own next to PATH (mcwave.outputs: created
+Bulky datasets (the group tallies, profiles) are gzip + shuffle compressed; the file's
+size is O(groups x tally), whatever the number of realisations. Every write goes to a temporary file of its own next to PATH (mcwave.outputs: created
 exclusively, never through a link) renamed over PATH, so an interrupted write never leaves a
 damaged file behind.
 """
@@ -28,10 +30,12 @@ from . import __version__
 from .errors import RunError
 from .outputs import check_target, resolve
 from .outputs import write_h5 as _write_h5
+from .groups import GroupTallies
 from .stats import Counts, Extreme, Moments
 
 FORMAT = "mcwave-result"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+COMPRESS_BYTES = 4096     # datasets at least this large are compressed
 
 
 @functools.lru_cache(maxsize=1)
@@ -157,60 +161,61 @@ def _write(f, scene, result, sections, status):
     t.attrs["note"] = "compile_s: numba compilation or cache load (max over ranks); run_s excludes it"
     e = f.create_group("ensemble")
     ens = scene.ensemble
+    state = result.state
     e.attrs.update({"realisations": ens.realisations, "block": ens.block, "batch": ens.batch,
-                    "n_blocks": ens.n_blocks, "blocks_done": len(result.blocks)})
-    done = np.zeros(ens.n_blocks, dtype=bool)
-    done[list(result.blocks)] = True
-    e.create_dataset("done", data=done)
-    _write_blocks(f.create_group("blocks"), result, ens.n_blocks)
+                    "n_blocks": ens.n_blocks, "groups": ens.groups, "blocks_done": state.blocks_done})
+    d = e.create_dataset("group_blocks", data=state.counts)
+    d.attrs["description"] = "blocks merged into each jackknife group (group g: blocks g, g + groups, ...)"
+    _write_groups(f.create_group("groups"), state)
     rows = []
     for s in sections:
         g = f.create_group(s.name)
         g.attrs.update({k: v for k, v in s.attrs.items()})
         for name, q in s.quantities.items():
-            ds = g.create_dataset(name, data=np.asarray(q.data))
+            ds = dataset(g, name, q.data)
             ds.attrs["units"] = q.units
             ds.attrs["description"] = q.description
             if q.n_samples is not None:
                 ds.attrs["n_samples"] = q.n_samples
             if q.stderr is not None:
                 ds.attrs["stderr_method"] = q.method
-                es = g.create_dataset(name + "_stderr", data=np.asarray(q.stderr))
+                es = dataset(g, name + "_stderr", q.stderr)
                 es.attrs["units"] = q.units
                 es.attrs["description"] = f"standard error of {name} ({q.method})"
         rows += [(s.name, r.label, r.value, r.stderr, r.reference, r.note, r.exact) for r in s.rows]
     _write_summary(f, rows)
 
 
-def _write_blocks(g, result, n_blocks):
-    ids = sorted(result.blocks)
-    if not ids:
+def dataset(g, name, data):
+    """A dataset in group g, compressed (gzip + shuffle, lossless) when it is bulky."""
+    data = np.asarray(data)
+    if data.nbytes >= COMPRESS_BYTES and data.dtype.kind in "biuf":
+        return g.create_dataset(name, data=data, compression="gzip", compression_opts=4, shuffle=True)
+    return g.create_dataset(name, data=data)
+
+
+def _write_groups(g, state):
+    """Every group's tally, group index first (zeros where a group has no block yet)."""
+    full = state.ordered()
+    if not full:
         return
-    first = result.blocks[ids[0]]
-    for obs, tally in first.items():
+    G, rows = state.ensemble.groups, np.flatnonzero(state.counts)
+    for obs, tally in full[0].items():
         og = g.create_group(obs)
         for k, item in tally.items():
             kg = og.create_group(k)
+            parts = [state.tallies[i][obs][k] for i in rows]
             if isinstance(item, Moments):
-                n = np.zeros(n_blocks, dtype=np.int64)
-                mean = np.zeros((n_blocks,) + item.mean.shape)
-                m2 = np.zeros_like(mean)
-                for b in ids:
-                    m = result.blocks[b][obs][k]
-                    n[b], mean[b], m2[b] = m.n, m.mean, m.m2
-                kg.create_dataset("n", data=n)
-                kg.create_dataset("mean", data=mean)
-                kg.create_dataset("m2", data=m2)
+                fields = {"n": [p.n for p in parts], "mean": [p.mean for p in parts], "m2": [p.m2 for p in parts]}
             elif isinstance(item, Counts):
-                c = np.zeros((n_blocks,) + item.counts.shape, dtype=np.int64)
-                for b in ids:
-                    c[b] = result.blocks[b][obs][k].counts
-                kg.create_dataset("counts", data=c)
+                fields = {"counts": [p.counts for p in parts]}
             else:
-                m = np.zeros((n_blocks,) + item.values.shape)
-                for b in ids:
-                    m[b] = result.blocks[b][obs][k].values
-                kg.create_dataset("maximum", data=m)
+                fields = {"maximum": [p.values for p in parts]}
+            for name, values in fields.items():
+                values = np.asarray(values)
+                full_rows = np.zeros((G,) + values.shape[1:], dtype=values.dtype)
+                full_rows[rows] = values
+                dataset(kg, name, full_rows)
 
 
 def _write_summary(f, rows):
@@ -235,22 +240,22 @@ def open_result(path):
     return f
 
 
-def read_blocks(f):
-    """Per-block tallies of a result file: {block id: {obs: {key: Moments|Counts}}}."""
-    done = np.flatnonzero(f["ensemble/done"][()])
-    out = {int(b): {} for b in done}
-    for obs, og in f["blocks"].items():
+def read_groups(f, ensemble):
+    """The group tallies of a result file written for `ensemble`, as a GroupTallies."""
+    counts = f["ensemble/group_blocks"][()]
+    rows = np.flatnonzero(counts).tolist()
+    tallies = {g: {} for g in rows}
+    for obs, og in f["groups"].items() if "groups" in f else ():
         for k, kg in og.items():
             if "counts" in kg:
                 c = kg["counts"][()]
-                for b in done:
-                    out[int(b)].setdefault(obs, {})[k] = Counts(c[b])
+                make = lambda g: Counts(c[g])  # noqa: E731
             elif "maximum" in kg:
                 m = kg["maximum"][()]
-                for b in done:
-                    out[int(b)].setdefault(obs, {})[k] = Extreme(m[b])
+                make = lambda g: Extreme(m[g])  # noqa: E731
             else:
                 n, mean, m2 = kg["n"][()], kg["mean"][()], kg["m2"][()]
-                for b in done:
-                    out[int(b)].setdefault(obs, {})[k] = Moments(int(n[b]), mean[b], m2[b])
-    return out
+                make = lambda g: Moments(int(n[g]), mean[g], m2[g])  # noqa: E731
+            for g in rows:
+                tallies[g].setdefault(obs, {})[k] = make(g)
+    return GroupTallies(ensemble, counts, tallies)

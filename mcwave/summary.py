@@ -80,7 +80,8 @@ def _describe_file(f):
     out = [f"{printable(f.filename)}: {_s(a.get('title', '')) or '(untitled)'}",
            f"  model {_s(a['model'])}, status {_s(a['status'])} ({_s(a['stop_reason'])}), seed {_s(a['seed'])}",
            f"  {_s(e['blocks_done'])}/{_s(e['n_blocks'])} blocks of {_s(e['block'])} realisations "
-           f"({_s(t.get('realisations', 0))} done) on {_s(a['n_ranks'])} rank(s)",
+           f"({_s(t.get('realisations', 0))} done) in {_s(e.get('groups', '?'))} "
+           f"jackknife groups, on {_s(a['n_ranks'])} rank(s)",
            f"  wall {num('wall_s'):.2f} s, compile {num('compile_s'):.2f} s, "
            f"{num('site_updates_per_s'):.3g} site updates/s",
            f"  mcwave {v['mcwave_version']}, numpy {v['numpy_version']}, numba {v['numba_version']}, "
@@ -94,7 +95,7 @@ def _describe_file(f):
     out.append("")
     out.append("datasets:")
     for name in f:
-        if name in ("scene", "timing", "ensemble", "blocks", "summary") or not hasattr(f[name], "items"):
+        if name in ("scene", "timing", "ensemble", "groups", "summary") or not hasattr(f[name], "items"):
             continue
         for k, ds in f[name].items():
             if k.endswith("_stderr") or not hasattr(ds, "shape"):

@@ -50,8 +50,9 @@ def test_welford_merge_matches_numpy():
 def test_partial_last_block(tmp_path):
     s = threeleg_scene(tmp_path, "partial", batch=8, block=50, realisations=120)
     _, result, sections = run_in_process(s)
-    assert sorted(result.blocks) == [0, 1, 2]
-    assert [result.blocks[b]["response"]["G@0"].n for b in range(3)] == [50, 50, 20]
+    assert result.state.counts.tolist() == [1, 1, 1]        # three blocks, one per group
+    assert [result.state.tallies[g]["response"]["G@0"].n for g in range(3)] == [50, 50, 20]
+    assert result.state.sizes() == [50, 50, 20]
     with h5py.File(s.output) as f:
         assert f["response/G"].attrs["n_samples"] == 120
         assert f.attrs["status"] == "complete"
@@ -74,10 +75,68 @@ def test_error_in_a_block_stops_the_run(tmp_path, monkeypatch):
     assert calls == [0, 1, 2]
 
 
+class FirstPrefix:
+    """A stop rule met by the first scheduled prefix it is shown."""
+
+    def __init__(self, k):
+        self.k, self.seen = k, []
+
+    def points(self, state):
+        return [self.k, self.k + 1]
+
+    def __call__(self, k, state):
+        self.seen.append((k, state.counts.tolist()))
+        return True
+
+
 def test_stop_rule_stops_at_block_boundary(tmp_path):
     s = threeleg_scene(tmp_path, "stop", batch=24)
     plan = Plan(s)
-    res = run_ensemble(plan, MPI.COMM_WORLD, RunOptions(stop_rule=lambda blocks: len(blocks) >= 2))
-    assert sorted(res.blocks) == [0, 1] and not res.complete
-    assert res.stop_reason == "target accuracy reached"
+    rule = FirstPrefix(2)
+    res = run_ensemble(plan, MPI.COMM_WORLD, RunOptions(stop_rule=rule))
+    assert rule.seen == [(2, [1, 1, 0, 0, 0])]       # judged on exactly the first two blocks
+    assert res.state.counts.tolist() == [1, 1, 0, 0, 0] and not res.complete
+    assert res.stop_reason == "target accuracy reached after 2 blocks"
     assert res.timings["realisations"] == 48
+
+
+def test_groups_cut_the_blocks_round_robin():
+    """Block b is in group b mod G; a group's blocks come in id order; any prefix of the
+    blocks is a state with prefix_counts; realisations count the short last block once."""
+    from mcwave.groups import GroupTallies
+    from mcwave.scene import Ensemble
+
+    ens = Ensemble(realisations=1000, block=64, batch=8, seed=0, groups=5)     # 16 blocks, last of 40
+    assert ens.group_sizes().tolist() == [4, 3, 3, 3, 3] and ens.group_sizes().sum() == ens.n_blocks
+    st = GroupTallies(ens)
+    order = list(st.pending(range(5)))
+    assert order == list(range(16))
+    assert list(st.pending([1, 3])) == [1, 3, 6, 8, 11, 13]
+    for b in range(7):
+        st.add(b, {"x": {"m": Moments(1, np.zeros(1), np.zeros(1))}})
+    assert st.counts.tolist() == ens.prefix_counts(7).tolist() == [2, 2, 1, 1, 1]
+    assert st.at_or_before(7) and st.at_or_before(9) and not st.at_or_before(6)
+    with pytest.raises(ValueError, match="not the next block"):
+        st.add(13, {})     # group 3 has block 3 only: its next is 8
+    assert st.realisations() == 7 * 64
+    for b in range(7, 16):
+        st.add(b, {"x": {"m": Moments(1, np.zeros(1), np.zeros(1))}})
+    assert st.complete and st.realisations() == 1000
+    assert sum(st.sizes()) == 1000 and st.sizes()[0] == 3 * 64 + 40
+
+
+def test_weighted_jackknife_reduces_to_the_textbook_one_and_weights_unequal_groups():
+    from mcwave.stats import jackknife
+
+    rs = np.random.default_rng(5)
+    loo = rs.normal(size=(10, 3))
+    full = loo.mean(axis=0)
+    textbook = np.sqrt(9 / 10 * ((loo - loo.mean(axis=0)) ** 2).sum(axis=0))
+    np.testing.assert_allclose(jackknife(full, loo), textbook, rtol=1e-12)
+    np.testing.assert_allclose(jackknife(full, loo, [7] * 10), textbook, rtol=1e-12)
+    # the mean of groups of unequal size: the weighted jackknife gives the usual s / sqrt(n)
+    x = [rs.normal(size=n) for n in [200, 100] * 20]
+    allx = np.concatenate(x)
+    loo = np.array([(allx.sum() - xi.sum()) / (allx.size - xi.size) for xi in x])
+    se = jackknife(allx.mean(), loo, [xi.size for xi in x])
+    assert abs(se / (allx.std(ddof=1) / np.sqrt(allx.size)) - 1) < 0.35

@@ -1,6 +1,8 @@
 """The ensemble over real mpirun: any number of ranks gives bitwise identical files."""
 import os
 
+import h5py
+import numpy as np
 import pytest
 
 from conftest import assert_files_identical, mcwave, scene_text
@@ -53,6 +55,23 @@ def test_rank_invariance(tmp_path, text):
     f1, f2, f3 = run_on(tmp_path, text, (1, 2, 3))
     assert_files_identical(f1, f2)
     assert_files_identical(f1, f3)
+
+
+def test_more_ranks_than_groups(tmp_path):
+    """With ensemble.groups = 2, a third rank has no group to compute: it idles, and the
+    file is still bitwise the one-rank file; groups = 2 and groups = 5 are different
+    jackknifes of the same realisations (same means, other error bars)."""
+    for name in ("two", "five"):
+        (tmp_path / name).mkdir()
+    f1, f3 = run_on(tmp_path / "two", THREELEG.replace("seed = 77", "seed = 77\ngroups = 2"), (1, 3))
+    assert_files_identical(f1, f3)
+    (g5,) = run_on(tmp_path / "five", THREELEG.replace("seed = 77", "seed = 77\ngroups = 5"), (2,))
+    with h5py.File(f1) as a, h5py.File(g5) as b:
+        assert a["ensemble"].attrs["groups"] == 2 and b["ensemble"].attrs["groups"] == 5
+        assert a["ensemble/group_blocks"][()].tolist() == [7, 7]            # 14 blocks
+        assert b["ensemble/group_blocks"][()].tolist() == [3, 3, 3, 3, 2]
+        np.testing.assert_allclose(a["response/G"][()], b["response/G"][()], rtol=1e-12, atol=1e-15)
+        assert not np.array_equal(a["response/c_R_stderr"][()], b["response/c_R_stderr"][()])
 
 
 def test_default_scene_under_mpirun(tmp_path):

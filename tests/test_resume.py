@@ -172,6 +172,63 @@ def test_max_time_then_resume(tmp_path):
     assert again.returncode == 0 and "complete (already)" in again.stdout
 
 
+HUGE_SCENE = scene_text('kind = "wave"\ncourant = 0.5\nnoise = {amplitude = 0.3, ell = 2, tau = "frozen"}',
+                        lattice="width = 256\ndepth = 64", load="point = 1.0\npoint_width = 2.0",
+                        observables="depths = [16, 32, 48, 64]\nresponse = true\nnegative = true",
+                        ensemble="realisations = 10000000000\nblock = 16\nbatch = 16\nseed = 8",
+                        output="out.h5")
+
+
+def test_ten_billion_realisations_in_small_blocks_start_and_stay_small(tmp_path):
+    """1e10 realisations in blocks of 16 (6e8 blocks): accepted, because root holds one
+    tally per jackknife group (128), not per block. After --max-time the file is a few MB
+    whatever the plan, root's peak memory stays far below 1 GB, and --resume on another
+    number of ranks continues from it."""
+    d = tmp_path / "huge"
+    d.mkdir()
+    (d / "scene.toml").write_text(HUGE_SCENE)
+    r = mcwave(["run", "--quiet", "--max-time", "3", "--checkpoint-every", "0.5", "scene.toml"], cwd=d, np_=2)
+    assert r.returncode == 3 and "max_time" in r.stderr, r.stderr
+    out = d / "out.h5"
+    with h5py.File(out) as f:
+        assert f.attrs["status"] == "partial"
+        e = f["ensemble"].attrs
+        assert e["n_blocks"] == 625_000_000 and e["groups"] == 128
+        first = int(e["blocks_done"])
+        assert first > 128                      # every group holds data: the jackknife has 128 groups
+        assert f["timing"].attrs["root_peak_rss_bytes"] < 1e9
+        assert f["groups/response/G@3/mean"].compression == "gzip"
+        assert np.isfinite(f["response/c_R_stderr"][()]).all()
+    assert out.stat().st_size < 20e6
+    r = mcwave(["run", "--quiet", "--resume", "--max-time", "2", "scene.toml"], cwd=d, np_=3)
+    assert r.returncode == 3, r.stderr
+    with h5py.File(out) as f:
+        assert f["ensemble"].attrs["blocks_done"] > first
+        assert f["timing"].attrs["sessions"] == 2
+
+
+def test_target_run_stopped_and_resumed_stops_on_the_same_prefix(tmp_path):
+    """A target run is judged on fixed prefixes of blocks; a --max-time stop in between
+    and a resume on another number of ranks judge the same prefixes: the same file."""
+    files = []
+    for name, n, first in (("straight", 2, None), ("stopped", 2, "0.4")):
+        d = tmp_path / name
+        d.mkdir()
+        (d / "scene.toml").write_text(TARGET_SCENE)
+        args = ["run", "--quiet", "--target", "response.c_R=5e-5", "scene.toml"]
+        if first:
+            r = mcwave(args[:1] + ["--max-time", first] + args[1:], cwd=d, np_=n)
+            assert r.returncode == 3, r.stderr
+            assert status(d / "out.h5")[0] == "partial"
+            r = mcwave(args[:1] + ["--resume"] + args[1:], cwd=d, np_=3)
+        else:
+            r = mcwave(args, cwd=d, np_=n)
+        assert r.returncode == 0, r.stderr
+        files.append(d / "out.h5")
+    assert status(files[0])[0] == "target_reached"
+    assert_files_identical(*files)
+
+
 def test_resume_refuses_other_scene_or_code(tmp_path):
     d = tmp_path / "refuse"
     d.mkdir()

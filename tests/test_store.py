@@ -6,7 +6,7 @@ import pytest
 
 from mcwave.scene import parse_scene
 from mcwave.stats import merge_all
-from mcwave.store import open_result, read_blocks
+from mcwave.store import open_result, read_groups
 
 from conftest import run_in_process, scene_text
 
@@ -35,9 +35,9 @@ def test_layout_and_provenance(tmp_path):
                     # the baseline without disorder is one deterministic realisation
                     assert ds.attrs["n_samples"] == (1 if name.endswith("_clean") else 64), name
         assert f["summary"].shape[0] > 0
-        blocks = read_blocks(f)
-    assert sorted(blocks) == sorted(result.blocks)
-    a, b = merge_all(result.ordered()), merge_all([blocks[k] for k in sorted(blocks)])
+        groups = read_groups(f, s.ensemble)
+    assert groups.counts.tolist() == result.state.counts.tolist() == [1, 1, 1, 1]
+    a, b = merge_all(result.ordered()), merge_all(groups.ordered())
     assert np.array_equal(a["response"]["G@1"].mean, b["response"]["G@1"].mean)
     assert np.array_equal(a["histogram"]["counts@1"].counts, b["histogram"]["counts@1"].counts)
     with h5py.File(s.output) as f:

@@ -21,6 +21,10 @@ Sections, in order:
 5. start-up   `mpirun -n 2 mcwave` (full run: the default scene, started twice, the
               first time with an empty numba cache): total wall against the launch
               alone and `timing/compile_s`, `timing/run_s` in the result file
+6. ensemble   the engine's own costs with ~5 ms blocks: per block (merge, message
+              probe) and per checkpoint (state sent, estimates, compressed file)
+              against the work, and `mpirun -n 1, 2, 8` (8 oversubscribed: the
+              coordination overhead)
 
 Each section ends with the share of the cores that other processes took meanwhile
 (/proc/stat minus our own CPU time): on a shared machine a full run reruns a disturbed
@@ -38,6 +42,7 @@ from dataclasses import asdict
 from ..errors import RunError
 from .common import FULL, QUICK, RETRY_BUDGET_S, Printer, Retry, _loadavg, machine
 from .engine import bench_only_what_is_asked
+from .ensemble import bench_ensemble
 from .kernels import bench_kernels, bench_limits, probe  # noqa: F401 (probe: run by child processes)
 from .mpi import bench_ranks, bench_startup
 from .report import print_readme_table, print_targets, targets
@@ -70,7 +75,8 @@ def main(args, comm):
                           ("limits", lambda o: bench_limits(sizes, report["kernels"], tmp, o)),
                           ("only_what_is_asked", lambda o: bench_only_what_is_asked(sizes, o)),
                           ("ranks", lambda o: bench_ranks(sizes, report["kernels"], tmp, o)),
-                          ("startup", lambda o: bench_startup(sizes, tmp, o))):
+                          ("startup", lambda o: bench_startup(sizes, tmp, o)),
+                          ("ensemble", lambda o: bench_ensemble(sizes, report["kernels"], tmp, o))):
             report[name], report["other_load"][name], report["attempts"][name] = retry.section(run, out)
     report["targets"] = targets(report)
     report["machine"]["load_average_end"] = _loadavg()

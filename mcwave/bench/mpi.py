@@ -98,14 +98,15 @@ def bench_ranks(sizes, kernels, tmp, out):
     out.line("efficiency = 2-rank throughput / (2 x 1-rank throughput), both measured in this run; others = "
              "other processes' share of the cores during the best runs")
     missed = [c for c, r in res.items() if r["efficiency"] < EFFICIENCY_TARGET]
-    for case in missed:   # is it the fixed cost per round (gather, decision, bcast) against a short block?
+    for case in missed:   # is it the engine's cost per block against a short block?
         r = res[case]
         big = efficiency(sizes, case, r["realisations"], BIG_BLOCK, tmp)
         block_s = 64 * per_real / r["rank1_per_s"]
         r["block_s"], r["big_block"] = block_s, big
         out.line(f"{CASES[case][0]}: a block of 64 realisations takes {1e3 * block_s:.0f} ms on 1 rank; with "
                  f"ensemble.block = {BIG_BLOCK} the efficiency is {100 * big['efficiency']:.0f}% "
-                 f"(others {100 * big['other_load']:.0f}%): the loss at block 64 is the fixed cost of a round")
+                 f"(others {100 * big['other_load']:.0f}%): what is lost at block 64 and not at "
+                 f"{BIG_BLOCK} is a cost per block")
     return res
 
 
@@ -114,7 +115,7 @@ BIG_BLOCK = 256
 
 def efficiency(sizes, case, realisations, block, tmp):
     """Best 1-rank and 2-rank throughput of the ranks scene of `case`, and the efficiency.
-    Realisations are rounded to whole rounds of two blocks, so no rank idles at the end."""
+    Realisations are rounded to whole pairs of blocks, so both ranks own as many blocks."""
     n = max(2 * block, realisations // (2 * block) * (2 * block))
     path = os.path.join(tmp, f"ranks_{case}_{block}.toml")
     with open(path, "w") as f:

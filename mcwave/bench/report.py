@@ -2,6 +2,7 @@
 
 
 from .common import EFFICIENCY_TARGET, MODELS, SHORT, TARGETS, WAVE_NUMPY_RATIO_TARGET, _e
+from .ensemble import CHECKPOINT_SHARE, EFFICIENCY_TARGET_SHORT
 from .mpi import BIG_BLOCK
 
 
@@ -18,13 +19,23 @@ def targets(report):
     for c, r in ranks.items():
         rows.append({"name": f"{k[c]['label']}: 2-rank efficiency", "measured": r["efficiency"],
                      "target": EFFICIENCY_TARGET})
+    e = report.get("ensemble")
+    if e:
+        rows.append({"name": "2-rank efficiency, ~5 ms blocks", "measured": e["efficiency"],
+                     "target": EFFICIENCY_TARGET_SHORT})
     for r in rows:
         r["pass"] = bool(r["measured"] >= r["target"])
+    if e:
+        share = e["checkpoint_s"] / e["checkpoint_every_s"]
+        rows.append({"name": "checkpoint: share of the interval", "measured": share, "target": CHECKPOINT_SHARE,
+                     "pass": bool(share <= CHECKPOINT_SHARE)})
     return rows
 
 
 
 def _fmt_target(x, name):
+    if "share" in name:
+        return f"{100 * x:.2f}%"
     if "efficiency" in name:
         return f"{100 * x:.0f}%"
     if "numpy" in name:
@@ -45,8 +56,8 @@ def _why(t, report):
                         for c, r in report["ranks"].items() if "big_block" in r)
         return (f"  why the 2-rank efficiency misses: per-rank rate {ranks}. Two bare kernel processes at once "
                 f"reach {bare or '(not measured with --quick)'} of 2x (section 2): that share is the machine "
-                f"(clock, shared cache, hypervisor, other load); the rest is the engine's fixed cost per "
-                f"round (gather of the block tallies, decision, broadcast) against the time of one block: "
+                f"(clock, shared cache, hypervisor, other load); the rest is the ranks' imbalance (each computes its own "
+                f"groups, so the slower one sets the end) and the engine's own work per block (section 6): "
                 f"{big} (section 4)")
     if "numpy" in t["name"]:
         k = report["kernels"]

@@ -25,7 +25,7 @@ disagrees); "reference" rows put the continuum formulas of docs/physics.md next 
 measurement where the grid theory supersedes them, to show by how much they fail.
 
 Estimators: the ones `mcwave run` stores, applied to the runs' per-block tallies with the
-delete-a-group jackknife over blocks, and to the theory's profiles through fake tallies:
+delete-a-group jackknife over groups, and to the theory's profiles through fake tallies:
 
 * ray speed: Response.speeds, c_R/c0 from the growth of the first moment of the horizontal
   stress on the response's own windows (a, b]; the theory (theory.wave_ray_speed, with its

@@ -1,5 +1,5 @@
 """The machinery of `mcwave check`: rows and verdicts, check scenes from templates, and
-what the checks share: the jackknife over blocks of a run, the ray speed on the response's
+what the checks share: the jackknife over a run's groups, the ray speed on the response's
 own windows, and fake tallies that let the engine's estimators run on a theory's profiles."""
 import math
 import os
@@ -154,8 +154,8 @@ def _obs(plan, name):
     raise RunError(f"check: scene {plan.scene.source} has no {name} observable")
 
 
-def _blocks(result, name):
-    return [b[name] for b in result.ordered()]
+def _groups(result, name):
+    return [g[name] for g in result.ordered()]
 
 
 def _section(sections, name):
@@ -174,13 +174,13 @@ def _fake(name, arrays):
 def jackknife(result, name, estimator):
     from ..observables.base import jackknife_groups
 
-    return jackknife_groups(_blocks(result, name), estimator)
+    return jackknife_groups(_groups(result, name), estimator)
 
 
 def ray_speeds(run):
     """c_R/c0 of a run on the windows of its response (Response.windows between recorded
     depths, then the headline window c_window when the depths allow one), by the jackknife over
-    blocks of Response.speeds: the estimator `mcwave run` stores. Returns (windows, value,
+    groups of Response.speeds: the estimator `mcwave run` stores. Returns (windows, value,
     se, headline): headline is False when the last window is not the headline one."""
     resp = _obs(run.plan, "response")
     windows = list(resp.windows)

@@ -1,10 +1,9 @@
 """Common machinery of observables: tallies keyed by depth, merged totals, and the
-delete-a-group jackknife used for nonlinear estimators (c_R, widths, beta)."""
+delete-a-group jackknife over the run's groups used for nonlinear estimators (c_R,
+widths, beta)."""
 import numpy as np
 
 from ..stats import Counts, Moments, jackknife, merge_all
-
-MAX_JACKKNIFE_GROUPS = 100
 
 
 def key(name, di):
@@ -54,45 +53,58 @@ class Observable:
         return ms[0].n, np.stack([m.mean for m in ms]), np.stack([m.stderr for m in ms])
 
 
-def jackknife_groups(blocks, estimator):
-    """Jackknife over at most MAX_JACKKNIFE_GROUPS groups of consecutive blocks.
+def jackknife_groups(groups, estimator):
+    """Delete-a-group jackknife over the run's jackknife groups (their tallies, in group
+    order; the scene's ensemble.groups fixes how many).
 
     `estimator(tally)` maps a merged tally to an array of estimates, or to a dict of
     arrays (each is then returned in a dict of the same keys). Every choice the estimator
     makes from its tally (fit regions, peaks) is remade on each replicate, so the error
-    includes it. Returns (estimate on all blocks, jackknife standard error)."""
-    full = estimator(merge_all(blocks))
+    includes it. Groups of unequal size (a run stopped part-way through a round of the
+    groups) are weighted by their sample counts (stats.jackknife). Returns (estimate on
+    all groups, jackknife standard error)."""
+    full = estimator(merge_all(groups))
     if isinstance(full, dict):
         names = list(full)
         shapes = [np.shape(full[k]) for k in names]
         flat = lambda d: np.concatenate([np.ravel(np.asarray(d[k], dtype=np.float64)) for k in names])  # noqa: E731
-        value, err = _jackknife_array(blocks, lambda t: flat(estimator(t)), flat(full))
+        value, err = _jackknife_array(groups, lambda t: flat(estimator(t)), flat(full))
         cuts = np.cumsum([int(np.prod(sh)) for sh in shapes])[:-1]
         split = lambda a: {k: x.reshape(sh) for k, x, sh in zip(names, np.split(a, cuts), shapes)}  # noqa: E731
         return split(value), split(err)
-    return _jackknife_array(blocks, estimator, np.asarray(full, dtype=np.float64))
+    return _jackknife_array(groups, estimator, np.asarray(full, dtype=np.float64))
 
 
-def _jackknife_array(blocks, estimator, full):
-    n = len(blocks)
-    groups = min(n, MAX_JACKKNIFE_GROUPS)
-    if groups < 2:
+def group_size(tally):
+    """Samples in a tally: the count of its first Moments (every Moments of a group's
+    tally counts the same realisations, or a fixed multiple of them); None without one."""
+    if isinstance(tally, Moments):
+        return tally.n
+    if isinstance(tally, dict):
+        for k in sorted(tally):
+            n = group_size(tally[k])
+            if n is not None:
+                return n
+    return None
+
+
+def _jackknife_array(groups, estimator, full):
+    m = len(groups)
+    if m < 2:
         return full, np.full_like(full, np.nan)
-    edges = np.linspace(0, n, groups + 1).round().astype(int)
-    group_tallies = [merge_all(blocks[a:b]) for a, b in zip(edges[:-1], edges[1:])]
     prefix = [None]            # prefix[g]: groups before g merged; suffix[g]: g and after
-    for t in group_tallies[:-1]:
+    for t in groups[:-1]:
         prefix.append(t if prefix[-1] is None else merge_all([prefix[-1], t]))
-    suffix = [None] * (groups + 1)
-    for g in range(groups - 1, 0, -1):
-        t = group_tallies[g]
+    suffix = [None] * (m + 1)
+    for g in range(m - 1, 0, -1):
+        t = groups[g]
         suffix[g] = t if suffix[g + 1] is None else merge_all([t, suffix[g + 1]])
     loo = []
-    for g in range(groups):
+    for g in range(m):
         parts = [t for t in (prefix[g], suffix[g + 1]) if t is not None]
         loo.append(np.asarray(estimator(merge_all(parts)), dtype=np.float64))
-    _, err = jackknife(np.stack(loo))
-    return full, err
+    sizes = [group_size(t) for t in groups]
+    return full, jackknife(full, np.stack(loo), None if None in sizes else sizes)
 
 
 __all__ = ["Observable", "Moments", "Counts", "key", "jackknife_groups"]

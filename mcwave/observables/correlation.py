@@ -78,11 +78,11 @@ class Correlation(Observable):
             "C": Quantity(mean, "stress^2", "C(D) of the response to the zero-mean part of the overload",
                           err, n, "standard error over realisations"),
             "central_height": Quantity(table[:, 2], "stress^2", "C(0)", table_err[:, 2], n,
-                                       "jackknife over blocks"),
+                                       "jackknife over groups"),
             "side_position": Quantity(table[:, 0], "length", "position of the highest peak at D > 0 "
-                                      "outside the central region", table_err[:, 0], n, "jackknife over blocks"),
+                                      "outside the central region", table_err[:, 0], n, "jackknife over groups"),
             "side_height": Quantity(table[:, 1], "stress^2", "C at the side-peak position",
-                                    table_err[:, 1], n, "jackknife over blocks"),
+                                    table_err[:, 1], n, "jackknife over groups"),
             "side_max_z": Quantity(np.array(side_z), "1", "largest C/stderr in the side region "
                                    "(a side peak stands out when this is large)"),
             "side_bare": Quantity(2 * m.c0 * z, "length", "2 c0 z: side-peak position without disorder"),

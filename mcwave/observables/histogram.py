@@ -93,7 +93,7 @@ class Histogram(Observable):
             "v2": Quantity(v2[:, 0], "1", "<v^2>, the mean of (w/<w>)^2 over sites and realisations", v2_err[:, 0], n,
                            "standard error over realisations"),
             "beta": Quantity(beta, "1", "tail exponent of log(P(v) / v^prefactor) ~ -a v^beta fitted on the tail range",
-                             beta_err, n, "jackknife over blocks"),
+                             beta_err, n, "jackknife over groups"),
         }
         pre = f" of P/v^{self.h.prefactor:g}" if self.h.prefactor else ""
         rows = [Row(f"tail exponent beta n={self.depths[-1]}", beta[-1], beta_err[-1],

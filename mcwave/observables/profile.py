@@ -7,7 +7,7 @@ standard error and spread over realisations), which cells carry negative szz (be
 the pile's cells that do, the centre value szz(0) (linear extrapolation to the axis from the
 two cells on each side, exact on the linear pieces of the closed form), and the base load
 sum_i szz_i dx. The dip depth 1 - szz(0)/max_x szz and the position of the maximum are
-nonlinear in the mean profile: jackknife over blocks. With noise, the section also holds the
+nonlinear in the mean profile: jackknife over groups. With noise, the section also holds the
 same scheme without noise on the same grid (one realisation), the baseline of the mean.
 
 `PileDiagnostics` replaces the strip models' conservation check: per realisation,
@@ -218,12 +218,12 @@ class Profile(Observable):
                                      "surface_loss = rho c z^2)", per["surface_loss"][2][:, 0],
                                      n, "standard error over realisations"),
             "dip": Quantity(table[:, 0], "1", "dip depth 1 - szz(0)/max_x <szz> (0: the "
-                            "maximum is on the axis)", table_err[:, 0], n, "jackknife over blocks"),
+                            "maximum is on the axis)", table_err[:, 0], n, "jackknife over groups"),
             "dip_exact": Quantity(np.full(nd, dip_ref), "1", "closed-form dip depth"),
             "peak_xi": Quantity(table[:, 1], "1", "x/(c z) of the maximum of <szz> on x > 0 "
                                 "(a cell centre: the jackknife error is 0 when every "
                                 "leave-one-out mean peaks in the same cell)",
-                                table_err[:, 1], n, "jackknife over blocks"),
+                                table_err[:, 1], n, "jackknife over groups"),
             "peak_xi_exact": Quantity(np.full(nd, peak_ref), "1", "closed form: l+/c for mu < 0, "
                                       "0 for mu > 0, NaN for the flat top (mu = 0)"),
             "negative_frequency": Quantity(neg, "fraction", "frequency of negative szz in each "

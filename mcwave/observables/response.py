@@ -240,10 +240,10 @@ class Response(Observable):
             attrs["c_R_windows_note"] = c_refused
         q["c_R"] = Quantity(val["c_R"], "1", f"renormalised ray speed (horizontal length per unit depth) "
                             f"from the growth of the second moment of <G> ({c_note})", err["c_R"], n,
-                            "jackknife over blocks")
+                            "jackknife over groups")
         q["c_R_windows"] = Quantity(val["windows"], "1", "c_R from second moments on each window "
                                     "(window_start, window_end] of recorded depths", err["windows"], n,
-                                    "jackknife over blocks")
+                                    "jackknife over groups")
         q["window_start"] = Quantity(np.array([w[0] for w in self.windows]), "layers", "depth a of each window "
                                      "(a, b]: the layers a .. b-1 are averaged")
         q["window_end"] = Quantity(np.array([w[1] for w in self.windows]), "layers", "depth b of each window (a, b]")
@@ -259,7 +259,7 @@ class Response(Observable):
         refused = peak_note.startswith("REFUSED")
         ps, ps_err = (val["peak_speed"], err["peak_speed"]) if not refused else (np.array([np.nan]),) * 2
         q["peak_speed"] = Quantity(ps, "1", "ray speed from the peaks: slope of the half peak separation "
-                                   "against depth over the resolved depths", ps_err, n, "jackknife over blocks")
+                                   "against depth over the resolved depths", ps_err, n, "jackknife over groups")
         attrs["peak_speed_depths"] = [int(self.depths[i]) for i in use]
         attrs["peak_speed_note"] = peak_note
         ref_speed = peaks.ray_speed(np.asarray(self.depths, float)[use] * m.dz, 0.5 * (ref[use, 0] - ref[use, 1]))
@@ -346,4 +346,4 @@ class Response(Observable):
 
 def _col(table, err, j, n, description):
     return Quantity(table[:, j], "length", description + " at each recorded depth",
-                    err[:, j], n, "jackknife over blocks")
+                    err[:, j], n, "jackknife over groups")
