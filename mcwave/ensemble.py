@@ -175,6 +175,7 @@ class _Worker:
         self.signalled = False
 
     def send(self, msg):
+        self.sends = [r for r in self.sends if not r.Test()]      # keep only those in flight
         self.sends.append(self.comm.isend(msg, dest=0, tag=REPORT))
 
     def handle(self):

@@ -176,7 +176,7 @@ class Observables:
 @dataclass(frozen=True)
 class Ensemble:
     """Realisations cut into blocks (the unit of work), blocks dealt into `groups` fixed
-    jackknife groups: block b belongs to group b mod groups (docs/physics.md, "Errors")."""
+    jackknife groups: block b belongs to group b mod groups (README, "How a run works")."""
 
     realisations: int
     block: int

@@ -3,8 +3,8 @@
 A batch system's SIGTERM (or a Ctrl-C) can land during start-up, between blocks, while
 root writes a checkpoint or the final result. `install()` runs first thing in `mcwave`'s
 main, before MPI starts, and the handlers stay until the process exits: they only note
-the signal. The ensemble looks at the note at every block boundary (every rank's note
-travels with the round's gather, so a signal to any one process of the job stops all of
+the signal. The ensemble looks at the note at every block boundary (a rank that noted one
+tells root, which stops every rank, so a signal to any one process of the job stops all of
 it), a write in progress always finishes (it is short, and writes go to a temporary file
 renamed over the result), and the tools stop their queues after the scene in hand. Only
 the first few milliseconds of the interpreter's own start-up, before any mcwave code

@@ -47,7 +47,7 @@ def test_quick_bench_runs_and_saves_json(tmp_path):
         assert word in out
     with open(tmp_path / "bench.json") as f:
         report = json.load(f)
-    assert {"kernels", "limits", "only_what_is_asked", "ranks", "startup", "targets", "sizes",
+    assert {"kernels", "limits", "only_what_is_asked", "ranks", "startup", "ensemble", "targets", "sizes",
             "machine"} <= set(report)
     for case in bench_common.MODELS:
         k = report["kernels"][case]
@@ -61,6 +61,11 @@ def test_quick_bench_runs_and_saves_json(tmp_path):
     for v in report["only_what_is_asked"]["disorder"].values():
         assert _positive(v["s_per_realisation"])
     assert _positive(report["startup"]["second_start_s"])
+    e = report["ensemble"]
+    for name in ("block_s", "merge_s", "probe_s", "part_bytes", "checkpoint_s", "file_bytes", "rank1_per_s",
+                 "rank2_per_s", "rank8_per_s", "efficiency"):
+        assert _positive(e[name]), name
+    assert e["merge_s"] < e["block_s"] and "6. Ensemble" in out
     assert report["targets"] and all(isinstance(t["pass"], bool) and _positive(t["measured"])
                                      for t in report["targets"])
 

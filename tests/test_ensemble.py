@@ -140,3 +140,25 @@ def test_weighted_jackknife_reduces_to_the_textbook_one_and_weights_unequal_grou
     loo = np.array([(allx.sum() - xi.sum()) / (allx.size - xi.size) for xi in x])
     se = jackknife(allx.mean(), loo, [xi.size for xi in x])
     assert abs(se / (allx.std(ddof=1) / np.sqrt(allx.size)) - 1) < 0.35
+
+
+def test_weighted_jackknife_covers_a_nonlinear_estimate_over_unequal_groups():
+    """Coverage over 2000 seeded replications: groups of 3 and 1 blocks alternating (a run
+    stopped part-way through a round), a nonlinear estimate (log of a mean ratio); the
+    mean jackknife variance matches the true variance of the estimate within 15% (the
+    replications measure both to ~3%)."""
+    from mcwave.stats import jackknife
+
+    rs = np.random.default_rng(11)
+    sizes = np.array([3, 1] * 8) * 10
+    est, var = [], []
+    for _ in range(2000):
+        x = [rs.exponential(size=n) for n in sizes]
+        y = [rs.exponential(2.0, size=n) for n in sizes]
+        sx, sy = np.array([a.sum() for a in x]), np.array([b.sum() for b in y])
+        full = np.log(sy.sum() / sx.sum())
+        loo = np.log((sy.sum() - sy) / (sx.sum() - sx))
+        est.append(full)
+        var.append(jackknife(full, loo, sizes) ** 2)
+    ratio = np.mean(var) / np.var(est)
+    assert 0.85 < ratio < 1.15, ratio

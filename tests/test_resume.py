@@ -215,7 +215,7 @@ def test_target_run_stopped_and_resumed_stops_on_the_same_prefix(tmp_path):
         d = tmp_path / name
         d.mkdir()
         (d / "scene.toml").write_text(TARGET_SCENE)
-        args = ["run", "--quiet", "--target", "response.c_R=5e-5", "scene.toml"]
+        args = ["run", "--quiet", "--target", "response.c_R=6e-5", "scene.toml"]
         if first:
             r = mcwave(args[:1] + ["--max-time", first] + args[1:], cwd=d, np_=n)
             assert r.returncode == 3, r.stderr

@@ -24,6 +24,7 @@ BLOCK_SECONDS = 0.005
 EFFICIENCY_TARGET_SHORT = 0.95     # 2 ranks with ~5 ms blocks
 CHECKPOINT_SHARE = 0.01            # of the time between checkpoints
 OVERSUBSCRIBED = 8
+LARGE_GROUPS = 1024
 DEPTHS = 4
 
 
@@ -45,8 +46,8 @@ def _median(fn, repeats):
     return float(np.median(times))
 
 
-def in_process(sizes, block, tmp):
-    """Block time, per-block engine work, checkpoint costs, on one process."""
+def in_process(sizes, block, tmp, G=DEFAULT_GROUPS):
+    """Block time, per-block engine work, checkpoint costs with G groups, on one process."""
     from mpi4py import MPI
 
     from ..ensemble import CONTROL, EnsembleResult, _messages
@@ -57,9 +58,8 @@ def in_process(sizes, block, tmp):
     from ..stats import merge
     from ..store import write_result
 
-    G = DEFAULT_GROUPS
     path = os.path.join(tmp, "ensemble_inproc.h5")
-    scene = parse_scene(_scene(sizes, block, block * G * 4, path), source="bench:ensemble")
+    scene = parse_scene(_scene(sizes, block, block * G * 4, path, groups=G), source="bench:ensemble")
     plan = Plan(scene)
     plan.warmup()
     tallies = [plan.compute_block(b) for b in range(G)]            # one block per group
@@ -99,6 +99,7 @@ def bench_ensemble(sizes, kernels, tmp, out):
                 f"block {block} realisations, {DEFAULT_GROUPS} jackknife groups (the default); rank r computes groups r, "
                 f"r + P, ...; no message per block, states travel only at checkpoints")
     ip = in_process(sizes, block, tmp)
+    big = in_process(sizes, block, tmp, LARGE_GROUPS) if sizes.full else None
     out.table(["per block", "seconds", "share of the block"],
               [["the block (compute_block)", f"{1e3 * ip['block_s']:.2f} ms", "100%"],
                ["merge into its group", f"{1e6 * ip['merge_s']:.1f} us", f"{100 * ip['merge_s'] / ip['block_s']:.2f}%"],
@@ -114,6 +115,11 @@ def bench_ensemble(sizes, kernels, tmp, out):
                ["root: checkpoint in all", f"{ip['checkpoint_s']:.3f} s", (
                    f"{'PASS' if ip['checkpoint_s'] / every <= CHECKPOINT_SHARE else 'MISS'} "
                    f"({100 * ip['checkpoint_s'] / every:.2f}% <= {100 * CHECKPOINT_SHARE:g}%)")]])
+    if big:
+        out.table([f"with {LARGE_GROUPS} groups (a cluster's)", "value", "share of the interval"],
+                  [["a rank's state (half the groups), pickled", f"{big['part_bytes'] / 2**20:.1f} MiB", ""],
+                   ["root: estimates + compressed file", f"{big['estimates_s']:.2f} s + {big['write_s']:.2f} s, "
+                    f"{big['file_bytes'] / 2**20:.1f} MiB", f"{100 * big['checkpoint_s'] / every:.2f}%"]])
     out.line(f"share of the interval: against run.checkpoint_every = {every:g} s (the default); only root's own "
              f"blocks wait meanwhile")
     n = max(4 * block, int(sizes.mpi_seconds * 2 * rate / per_real) // (2 * block) * (2 * block))
@@ -135,7 +141,7 @@ def bench_ensemble(sizes, kernels, tmp, out):
     out.line(f"{n} realisations in blocks of {block}; best of 2 runs at -n 1 and -n 2, 1 at -n {OVERSUBSCRIBED}; "
              f"-n {OVERSUBSCRIBED} shares the same cores, so against -n 2 it shows what 4x the ranks cost "
              f"(time-slicing, idle polls, imbalance at the end)")
-    return {**ip, "realisations": n, "rank1_per_s": r1, "rank2_per_s": r2, f"rank{OVERSUBSCRIBED}_per_s": r8,
+    return {**ip, "large_groups": big, "realisations": n, "rank1_per_s": r1, "rank2_per_s": r2, f"rank{OVERSUBSCRIBED}_per_s": r8,
             "efficiency": eff, "oversubscribed_over_rank2": r8 / r2,
             "other_load": max(v[1] for v in best.values())}
 
