@@ -13,8 +13,8 @@ if _os.path.basename(_sys.argv[0] if _sys.argv else "") == "mcwave":
 
     _signals.install()
 
-from .vectors import prefer_full_width  # noqa: E402
+from .config import choose_vector_width  # noqa: E402
 
 __version__ = "0.1.0"
 
-prefer_full_width()   # before any numba import (see mcwave/vectors.py)
+choose_vector_width()   # before any numba import (see mcwave/config.py)

@@ -177,31 +177,6 @@ def _discard_stdout():
         pass
 
 
-MPI_LAUNCHERS = ("mpiexec", "mpirun", "orterun", "prterun")
-
-
-def stderr_is_terminal():
-    """Whether progress lines reach a person: stderr is a terminal, or, under an MPI
-    launcher (which hands each rank a pipe), the launcher's own stderr is one (Linux)."""
-    if sys.stderr.isatty():
-        return True
-    if not any(k in os.environ for k in ("PMI_RANK", "OMPI_COMM_WORLD_RANK")):
-        return False
-    pid = os.getppid()
-    for _ in range(4):                    # rank -> proxy -> launcher
-        try:
-            with open(f"/proc/{pid}/comm") as f:
-                name = f.read().strip()
-            with open(f"/proc/{pid}/stat") as f:
-                parent = int(f.read().rsplit(")", 1)[1].split()[1])
-            if name.startswith(MPI_LAUNCHERS):
-                return os.readlink(f"/proc/{pid}/fd/2").startswith(("/dev/pts/", "/dev/tty"))
-        except (OSError, ValueError, IndexError):
-            return False
-        pid = parent
-    return False
-
-
 def parse_target(text):
     """--target OBS.NAME=SE (absolute) or OBS.NAME=P% (relative)."""
     from .errors import shorten
@@ -214,10 +189,10 @@ def parse_target(text):
             raise ValueError
         if bound.endswith("%"):
             value = float(bound[:-1]) / 100.0
-            target = Target(quantity, relative=value)
+            target = Target(quantity, relative=value, key="--target")
         else:
             value = float(bound)
-            target = Target(quantity, stderr=value)
+            target = Target(quantity, stderr=value, key="--target")
         if not value > 0 or value != value or value == float("inf"):
             raise ValueError
     except ValueError:
@@ -227,24 +202,20 @@ def parse_target(text):
 
 
 def _with_cli_target(scene, target):
-    """The scene with its run.target replaced, validated like a scene key."""
+    """The scene with its run.target replaced by --target, checked like the scene's own."""
     from .errors import SceneError
-    from .plan import Plan
-    from .scene import Run
+    from .scene import Run, check_target
 
-    if target.observable not in scene.observables.names:
-        raise SceneError(f"{scene.source}: --target: {target.observable!r} is not an observable of this "
-                         f"scene ({', '.join(scene.observables.names)})")
-    s = scene.replace(run=Run(scene.run.checkpoint_every, scene.run.max_time, target))
     try:
-        Plan(s)
+        check_target(target, scene.observables)
     except SceneError as e:
-        raise SceneError(f"{scene.source}: {str(e).replace('run.target.quantity', '--target')}") from None
-    return s
+        raise SceneError(f"{scene.source}: {e}") from None
+    return scene.replace(run=Run(scene.run.checkpoint_every, scene.run.max_time, target))
 
 
 def _run(args, comm):
     from .ensemble import collective
+    from .plan import prepare
     from .runner import claim_outputs
     from .scene import default_scene_path, load_scene
 
@@ -257,10 +228,12 @@ def _run(args, comm):
     scenes = [load_scene(p) for p in paths]
     if target is not None:
         scenes = [_with_cli_target(s, target) for s in scenes]
+    # every scene's physics, target and memory checked on every rank before any work
+    plans = collective(comm, lambda: [prepare(s) for s in scenes])
     # every output resolved, checked and locked (root) before anything runs
     locks = collective(comm, lambda: claim_outputs(scenes, args.force, args.resume) if root else None)
     try:
-        return _run_queue(args, comm, scenes, locks)
+        return _run_queue(args, comm, plans, locks)
     finally:
         for lock in locks or ():
             lock.release()
@@ -283,18 +256,19 @@ def balance_note(ensemble, ranks):
             f"multiple of {ranks}, at most the number of blocks)")
 
 
-def _run_queue(args, comm, scenes, locks):
-    """Run the scenes of a queue in turn, each holding its output's lock (root)."""
+def _run_queue(args, comm, plans, locks):
+    """Run the scenes of a queue in turn (their plans), each holding its output's lock (root)."""
     import time
 
     from . import signals
-    from .ensemble import RunOptions
+    from .ensemble import RunOptions, StopReason
     from .runner import run_scene
-    from .summary import run_header, section_rows, table
+    from .summary import run_header, section_rows, stderr_is_terminal, table
 
     root = comm.Get_rank() == 0
     progress = root and not args.quiet and (args.progress or stderr_is_terminal())
     t0 = time.perf_counter()
+    scenes = [p.scene for p in plans]
     for i, s in enumerate(scenes):
         left = None if args.max_time is None else args.max_time - (time.perf_counter() - t0)
         why = signals.caught_anywhere(comm) or ("--max-time used up" if left is not None and left <= 0 else None)
@@ -310,14 +284,15 @@ def _run_queue(args, comm, scenes, locks):
         if root and note and not args.quiet:
             _say(f"{s.source}: note: {note}")
         try:
-            _, result, sections = run_scene(s, comm, opts, force=args.force, resume=args.resume, lock=lock)
+            _, result, sections = run_scene(plans[i], comm, opts, force=args.force, resume=args.resume,
+                                            lock=lock)
         finally:
             if lock is not None:
                 lock.release()             # the next job on this output may start now
-        stopped = comm.bcast(root and not result.complete and "target" not in result.stop_reason, root=0)
-        if stopped and root and "before any block" in result.stop_reason:
+        stopped = comm.bcast(root and not result.complete and result.stop is not StopReason.TARGET, root=0)
+        if stopped and root and result.stop is StopReason.BEFORE_START:
             rest = "" if i + 1 == len(scenes) else f"; not started: {', '.join(x.source for x in scenes[i + 1:])}"
-            _say(f"{s.source}: {result.stop_reason.replace(' before any block', '')} before it started; "
+            _say(f"{s.source}: {result.stop_reason} before it started; "
                  f"nothing written{rest}")
             return EXIT_STOPPED
         if root and not args.quiet:

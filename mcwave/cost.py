@@ -31,6 +31,7 @@ from . import signals, tomlw
 from .ensemble import RunOptions, collective
 from .errors import RunError
 from .observables.base import jackknife_groups
+from .plan import prepare
 from .runner import run_scene
 from .scene import load_scene, parse_scene
 from .store import check_writable, provenance, write_h5
@@ -211,7 +212,7 @@ def main(args, comm):
     base = parse_scene(refined_text(scene, 1, n_stat, os.path.join(work, "stat.h5")), source=scene.source)
     opts = RunOptions(checkpoint_every=1e9, label="cost")
     t0 = time.perf_counter()
-    plan, result, sections = run_scene(base, comm, opts, force=True)
+    plan, result, sections = run_scene(collective(comm, lambda: prepare(base)), comm, opts, force=True)
     signals.stop_if_caught(comm, "mcwave cost interrupted; no cost file written")
     rep = None
     if root:
@@ -223,7 +224,7 @@ def main(args, comm):
         for f in levels:
             s = parse_scene(refined_text(scene, f, n_disc, os.path.join(work, f"grid{f}.h5")),
                             source=f"{scene.source} x{f}")
-            runs.append(run_scene(s, comm, opts, force=True))
+            runs.append(run_scene(collective(comm, lambda: prepare(s)), comm, opts, force=True))
             signals.stop_if_caught(comm, "mcwave cost interrupted; no cost file written")
         if root:
             rep["disc"] = _discretisation(runs, levels, rep["quantities"])

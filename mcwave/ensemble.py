@@ -25,6 +25,7 @@ target) is root telling every rank; an error anywhere makes root tell every rank
 then raises the same RunError. With a target rule, each rank pauses when its groups reach
 the next scheduled prefix until root has judged it (mcwave.stopping).
 """
+import enum
 import math
 import sys
 import time
@@ -37,6 +38,15 @@ from .groups import GroupTallies, realisations_of
 
 REPORT, CONTROL = 11, 12     # message tags: to root, from root
 IDLE_S = 0.0005              # poll interval of a rank with nothing to compute
+
+
+class StopReason(enum.Enum):
+    """Why a run ended before its last block."""
+
+    SIGNAL = "a stop signal"
+    MAX_TIME = "--max-time or run.max_time"
+    TARGET = "the target accuracy was reached"
+    BEFORE_START = "a stop signal before any block (nothing was computed)"
 
 
 @dataclass
@@ -59,10 +69,11 @@ class EnsembleResult:
 
     state: GroupTallies
     complete: bool
-    stop_reason: str
+    stop_reason: str                 # the words, as stored in the file
     n_ranks: int
     timings: dict = field(default_factory=dict)
     resumed: object = None
+    stop: StopReason | None = None   # None: not stopped early
 
     def ordered(self):
         """Tallies of the non-empty groups, in group order."""
@@ -122,7 +133,7 @@ def run_ensemble(plan, comm, opts=None, done=None, on_checkpoint=None):
         return None
     result = EnsembleResult(state, False, "", size, resumed=resumed)
     if early:
-        result.stop_reason = f"stopped by {early} before any block"
+        result.stop_reason, result.stop = f"stopped by {early}", StopReason.BEFORE_START
     else:
         coordinator = _Root(plan, comm, opts, state, points, on_checkpoint, result, (compile_s, t_start, t_run))
         result.state = coordinator.run()
@@ -257,7 +268,7 @@ class _Root:
         self.n_request = 0
         self.on_checkpoint, self.result, self.clocks = on_checkpoint, result, clocks
         self.last_checkpoint = time.perf_counter()
-        self.stop_reason = None
+        self.stop_reason = None              # (words, StopReason) once stopping
         self.winner = None                   # the state that met the target
         self.progress = _Progress(self.ens, opts.label, state, self.mine) if opts.progress else None
 
@@ -276,9 +287,9 @@ class _Root:
     def send(self, rank, msg):
         self.comm.send(msg, dest=rank, tag=CONTROL)      # small: never waits for the receiver
 
-    def stop(self, reason):
+    def stop(self, words, why):
         if self.stop_reason is None:
-            self.stop_reason = reason
+            self.stop_reason = (words, why)
 
     def _loop(self):
         blocks = self.state.pending(self.mine)
@@ -289,9 +300,9 @@ class _Root:
             self._handle()
             name = signals.caught()
             if name:
-                self.stop(f"stopped by {name}")
+                self.stop(f"stopped by {name}", StopReason.SIGNAL)
             if self.opts.max_time is not None and time.perf_counter() - t_run >= self.opts.max_time:
-                self.stop(f"max_time {self.opts.max_time:g} s reached")
+                self.stop(f"max_time {self.opts.max_time:g} s reached", StopReason.MAX_TIME)
             if self.points and not waiting and (b is None or b >= self.points[0]):
                 self.pieces.setdefault(self.points[0], {})[0] = self.state.part(self.mine)
                 waiting = True
@@ -327,7 +338,7 @@ class _Root:
                 self.finals[r] = msg[1]
                 self.live.discard(r)
             elif kind == "signal":
-                self.stop(f"stopped by {msg[1]}")
+                self.stop(f"stopped by {msg[1]}", StopReason.SIGNAL)
             elif kind == "error":
                 raise RunError(f"rank {r} (block {msg[1]}): {msg[2].splitlines()[0]}")
 
@@ -343,7 +354,7 @@ class _Root:
         self.points.pop(0)
         if self.opts.stop_rule(k, state):
             self.winner = state
-            self.stop(f"target accuracy reached after {k} blocks")
+            self.stop(f"target accuracy reached after {k} blocks", StopReason.TARGET)
         else:
             for r in self.live:
                 self.send(r, ("go", k))
@@ -389,7 +400,7 @@ class _Root:
             time.sleep(IDLE_S)
         for r in self.workers:
             self.send(r, ("end",))
-        self.result.stop_reason = self.stop_reason or ""
+        self.result.stop_reason, self.result.stop = self.stop_reason or ("", None)
         return self.winner if self.winner is not None else self.state_now([self.state.part(self.mine)])
 
     def _abort(self, msg):

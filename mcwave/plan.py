@@ -16,7 +16,7 @@ import os
 import numpy as np
 from numba import njit
 
-from . import environment, rng
+from . import config, rng
 from .errors import RunError, SceneError
 from .models import model_for
 from .observables import diagnostics_for, observables_for
@@ -26,7 +26,6 @@ from .scene import Run
 CHANNELS = ("point", "body", "fluct")
 MEMORY_FRACTION = 0.8   # of the memory available when the scene is validated
 GROUP_COPIES = 7         # group tallies root may hold at once, per group (memory_estimate)
-BASELINE_OBSERVABLES = ("response", "negative", "profile")   # compared with no disorder
 BASELINE_REALISATIONS = 256   # of a baseline whose loads are random (the run's first ids)
 _DIST_CODES = {"fixed": 0, "uniform": 1, "exponential": 2}
 
@@ -51,15 +50,12 @@ def overload_rows(key, rid0, L, B, code, a, b, shift):
 
 
 def channel_names(scene):
-    """The load channels a scene needs, in the fixed order of CHANNELS."""
-    obs, load = scene.observables, scene.load
-    body_load = load.gravity > 0 or load.overload is not None
-    need = {
-        "point": obs.response or (obs.negative and load.point != 0.0),
-        "body": obs.histogram is not None or (obs.negative and body_load) or obs.profile,
-        "fluct": obs.correlation,
-    }
-    return tuple(c for c in CHANNELS if need[c])
+    """The load channels a scene's observables read (Observable.channels), in the fixed
+    order of CHANNELS."""
+    from .observables import REGISTRY
+
+    need = {c for name in scene.observables.names for c in REGISTRY[name].channels(scene)}
+    return tuple(c for c in CHANNELS if c in need)
 
 
 def baseline_scene(scene, model):
@@ -69,13 +65,15 @@ def baseline_scene(scene, model):
     Without random loads one realisation is the whole baseline; with a random overload it
     is the run's first BASELINE_REALISATIONS ids (the same overloads, so the comparison is
     paired)."""
+    from .observables import REGISTRY
+
     obs = scene.observables
-    if not any(getattr(obs, n) for n in BASELINE_OBSERVABLES):
+    if not any(REGISTRY[n].baseline for n in obs.names):
         return None
     random_load = scene.load.overload is not None and scene.load.overload.random
     n = min(scene.ensemble.realisations, BASELINE_REALISATIONS) if random_load else 1
     ens = dataclasses.replace(scene.ensemble, realisations=n, block=n, batch=min(n, scene.ensemble.batch), groups=1)
-    keep = dataclasses.replace(obs, histogram=None, correlation=False)
+    keep = obs.without(*[n for n in obs.names if not REGISTRY[n].baseline])
     return scene.replace(model=model.clean_spec(), observables=keep, ensemble=ens, run=Run())
 
 
@@ -99,7 +97,7 @@ class Plan:
     """Everything needed to compute blocks of a scene."""
 
     def __init__(self, scene):
-        environment.check()     # the MCWAVE_* variables, validated like scene keys
+        config.check()     # the MCWAVE_* variables, validated like scene keys; the fault hook
         self.scene = scene
         self.model = model_for(scene)
         self.depths = scene.observables.depths
@@ -108,8 +106,9 @@ class Plan:
         load = scene.load
         self.gravity = np.array([load.gravity if c == "body" else 0.0 for c in self.channel_names])
         self.overload_key = rng.stream_key(scene.ensemble.seed, rng.STREAM_OVERLOAD)
-        self.observables = observables_for(self) + [diagnostics_for(self)]
         self.model.check()
+        self.model.check_observables()
+        self.observables = observables_for(self) + [diagnostics_for(self)]
         self._check_target()
         check_memory(self.memory_estimate())
         self._baseline = None
@@ -136,7 +135,7 @@ class Plan:
             return
         obs = next(o for o in self.observables if o.name == t.observable)
         if t.name not in obs.estimates:
-            raise SceneError(f"run.target.quantity: {t.quantity!r} has no error bar to aim at; "
+            raise SceneError(f"{t.key}: {t.quantity!r} has no error bar to aim at; "
                              f"choose one of {', '.join(t.observable + '.' + n for n in obs.estimates)}")
 
     def memory_estimate(self):
@@ -238,9 +237,19 @@ class Plan:
         return n_max
 
 
+def prepare(scene):
+    """The Plan of a validated scene: the model's physics checks (CFL, wrap-around,
+    closures), the target's error bar and the memory estimate, once, before any work; a
+    SceneError names the scene and the key."""
+    try:
+        return Plan(scene)
+    except SceneError as e:
+        raise SceneError(f"{scene.source}: {e}") from None
+
+
 def available_memory():
     """Bytes this process may use: MCWAVE_MEMORY_LIMIT if set, else MemAvailable."""
-    limit = environment.memory_limit()
+    limit = config.memory_limit()
     if limit is not None:
         return limit
     try:
@@ -263,19 +272,11 @@ def check_memory(need):
 
 
 def inject_fault(where):
-    """Fault injection for the failure tests: MCWAVE_INJECT_FAULT = "raise:B" raises in
-    block B, "exit:B" kills the rank computing it without a word, "signal:final" sends root
-    a SIGTERM as it starts the final write. Unset in real runs."""
-    spec = os.environ.get("MCWAVE_INJECT_FAULT")
-    if not spec:
-        return
-    how, _, at = spec.partition(":")
-    if at == str(where):
-        if how == "signal":
-            import signal
-
-            os.kill(os.getpid(), signal.SIGTERM)
-        elif how == "exit":
-            os._exit(17)
-        else:
-            raise RuntimeError(f"injected fault in block {where}")
+    """Fault injection for the failure tests: calls config.fault_hook(where), if one is
+    installed (None in real runs: nothing is looked up here). MCWAVE_INJECT_FAULT installs
+    one when the Plan is made (config.check): "raise:B" raises in block B, "exit:B" kills
+    the rank computing it without a word, "signal:final" sends root a SIGTERM as it starts
+    the final write."""
+    hook = config.fault_hook
+    if hook is not None:
+        hook(where)

@@ -4,7 +4,6 @@ import os
 
 from .ensemble import EnsembleResult, RunOptions, collective, run_ensemble
 from .errors import McwaveError, RunError
-from .plan import Plan
 from .stopping import TargetRule
 from .outputs import Lock, check_target, remove_dirs, resolve
 from .store import check_format, code_fingerprint, open_result, read_groups, write_result
@@ -134,14 +133,14 @@ def _everywhere(comm, fn):
     return value
 
 
-def run_scene(scene, comm, opts=None, force=False, resume=False, lock=None):
-    """Simulate `scene` on every rank of `comm`; root writes the result file (and
+def run_scene(plan, comm, opts=None, force=False, resume=False, lock=None):
+    """Simulate the scene of `plan` (plan.prepare) on every rank of `comm`; root writes the result file (and
     checkpoints) at its resolved output path, holding the output's lock for the whole run
     (`lock`, from claim_outputs, or one taken here and let go at the end). With resume,
     continue from the blocks in an existing file.
 
     Returns (plan, result, sections) on root and (plan, None, None) elsewhere."""
-    plan = collective(comm, lambda: Plan(scene))
+    scene = plan.scene
     own = []
     try:
         return _run_locked(plan, scene, comm, opts, force, resume, lock, own)

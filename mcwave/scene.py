@@ -9,21 +9,15 @@ import dataclasses
 import math
 import os
 import stat
+import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 
 import numpy as np
 
-try:
-    import tomllib
-except ImportError:  # Python 3.10
-    import tomli as tomllib
-
 from .errors import SceneError, shorten
 from .schema import Table
 
-MODEL_KINDS = ("threeleg", "qmodel", "wave", "pile")
-OBSERVABLES = ("response", "negative", "histogram", "correlation", "profile")
 PILE_CLOSURES = ("bcc", "osl", "fpa")
 PILE_LIMITERS = ("none", "minmod", "superbee", "mc", "vanleer")
 MAX_SEED = 2**63 - 1
@@ -144,33 +138,31 @@ class Load:
 
 
 @dataclass(frozen=True)
-class Histogram:
-    """Bins of v = w/<w> on [lo, hi); the tail exponent is fitted on [tail_lo, tail_hi]
-    to log(P / v^prefactor) = c - a v^beta."""
-
-    bins: int
-    lo: float
-    hi: float
-    tail_lo: float
-    tail_hi: float
-    prefactor: float = 0.0
-
-
-@dataclass(frozen=True)
 class Observables:
+    """The recorded depths and the observables a scene asks for: {name: option} in
+    registry order (observables.REGISTRY); `obs.<name>` is an observable's option (True,
+    or its options record) or None when it is off."""
+
     depths: tuple
-    response: bool
-    negative: bool
-    histogram: Histogram | None
-    correlation: bool
-    profile: bool = False
+    options: dict
 
     @property
     def names(self):
-        on = {"response": self.response, "negative": self.negative,
-              "histogram": self.histogram is not None, "correlation": self.correlation,
-              "profile": self.profile}
-        return tuple(n for n in OBSERVABLES if on[n])
+        return tuple(self.options)
+
+    def __getattr__(self, name):
+        options = self.__dict__.get("options")
+        if options is None or name.startswith("__"):
+            raise AttributeError(name)
+        from .observables import REGISTRY
+
+        if name not in REGISTRY:
+            raise AttributeError(f"no observable {name!r}")
+        return options.get(name)
+
+    def without(self, *names):
+        """The same depths without the given observables."""
+        return Observables(self.depths, {k: v for k, v in self.options.items() if k not in names})
 
 
 @dataclass(frozen=True)
@@ -216,6 +208,7 @@ class Target:
     quantity: str
     stderr: float | None = None
     relative: float | None = None
+    key: str = "run.target.quantity"     # where it was given, for messages ("--target" from the CLI)
 
     @property
     def observable(self):
@@ -250,7 +243,7 @@ class Scene:
 
     @property
     def kind(self):
-        return {ThreeLeg: "threeleg", QModel: "qmodel", Wave: "wave", Pile: "pile"}[type(self.model)]
+        return next(k for k, (spec, _) in MODEL_SPECS.items() if type(self.model) is spec)
 
     def replace(self, **changes):
         return dataclasses.replace(self, **changes)
@@ -300,7 +293,9 @@ def load_scene(path):
 
 
 def parse_scene(text, source="<string>"):
-    """Validate scene TOML text and return a Scene."""
+    """Validate scene TOML text as a scene (syntax, keys, types, ranges, the loads the
+    observables need) and return a Scene. The physics of the model, the target's error bar
+    and the memory are plan.prepare's checks."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -310,16 +305,9 @@ def parse_scene(text, source="<string>"):
     except ValueError as e:     # an integer of more digits than Python converts (4300)
         raise SceneError(f"{source}: TOML syntax error: {e}") from None
     try:
-        scene = _build(Table(data, ""), text, source)
+        return _build(Table(data, ""), text, source)
     except SceneError as e:
         raise SceneError(f"{source}: {e}") from None
-    from .plan import Plan
-
-    try:
-        Plan(scene)    # physics checks of the model, target names, memory estimate
-    except SceneError as e:
-        raise SceneError(f"{source}: {e}") from None
-    return scene
 
 
 def _build(top, text, source):
@@ -356,18 +344,18 @@ def _dist(t, lo, hi, kinds=("fixed", "uniform")):
     return d
 
 
+def _threeleg(t):
+    return ThreeLeg(tan_psi=t.number("tan_psi", 1.0, lo=0.0, lo_open=True, hi=1e6),
+                    p=_dist(t.sub("p", {"dist": "fixed", "value": 0.5}), 0.0, 1.0))
+
+
+def _qmodel(t):
+    return QModel(q=_dist(t.sub("q", {"dist": "uniform", "lo": 0.0, "hi": 1.0}), 0.0, 1.0))
+
+
 def _model(t):
     kind = t.string("kind", choices=MODEL_KINDS)
-    if kind == "threeleg":
-        m = ThreeLeg(tan_psi=t.number("tan_psi", 1.0, lo=0.0, lo_open=True, hi=1e6),
-                     p=_dist(t.sub("p", {"dist": "fixed", "value": 0.5}), 0.0, 1.0))
-    elif kind == "qmodel":
-        q = _dist(t.sub("q", {"dist": "uniform", "lo": 0.0, "hi": 1.0}), 0.0, 1.0)
-        m = QModel(q=q)
-    elif kind == "pile":
-        m = _pile(t)
-    else:
-        m = _wave(t)
+    m = MODEL_SPECS[kind][1](t)
     t.finish()
     return m
 
@@ -479,6 +467,12 @@ def _pile(t):
 MAX_MU_OVER_C0 = math.sqrt(1e-8 * 2.0**53)     # about 9.5e3
 
 
+# model.kind -> (its spec, the parser of its [model] table); models.MODELS holds the Model classes
+MODEL_SPECS = {"threeleg": (ThreeLeg, _threeleg), "qmodel": (QModel, _qmodel), "wave": (Wave, _wave),
+               "pile": (Pile, _pile)}
+MODEL_KINDS = tuple(MODEL_SPECS)
+
+
 def _check_slopes(t, closure, c0_key, c0sq, mu, phi):
     """Refuse closures whose apex ray slope l+ cannot be computed to 8 digits."""
     if mu >= 0 or -mu <= MAX_MU_OVER_C0 * math.sqrt(c0sq):
@@ -525,42 +519,18 @@ def _load(t):
 
 
 def _observables(t, lattice):
+    from .observables import REGISTRY
+
     depths = t.int_list("depths", [lattice.depth], lo=0, hi=lattice.depth)
     if len(set(depths)) != len(depths) or depths != sorted(depths):
         raise SceneError(f"{t.key('depths')}: must be strictly increasing, got {depths}")
-    response = _switch(t, "response")
-    negative = _switch(t, "negative")
-    correlation = _switch(t, "correlation")
-    profile = _switch(t, "profile")
-    histogram = None
-    if t.has("histogram"):
-        h = t.raw("histogram")
-        if isinstance(h, bool):
-            histogram = _histogram(Table({}, t.key("histogram"))) if h else None
-        else:
-            histogram = _histogram(t.sub("histogram"))
+    options = {name: cls.option(t) for name, cls in REGISTRY.items()}
     t.finish()
-    obs = Observables(tuple(depths), response, negative, histogram, correlation, profile)
+    obs = Observables(tuple(depths), {k: v for k, v in options.items() if v is not None})
     if not obs.names:
-        raise SceneError("observables: none requested (set response, negative, histogram, correlation "
-                         "or profile)")
+        names = list(REGISTRY)
+        raise SceneError(f"observables: none requested (set {', '.join(names[:-1])} or {names[-1]})")
     return obs
-
-
-def _switch(t, name):
-    """An observable without options: `name = true`."""
-    return t.boolean(name, False)
-
-
-def _histogram(t):
-    bins = t.integer("bins", 240, lo=2, hi=10**6)
-    lo, hi = t.number_pair("range", [-2.0, 10.0])
-    tail_lo, tail_hi = t.number_pair("tail", [1.5, hi])
-    if tail_lo < lo or tail_hi > hi:
-        raise SceneError(f"{t.key('tail')}: must lie inside range [{lo:g}, {hi:g}]")
-    prefactor = t.number("prefactor", 0.0, lo=-10.0, hi=10.0)
-    t.finish()
-    return Histogram(bins, lo, hi, tail_lo, tail_hi, prefactor)
 
 
 def _ensemble(t):
@@ -584,15 +554,23 @@ def _run(t, observables):
 
 def _target(t, observables):
     quantity = t.string("quantity")
-    if quantity.count(".") != 1 or quantity.split(".")[0] not in observables.names:
-        raise SceneError(f"{t.key('quantity')}: {quantity!r} must be 'observable.name' with the observable "
-                         f"one of those requested ({', '.join(observables.names)})")
+    check_target(Target(quantity, key=t.key("quantity")), observables)
     stderr = t.number("stderr", lo=0.0, lo_open=True) if t.has("stderr") else None
     relative = t.number("relative", lo=0.0, lo_open=True) if t.has("relative") else None
     if (stderr is None) == (relative is None):
         raise SceneError(f"{t.key('stderr')}: give exactly one of stderr (absolute) or relative")
     t.finish()
-    return Target(quantity, stderr, relative)
+    return Target(quantity, stderr, relative, t.key("quantity"))
+
+
+def check_target(target, observables):
+    """Refuse a target whose quantity is not 'observable.name' of a requested observable
+    (the scene's run.target and --target alike; whether that quantity has an error bar is
+    the plan's check)."""
+    q = target.quantity
+    if q.count(".") != 1 or q.split(".")[0] not in observables.names or not q.split(".")[1]:
+        raise SceneError(f"{target.key}: {q!r} must be 'observable.name' with the observable "
+                         f"one of those requested ({', '.join(observables.names)})")
 
 
 def _output(t, source):
@@ -605,22 +583,15 @@ def _output(t, source):
 
 
 def _check_loads(scene):
-    """Each observable needs a load that produces it."""
-    load, obs = scene.load, scene.observables
-    body = load.gravity > 0 or load.overload is not None
+    """Each observable needs a load that produces it (Observable.check)."""
+    from .observables import REGISTRY
+
+    load = scene.load
     least = TINY_LOAD * scene.lattice.width
     if 0.0 < abs(load.point) < least:
         raise SceneError(f"load.point: {load.point:g} is so small that the stress per site (at least "
                          f"|point| / width once spread) would underflow and the estimates with it; use 0 "
                          f"or |point| >= {least:.3g} (width x 2^-242; the response is per unit load, so "
                          f"any larger value gives the same)")
-    if obs.response and load.point == 0.0:
-        raise SceneError("observables.response: needs a point load (set load.point, e.g. 1.0)")
-    if obs.histogram is not None and load.gravity == 0.0:
-        raise SceneError("observables.histogram: needs gravity (set load.gravity > 0)")
-    if obs.correlation and (load.overload is None or not load.overload.random):
-        raise SceneError("observables.correlation: needs a random overload (set load.overload)")
-    if obs.profile and load.gravity == 0.0:
-        raise SceneError("observables.profile: needs the pile's weight (set load.gravity = rho > 0)")
-    if obs.negative and load.point == 0.0 and not body:
-        raise SceneError("observables.negative: needs a load (load.point, load.gravity or load.overload)")
+    for name in scene.observables.names:
+        REGISTRY[name].check(scene)

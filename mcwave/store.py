@@ -61,6 +61,8 @@ def provenance(n_ranks):
     import scipy
     from mpi4py import MPI
 
+    from . import config
+
     return {
         "mcwave_version": __version__,
         "code_fingerprint": code_fingerprint(),
@@ -75,6 +77,7 @@ def provenance(n_ranks):
         "n_ranks": n_ranks,
         "host": platform.node(),
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        **config.provenance(),    # vector_width, mcwave_memory_limit, mcwave_inject_fault
     }
 
 

@@ -1,5 +1,8 @@
-"""Readable text for the terminal: the summary of a run or of a result file."""
+"""Readable text for the terminal: the summary of a run or of a result file, and whether
+stderr reaches a person (progress lines)."""
 import math
+import os
+import sys
 
 from .errors import RunError, printable
 
@@ -109,3 +112,28 @@ def _describe_file(f):
 def _s(x):
     """A value read from a file as printable text."""
     return printable(x.decode("utf-8", "replace") if isinstance(x, bytes) else str(x))
+
+
+MPI_LAUNCHERS = ("mpiexec", "mpirun", "orterun", "prterun")
+
+
+def stderr_is_terminal():
+    """Whether progress lines reach a person: stderr is a terminal, or, under an MPI
+    launcher (which hands each rank a pipe), the launcher's own stderr is one (Linux)."""
+    if sys.stderr.isatty():
+        return True
+    if not any(k in os.environ for k in ("PMI_RANK", "OMPI_COMM_WORLD_RANK")):
+        return False
+    pid = os.getppid()
+    for _ in range(4):                    # rank -> proxy -> launcher
+        try:
+            with open(f"/proc/{pid}/comm") as f:
+                name = f.read().strip()
+            with open(f"/proc/{pid}/stat") as f:
+                parent = int(f.read().rsplit(")", 1)[1].split()[1])
+            if name.startswith(MPI_LAUNCHERS):
+                return os.readlink(f"/proc/{pid}/fd/2").startswith(("/dev/pts/", "/dev/tty"))
+        except (OSError, ValueError, IndexError):
+            return False
+        pid = parent
+    return False

@@ -55,9 +55,10 @@ def run_in_process(scene):
     """Run a Scene on this process's MPI.COMM_WORLD; returns (plan, result, sections)."""
     from mpi4py import MPI
 
+    from mcwave.plan import prepare
     from mcwave.runner import run_scene
 
-    return run_scene(scene, MPI.COMM_WORLD, force=True)
+    return run_scene(prepare(scene), MPI.COMM_WORLD, force=True)
 
 
 def datasets(path, skip=()):

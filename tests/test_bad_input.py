@@ -202,23 +202,7 @@ def test_malformed_target_gets_one_line(target, tmp_path, monkeypatch, capsys):
     assert listing(tmp_path) == ["g.toml"]
 
 
-@pytest.mark.parametrize("name, value, expect", [
-    ("MCWAVE_MEMORY_LIMIT", "abc", "MCWAVE_MEMORY_LIMIT: expected a positive number of bytes"),
-    ("MCWAVE_MEMORY_LIMIT", "1GiB", "got '1GiB'"),
-    ("MCWAVE_MEMORY_LIMIT", " ", "got ' '"),
-    ("MCWAVE_MEMORY_LIMIT", "inf", "got 'inf'"),
-    ("MCWAVE_MEMORY_LIMIT", "nan", "got 'nan'"),        # used to switch the memory check off
-    ("MCWAVE_MEMORY_LIMIT", "-1e9", "got '-1e9'"),
-    ("MCWAVE_MEMORY_LIMIT", "1e3", "ensemble: the run needs about"),   # a valid limit is used
-    ("MCWAVE_VECTOR_BITS", "128", "MCWAVE_VECTOR_BITS: expected 256"),
-    ("MCWAVE_INJECT_FAULT", "raise:x", "MCWAVE_INJECT_FAULT: expected HOW:WHERE"),
-])
-def test_bad_environment_variable_gets_one_line(name, value, expect, tmp_path, monkeypatch, capsys):
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setenv(name, value)
-    (tmp_path / "g.toml").write_text(GOOD)
-    refused(*run_cli(["run", "g.toml"], capsys), expect)
-    assert listing(tmp_path) == ["g.toml"]
+# the MCWAVE_* environment variables: tests/test_config.py
 
 
 def test_scene_that_is_not_a_regular_file_is_refused_unread(tmp_path, monkeypatch, capsys):
@@ -413,4 +397,4 @@ def test_fpa_phi_limit_is_the_derived_one(courant, n):
     p0, p1 = Plan(scene(limit - 1e-6)).model.pile_cells(n)
     assert p1 - p0 == 4
     with pytest.raises(SceneError, match=r"model\.phi: at the shallowest recorded depth .* needs more than 1.5"):
-        scene(limit + 1e-6)
+        Plan(scene(limit + 1e-6))

@@ -360,6 +360,7 @@ def test_full_disk_keeps_the_last_checkpoint_and_says_why(tmp_path, monkeypatch)
     from mpi4py import MPI
 
     from mcwave.ensemble import RunOptions
+    from mcwave.plan import prepare
     from mcwave.runner import run_scene
 
     s = parse_scene(scene_at(str(tmp_path / "out.h5"), B.replace("block = 16", "block = 4")))
@@ -375,7 +376,7 @@ def test_full_disk_keeps_the_last_checkpoint_and_says_why(tmp_path, monkeypatch)
         return real(f, *args)
     monkeypatch.setattr(store, "_write", writer)
     with pytest.raises(RunError) as e:
-        run_scene(s, MPI.COMM_WORLD, RunOptions(checkpoint_every=1e-9), force=True)
+        run_scene(prepare(s), MPI.COMM_WORLD, RunOptions(checkpoint_every=1e-9), force=True)
     msg = str(e.value)
     assert msg == f"output.path: cannot write {tmp_path / 'out.h5'}: No space left on device"
     assert (tmp_path / "out.h5").read_bytes() == before["bytes"]

@@ -16,6 +16,7 @@ from mcwave.errors import SceneError
 from mcwave.models import pile as pm
 from mcwave.pile import fit_order, march_wedge, solve_wedge
 from mcwave.plan import Batch, Plan
+from mcwave.plan import prepare
 from mcwave.scene import parse_scene
 
 from conftest import assert_files_identical, mcwave, run_in_process, scene_text
@@ -298,8 +299,8 @@ def test_disordered_pile_rank_invariance(tmp_path):
 ])
 def test_bad_pile_models_name_the_key(model, key):
     with pytest.raises(SceneError) as e:
-        parse_scene(scene_text(model, lattice="width = 600\ndepth = 100", load="gravity = 1.0",
-                               observables="profile = true"), source="bad.toml")
+        prepare(parse_scene(scene_text(model, lattice="width = 600\ndepth = 100", load="gravity = 1.0",
+                                       observables="profile = true"), source="bad.toml"))
     assert key in str(e.value) and "\n" not in str(e.value), str(e.value)
 
 
@@ -316,14 +317,14 @@ def test_bad_pile_models_name_the_key(model, key):
 ])
 def test_bad_pile_scenes_name_the_key(lattice, load, observables, key):
     with pytest.raises(SceneError) as e:
-        parse_scene(scene_text(pile_model("fpa"), lattice=lattice, load=load, observables=observables),
-                    source="bad.toml")
+        prepare(parse_scene(scene_text(pile_model("fpa"), lattice=lattice, load=load, observables=observables),
+                            source="bad.toml"))
     assert key in str(e.value) and "\n" not in str(e.value), str(e.value)
 
 
 def test_profile_needs_a_pile():
-    with pytest.raises(SceneError, match='observables.profile: only for model.kind = "pile"'):
-        parse_scene(scene_text('kind = "wave"', load="gravity = 1.0", observables="profile = true"))
+    with pytest.raises(SceneError, match="observables.profile: not available for model.kind = 'wave'"):
+        prepare(parse_scene(scene_text('kind = "wave"', load="gravity = 1.0", observables="profile = true")))
 
 
 # ----------------------------------------------------------------------------- jobs and plot

@@ -2,6 +2,7 @@
 import pytest
 
 from mcwave.errors import SceneError
+from mcwave.plan import prepare
 from mcwave.scene import default_scene_path, load_scene, parse_scene
 
 from conftest import scene_text
@@ -54,8 +55,9 @@ def test_defaults_filled_in():
     ("[model\nkind = 1", "TOML syntax error"),
 ])
 def test_bad_scenes_name_the_key(text, key):
+    """Refused by the scene's own checks or by the plan's (physics): both name the key."""
     with pytest.raises(SceneError) as e:
-        parse_scene(text, source="bad.toml")
+        prepare(parse_scene(text, source="bad.toml"))
     msg = str(e.value)
     assert key in msg
     assert msg.startswith("bad.toml: ") and "\n" not in msg

@@ -202,7 +202,7 @@ def probe(spec):
 
 def vector512_probe(sizes, kernels, tmp, out):
     """The kernels as mcwave compiles them on AVX-512 parts (512-bit vectors, see
-    mcwave/vectors.py) against numba's default 256-bit vectors (MCWAVE_VECTOR_BITS=256),
+    mcwave/config.py) against numba's default 256-bit vectors (MCWAVE_VECTOR_BITS=256),
     each in a separate process, the 256-bit one with its own cache."""
     if "+avx512f" not in _host_features().split(","):
         out.line("512-bit vectors: this CPU has no AVX-512; skipped")
@@ -218,7 +218,7 @@ def vector512_probe(sizes, kernels, tmp, out):
             got[name].append(probe_result(run_probe(spec, env)))
     narrow, wide = ({c: max(r[c]["per_s"] for r in got[name]) for c in MODELS} for name in ("narrow", "wide"))
     res = {c: {"per_s": wide[c], "per_s_256": narrow[c], "speedup": wide[c] / narrow[c]} for c in MODELS}
-    out.line("512-bit vectors (mcwave's choice on AVX-512, mcwave/vectors.py) against numba's default 256-bit "
+    out.line("512-bit vectors (mcwave's choice on AVX-512, mcwave/config.py) against numba's default 256-bit "
              "(MCWAVE_VECTOR_BITS=256), each in a fresh process: " + "; ".join(
                  f"{SHORT[c]} {_e(r['per_s'])} vs {_e(r['per_s_256'])} ({r['speedup']:.2f}x)" for c, r in res.items()))
     return res

@@ -117,6 +117,8 @@ def scene_dir(output):
 def main(args, comm):
     from .. import signals
     from ..ensemble import RunOptions, collective
+    from ..plan import prepare
+    from ..summary import stderr_is_terminal
     from ..runner import run_scene
     from ..store import check_writable
 
@@ -134,28 +136,29 @@ def main(args, comm):
     checks = _selected(args)
     scale = args.scale * (1.0 if args.quick else FULL_FACTOR)
     out_dir = scene_dir(args.output)
-    plans = collective(comm, lambda: [(c, [(lab, make_scene(t, lab, out_dir, ch, scale))
+    plans = collective(comm, lambda: [(c, [(lab, prepare(make_scene(t, lab, out_dir, ch, scale)))
                                            for lab, t, ch in c.scenes(mode)]) for c in checks])
     if args.list:
         if root:
             for c, scenes in plans:
                 print(f"{c.name}: {c.title}")
-                for lab, s in scenes:
-                    print(f"    {lab:28s} {s.source}  ({s.ensemble.realisations} realisations)")
+                for lab, p in scenes:
+                    print(f"    {lab:28s} {p.scene.source}  ({p.scene.ensemble.realisations} realisations)")
         return 0
     collective(comm, lambda: check_writable(args.output, overwrite=args.force) if root else None)
     t_all = time.perf_counter()
     rows, data, timing = [], {}, {}
-    progress = root and sys.stderr.isatty()
+    progress = root and stderr_is_terminal()     # under mpirun too
     for c, scenes in plans:
         t0 = time.perf_counter()
         runs = {}
-        for lab, s in scenes:
+        for lab, prepared in scenes:
+            s = prepared.scene
             ts = time.perf_counter()
             if progress:
                 sys.stderr.write(f"\rcheck {c.name}: {lab} ...".ljust(60))
                 sys.stderr.flush()
-            plan, result, sections = run_scene(s, comm, RunOptions(label=lab), force=True)
+            plan, result, sections = run_scene(prepared, comm, RunOptions(label=lab), force=True)
             signals.stop_if_caught(comm, f"check {c.name} interrupted at {lab}; no check file written")
             runs[lab] = Run(s, plan, result, sections, time.perf_counter() - ts)
 

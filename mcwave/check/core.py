@@ -11,6 +11,7 @@ import numpy as np
 
 from .. import tomlw
 from ..errors import RunError
+from ..observables.base import key
 from ..theory.rays import TRUNCATION_FRACTION  # noqa: F401  (a truncated theory: next term <= this x se)
 
 Z_AGREE = 3.0
@@ -168,7 +169,7 @@ def _section(sections, name):
 def _fake(name, arrays):
     """A tally whose Moments means are the given per-depth arrays: lets the engine's
     estimators run on a theory's profiles."""
-    return {f"{name}@{di}": SimpleNamespace(mean=np.asarray(a, float)) for di, a in enumerate(arrays)}
+    return {key(name, di): SimpleNamespace(mean=np.asarray(a, float)) for di, a in enumerate(arrays)}
 
 
 def jackknife(result, name, estimator):

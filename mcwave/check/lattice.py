@@ -6,6 +6,7 @@ import math
 import numpy as np
 
 from ..errors import RunError
+from ..observables.base import key
 from .core import (TRUNCATION_FRACTION, Z_AGREE, Row, _common_validity, _eps_label, _fake, _obs, _section,
                    jackknife, look_elsewhere_z, ray_speeds, resolved_depths)
 
@@ -41,7 +42,7 @@ def _analyse_threeleg(runs, mode):
                     scene="threeleg_cR"))
     i2 = (np.arange(m.L) - m.centre).astype(float) ** 2
     n, last = plan.depths[-1], len(plan.depths) - 1
-    v, e = jackknife(run.result, "response", lambda t: np.array([i2 @ t[f"G@{last}"].mean / n**2]))
+    v, e = jackknife(run.result, "response", lambda t: np.array([i2 @ t[key("G", last)].mean / n**2]))
     rows.append(Row("threeleg", f"sum_i i^2 <G> / n^2, n={n}", float(v[0]), float(e[0]),
                     float(T.threeleg_second_moment(p, n) / n**2), "E5+E6: 1 - <p>", valid=ok, reason=why,
                     scene="threeleg_cR"))
@@ -212,7 +213,7 @@ def _richardson_rows(run, name):
     starts = hist.tail_fits(total)
 
     def est(t):
-        P = [t[f"P@{di}"].mean[1:-1] for di in range(3)]
+        P = [t[key("P", di)].mean[1:-1] for di in range(3)]
         R, res = richardson(*P)
         Rb, resb = richardson(*hist.betas(t, starts))
         return {"P": R, "P_residual": res, "beta": np.array([Rb, resb])}
@@ -230,7 +231,7 @@ def _richardson_rows(run, name):
                                    f"{tf:g} x the error")))
     # P(v), bin by bin
     edges = hist.edges
-    counts = np.stack([total[f"counts@{di}"].counts for di in range(3)])
+    counts = np.stack([total[key("counts", di)].counts for di in range(3)])
     floor = np.hypot(2.0 * _poisson_floor(counts[2], hist.width), _poisson_floor(counts[1], hist.width))
     se = np.maximum(np.nan_to_num(err["P"], nan=np.inf), floor)
     residual = neighbour_mean(val["P_residual"], NEIGHBOURS)

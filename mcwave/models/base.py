@@ -21,6 +21,7 @@ class Model:
     """Base class; subclasses set `kind`, `n_fields` and implement the kernel calls."""
 
     kind = "?"
+    only_observables = None   # None: every registered observable whose `kinds` allow this model
     n_fields = 1
     has_rays = True
     negative_quantities = ("stress",)
@@ -59,6 +60,21 @@ class Model:
     def cone_halfwidth(self, depth):
         """Half-width (sites) of the light cone |x| <= c0 z at `depth`."""
         return int(math.floor(self.c0_cells * depth + 1e-9))
+
+    def offers(self, observable):
+        """Whether this model produces the Observable subclass `observable`."""
+        return ((self.only_observables is None or observable.name in self.only_observables)
+                and (observable.kinds is None or self.kind in observable.kinds))
+
+    def check_observables(self):
+        """Refuse an observable this model does not produce."""
+        from ..observables import REGISTRY
+
+        for name in self.scene.observables.names:
+            if not self.offers(REGISTRY[name]):
+                offered = [n for n, cls in REGISTRY.items() if self.offers(cls)]
+                raise SceneError(f"observables.{name}: not available for model.kind = {self.kind!r} (it offers "
+                                 f"{', '.join(offered)})")
 
     def check(self):
         """Physics validation of the scene; raises SceneError naming the key."""

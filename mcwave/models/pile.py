@@ -234,6 +234,7 @@ class PileModel(Model):
     """The sandpile: szz, sxz on a fixed x-grid covering the base, marched in depth."""
 
     kind = "pile"
+    only_observables = ("profile", "negative")
     n_fields = 2
     has_rays = True
 
@@ -276,7 +277,7 @@ class PileModel(Model):
 
     def check(self):
         s, scene = self.spec, self.scene
-        load, obs = scene.load, scene.observables
+        load = scene.load
         if load.point != 0.0:
             raise SceneError("load.point: a pile carries only its own weight (load.gravity = rho); "
                              "set load.point = 0")
@@ -285,10 +286,6 @@ class PileModel(Model):
                              "remove load.overload")
         if not load.gravity > 0.0:
             raise SceneError("load.gravity: a pile needs its weight density rho > 0 (e.g. gravity = 1.0)")
-        for name in ("response", "histogram", "correlation"):
-            if name in obs.names:
-                raise SceneError(f"observables.{name}: not available for a pile; use profile "
-                                 f"(and negative)")
         if self.L % 2:
             raise SceneError(f"lattice.width: {self.L} must be even for a pile (the axis x = 0 is a "
                              f"cell interface)")

@@ -1,8 +1,13 @@
 """Observables: what each needs from a batch, how it adds a block, how it finalises.
 
-An observable declares the load channels it reads, makes an empty block tally (a flat
-dict of `stats.Moments` / `stats.Counts`, keys "name@depth_index"), adds a batch to it
+An observable (observables.base.Observable) declares its scene option, the load channels
+it reads and the loads it needs, makes an empty block tally (a flat dict of
+`stats.Moments` / `stats.Counts`, keys `base.key(name, depth_index)`), adds a batch to it
 at each recorded depth, and turns the merged tallies into a `results.Section`.
+
+REGISTRY is the one list of them: the scene parser, the planner (channels), `mcwave cost`
+and `check --coverage` (headlines) read it. A new observable is one module whose class is
+passed to `register` (or listed below).
 """
 from .base import Observable, jackknife_groups
 from .correlation import Correlation
@@ -12,20 +17,24 @@ from .negative import Negative
 from .profile import PileDiagnostics, Profile
 from .response import Response
 
-REGISTRY = {"response": Response, "negative": Negative, "histogram": Histogram,
-            "correlation": Correlation, "profile": Profile}
+REGISTRY = {}     # name -> Observable subclass, in the order scenes list and files store them
+
+
+def register(cls):
+    """Add an Observable subclass to the registry (its `name` is its scene key)."""
+    if not (isinstance(cls, type) and issubclass(cls, Observable)) or cls.name in ("?", "depths"):
+        raise ValueError(f"cannot register {cls!r} as an observable")
+    REGISTRY[cls.name] = cls
+    return cls
+
+
+for _cls in (Response, Negative, Histogram, Correlation, Profile):
+    register(_cls)
 
 
 def observables_for(plan):
-    """The Observable objects a scene asks for, in the order of scene.OBSERVABLES."""
-    out = []
-    for name in plan.scene.observables.names:
-        if name not in REGISTRY:
-            from ..errors import SceneError
-
-            raise SceneError(f"observables.{name}: not implemented yet for any model")
-        out.append(REGISTRY[name](plan))
-    return out
+    """The Observable objects a scene asks for, in registry order."""
+    return [REGISTRY[name](plan) for name in plan.scene.observables.names]
 
 
 def diagnostics_for(plan):
@@ -34,4 +43,4 @@ def diagnostics_for(plan):
     return PileDiagnostics(plan) if plan.scene.kind == "pile" else Diagnostics(plan)
 
 
-__all__ = ["Observable", "observables_for", "diagnostics_for", "jackknife_groups"]
+__all__ = ["Observable", "REGISTRY", "register", "observables_for", "diagnostics_for", "jackknife_groups"]

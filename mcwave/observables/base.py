@@ -11,11 +11,38 @@ def key(name, di):
 
 
 class Observable:
-    """Base class. Subclasses set `name` and implement the hooks; the load channels they
-    read follow from the scene (plan.channel_names)."""
+    """Base class. A subclass, registered in observables.REGISTRY, declares everything
+    the rest of mcwave needs to know about it:
+
+        name         its key in the scene's [observables] table and its file section
+        estimates    the quantities with error bars (what a target may aim at)
+        option(t)    its scene value (default: `name = true`), None when off
+        channels(s)  the load channels it reads in scene s (plan.CHANNELS)
+        check(s)     the scene's loads it needs (raises SceneError naming the key)
+        baseline     whether the run also computes it without disorder (plan.baseline)
+        kinds        the model kinds it is for (None: any model that offers it, Model.offers)
+        headline()   its scalar estimates for cost and coverage
+
+    and implements the tally hooks below."""
 
     name = "?"
     estimates = ()     # names of the quantities with error bars (targets may aim at them)
+    baseline = False   # compared with the same scheme and load without disorder
+    kinds = None       # model kinds it is restricted to (None: any)
+
+    @classmethod
+    def option(cls, t):
+        """Read `observables.<name>` from the table t: True when switched on, None when off."""
+        return True if t.boolean(cls.name, False) else None
+
+    @classmethod
+    def channels(cls, scene):
+        """The load channels this observable reads in `scene`."""
+        return ()
+
+    @classmethod
+    def check(cls, scene):
+        """Refuse a scene whose loads cannot produce this observable."""
 
     def __init__(self, plan):
         self.plan = plan

@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 from .. import peaks
+from ..errors import SceneError
 from ..results import Quantity, Row, Section
 from .base import Moments, Observable, jackknife_groups, key
 
@@ -26,6 +27,15 @@ def circular_autocorrelation(y):
 
 class Correlation(Observable):
     name = "correlation"
+
+    @classmethod
+    def channels(cls, scene):
+        return ("fluct",)
+
+    @classmethod
+    def check(cls, scene):
+        if scene.load.overload is None or not scene.load.overload.random:
+            raise SceneError("observables.correlation: needs a random overload (set load.overload)")
 
     estimates = ("C", "central_height", "side_position", "side_height")
 

@@ -11,16 +11,62 @@ counts plus one (for an empty bin, the Poisson bound ~1 / (samples x bin width))
 bins, so nothing outside the range is lost): the quantity the exact q-model recursion
 (theory.qmodel_two_point) and the limit law E1 (3/2) are written in."""
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from .. import tails
+from ..errors import SceneError
+from ..schema import Table
 from ..results import Quantity, Row, Section
 from .base import Counts, Moments, Observable, jackknife_groups, key
 
 
+@dataclass(frozen=True)
+class Options:
+    """Bins of v = w/<w> on [lo, hi); the tail exponent is fitted on [tail_lo, tail_hi]
+    to log(P / v^prefactor) = c - a v^beta."""
+
+    bins: int
+    lo: float
+    hi: float
+    tail_lo: float
+    tail_hi: float
+    prefactor: float = 0.0
+
+
 class Histogram(Observable):
     name = "histogram"
+
+    @classmethod
+    def option(cls, t):
+        """`histogram = true` (the defaults) or a table {bins, range, tail, prefactor}."""
+        if not t.has(cls.name):
+            return None
+        h = t.raw(cls.name)
+        if isinstance(h, bool):
+            return cls._options(Table({}, t.key(cls.name))) if h else None
+        return cls._options(t.sub(cls.name))
+
+    @staticmethod
+    def _options(t):
+        bins = t.integer("bins", 240, lo=2, hi=10**6)
+        lo, hi = t.number_pair("range", [-2.0, 10.0])
+        tail_lo, tail_hi = t.number_pair("tail", [1.5, hi])
+        if tail_lo < lo or tail_hi > hi:
+            raise SceneError(f"{t.key('tail')}: must lie inside range [{lo:g}, {hi:g}]")
+        prefactor = t.number("prefactor", 0.0, lo=-10.0, hi=10.0)
+        t.finish()
+        return Options(bins, lo, hi, tail_lo, tail_hi, prefactor)
+
+    @classmethod
+    def channels(cls, scene):
+        return ("body",)
+
+    @classmethod
+    def check(cls, scene):
+        if scene.load.gravity == 0.0:
+            raise SceneError("observables.histogram: needs gravity (set load.gravity > 0)")
 
     def __init__(self, plan):
         super().__init__(plan)

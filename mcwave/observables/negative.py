@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 
+from ..errors import SceneError
 from ..results import Quantity, Row, Section
 from .base import Moments, Observable, key
 
@@ -27,6 +28,17 @@ SUFFIXES = ("", "_1pc", "_10pc")  # dataset suffixes: any tension, below -1%, be
 
 class Negative(Observable):
     name = "negative"
+    baseline = True
+
+    @classmethod
+    def channels(cls, scene):
+        load = scene.load
+        return (("point",) if load.point != 0.0 else ()) + (("body",) if _body_load(load) else ())
+
+    @classmethod
+    def check(cls, scene):
+        if scene.load.point == 0.0 and not _body_load(scene.load):
+            raise SceneError("observables.negative: needs a load (load.point, load.gravity or load.overload)")
 
     def __init__(self, plan):
         super().__init__(plan)
@@ -101,3 +113,8 @@ class Negative(Observable):
 
     def headline(self, section):
         return [(f"{c}_{q}{s}", -1, math.nan) for c in self.channels for q in self.quantities for s in ("", "_10pc")]
+
+
+def _body_load(load):
+    """Whether the body channel carries anything: gravity or an overload."""
+    return load.gravity > 0 or load.overload is not None

@@ -59,15 +59,24 @@ class Profile(Observable):
     """szz, sxz at the base against x/(c z); load, centre value, dip, negative stresses."""
 
     name = "profile"
+    kinds = ("pile",)
+    baseline = True
     estimates = ("szz", "sxz", "centre", "load", "dip", "peak_xi", "negative_fraction",
                  "negative_frequency")
     PER_SITE = ("szz", "sxz", "negative")
+
+    @classmethod
+    def channels(cls, scene):
+        return ("body",)
+
+    @classmethod
+    def check(cls, scene):
+        if scene.load.gravity == 0.0:
+            raise SceneError("observables.profile: needs the pile's weight (set load.gravity = rho > 0)")
     PER_REALISATION = ("negative_fraction", "centre", "load", "surface_loss")
 
     def __init__(self, plan):
         super().__init__(plan)
-        if self.scene.kind != "pile":
-            raise SceneError('observables.profile: only for model.kind = "pile" (a sandpile)')
         if self.depths[0] < 3:
             raise SceneError(f"observables.depths: a pile profile needs depths >= 3 layers (the "
                              f"centre value uses two cells each side), got {self.depths[0]}")

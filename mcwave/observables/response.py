@@ -35,6 +35,7 @@ import math
 import numpy as np
 
 from .. import peaks
+from ..errors import SceneError
 from ..results import Quantity, Row, Section
 from .base import Moments, Observable, jackknife_groups, key
 
@@ -55,6 +56,16 @@ class Response(Observable):
     """<G(x, z)>: stress per site at the recorded depths per unit point load."""
 
     name = "response"
+    baseline = True
+
+    @classmethod
+    def channels(cls, scene):
+        return ("point",)
+
+    @classmethod
+    def check(cls, scene):
+        if scene.load.point == 0.0:
+            raise SceneError("observables.response: needs a point load (set load.point, e.g. 1.0)")
 
     def __init__(self, plan):
         super().__init__(plan)
