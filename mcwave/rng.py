@@ -13,8 +13,7 @@ The last step is exactly splitmix64's output sequence started at `k_ni`, evaluat
 the realisation id, so the realisation axis (the innermost, vectorised loop of every
 kernel) walks a generator that passes BigCrush. `uniform01` keeps the top 53 bits.
 
-Each numba function has a numpy twin (suffix `_np`) used by the reference
-implementations and the tests.
+The `_np` functions are their numpy forms, which the twins in mcwave/reference use.
 """
 import numpy as np
 from numba import float64, njit, uint64

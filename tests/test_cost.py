@@ -37,17 +37,21 @@ def test_refined_scene_keeps_the_physics():
 
 def test_refined_grid_sees_the_same_medium():
     """On the scene refined 2x by `refined_text`, the noise 1 + v at every physical point
-    (site 2i and 2i+1, layers 2n and 2n+1) is the coarse grid's at (i, n), as the literal
-    leapfrog of reference.py draws it from each scene's own ell and tau."""
+    (site 2i and 2i+1, layers 2n and 2n+1) is the coarse grid's at (i, n), as the numpy twin
+    of the kernel's draw_noise (mcwave.reference.wave) draws it from each scene's own ell and
+    tau (noise layer n // tau at layer n)."""
     s = parse_scene(WAVE, source="w.toml")
     r = parse_scene(cost.refined_text(s, 2, 4, "r.h5"))
     key = rng.stream_key(s.ensemble.seed, rng.STREAM_MEDIUM)
 
     def noise(scene, n_layers):
         w, L = scene.model, scene.lattice.width
-        hist = reference.wave(np.zeros((L, 3)), 0.0, key, 100, n_layers, w.courant, w.noise, w.ell, w.tau,
-                              history=True)
-        return np.stack([onev for _, onev in hist])          # (layers, sites, realisations)
+        A = np.empty((L // w.ell, 3))
+        onev = []
+        for n in range(n_layers + 1):
+            reference.wave.draw_noise(A, key, n // w.tau if w.tau > 0 else 0, 100, w.noise)
+            onev.append(np.repeat(A, w.ell, axis=0))
+        return np.stack(onev)                                # (layers, sites, realisations)
 
     coarse, fine = noise(s, 20), noise(r, 41)
     for dn in (0, 1):

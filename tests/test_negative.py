@@ -1,34 +1,27 @@
-"""Negative forces: the levels kernel against numpy, the baseline without disorder against
-an independent count on the pure lattice, the trailing-leg formula, and the excess."""
+"""Negative forces: the baseline without disorder against an independent count on the pure
+lattice, the trailing-leg formula, and the excess (the counting kernels against their numpy
+twins: test_twins.py)."""
 import math
 
 import numpy as np
 import pytest
 
 from mcwave import reference
-from mcwave.models.base import NEGATIVE_RTOL, negative_levels
+from mcwave.models.base import NEGATIVE_RTOL
 from mcwave.scene import parse_scene
 
 from conftest import run_in_process, scene_text
 
 
-def test_negative_levels_match_numpy():
-    rs = np.random.default_rng(5)
-    field = rs.normal(0.3, 1.0, (50, 7))
-    cuts = np.array([0.05, 0.5])
-    got = negative_levels(field, 5, 45, cuts)
-    region = field[5:45]
-    scales = [NEGATIVE_RTOL * np.abs(region).mean(axis=0)] + list(cuts)
-    for j, s in enumerate(scales):
-        assert np.array_equal(got[j], (region < -s).mean(axis=0)), j
-
-
-def pure_lattice(p, tan_psi, n, L):
-    """Ft, Fx of the pure lattice under a unit point load (numpy reference)."""
-    top = np.zeros((L, 1))
-    top[L // 2] = 1.0
-    Ft, Fx = reference.threeleg(top, np.zeros((L, 1)), 0.0, 0, 0, 0, n, p, p, tan_psi)
-    return Ft[:, 0], Fx[:, 0]
+def pure_lattice(p, n, L):
+    """Ft and the vertical components fR, fL of the right and left legs of the pure lattice
+    under a unit point load (the numpy twins)."""
+    F, X = np.zeros((1, L, 1)), np.zeros((1, L, 1))
+    F[0, L // 2] = 1.0
+    reference.threeleg.advance(F, X, np.zeros(1), 0, 0, 0, n, p, p, np.empty((L, 1)), np.empty((5, 1)))
+    Ft, fR, fL = F[0, :, 0], np.empty(L), np.empty(L)
+    reference.threeleg.legs_row(Ft, X[0, :, 0], p, fR, fL)
+    return Ft, fR, fL
 
 
 def test_trailing_leg_of_a_pure_ray_is_tensile():
@@ -36,13 +29,12 @@ def test_trailing_leg_of_a_pure_ray_is_tensile():
     layer), so the trailing leg carries f_L = [(1-p) - sqrt(1-p)] Ft / 2 < 0 and the leading
     one [(1-p) + sqrt(1-p)] Ft / 2. At the ray's maximum site the ratio approaches these
     like 1/n (the site sits within half a cell of the peak of a packet of width ~sqrt(n))."""
-    p, tan_psi = 0.4, 0.7
+    p = 0.4
     trailing = ((1 - p) - math.sqrt(1 - p)) / 2
     leading = ((1 - p) + math.sqrt(1 - p)) / 2
     for n in (100, 400, 1600):
         L = 2 * n + 64
-        Ft, Fx = pure_lattice(p, tan_psi, n, L)
-        fR, fL = reference.threeleg_legs(Ft, Fx, p, tan_psi)
+        Ft, fR, fL = pure_lattice(p, n, L)
         j = L // 2 + 1 + int(np.argmax(Ft[L // 2 + 1:]))
         assert abs(fL[j] / Ft[j] - trailing) < 0.25 / n
         assert abs(fR[j] / Ft[j] - leading) < 0.25 / n
@@ -62,8 +54,7 @@ def test_baseline_is_the_pure_lattice_counted_independently(tmp_path):
     _, _, sections = run_in_process(s)
     q = {x.name: x for x in sections}["negative"].quantities
     p = 0.5 * (p_lo + p_hi)
-    Ft, Fx = pure_lattice(p, tan_psi, n, L)
-    fR, fL = reference.threeleg_legs(Ft, Fx, p, tan_psi)
+    Ft, fR, fL = pure_lattice(p, n, L)
     h = int(math.floor(math.sqrt(1 - p) * n + 1e-9))
     cone = slice(L // 2 - h, L // 2 + h + 1)
     mean_stress = 1.0 / (2 * h + 1)

@@ -1,10 +1,10 @@
-"""Scalar q-model: kernel against the numpy reference and the exact results E1, E2, E4,
-E7, E12 of docs/physics.md."""
+"""Scalar q-model: the exact results E1, E2, E4, E7, E12 of docs/physics.md (the kernel
+against its numpy twin: test_twins.py)."""
 import numpy as np
 import pytest
 from scipy.special import gammaln
 
-from mcwave import reference, rng
+from mcwave import rng
 from mcwave.models import qmodel
 from mcwave.scene import parse_scene
 
@@ -17,13 +17,6 @@ def kernel(top, n, q_lo, q_hi, gravity=0.0, seed=4, rid0=0):
     key = rng.stream_key(seed, rng.STREAM_MEDIUM)
     qmodel.advance(W, np.array([gravity]), key, rid0, 0, n, q_lo, q_hi, np.empty((L, B)), np.empty((5, B)))
     return W[0], key
-
-
-@pytest.mark.parametrize("L,B,q", [(31, 1, (0.0, 1.0)), (64, 9, (0.2, 0.8)), (40, 4, (0.5, 0.5))])
-def test_kernel_equals_numpy_reference(L, B, q):
-    top = np.random.default_rng(2).exponential(size=(L, B))
-    W, key = kernel(top, 33, *q, gravity=0.6, rid0=21)
-    np.testing.assert_allclose(W, reference.qmodel(top, 0.6, key, 21, 0, 33, *q), rtol=1e-12, atol=1e-13)
 
 
 def test_E7_and_E2_conservation():

@@ -29,44 +29,46 @@ def rows(section):
 
 
 def test_wave_moment_identity_per_realisation():
-    """J[n] = sum_i (x_i + 1/2) S_i held at layer n is half the first difference of
-    M2 = sum_i x_i^2 s_i of the literal two-level leapfrog (mcwave.reference), and grows by
-    r^2 sum_i (1 + v_i) s_i per layer: E10 summed once."""
+    """J[n] = sum_i (x_i + 1/2) S_i held at layer n (the kernel's) is half the first
+    difference of M2 = sum_i x_i^2 s_i (s from the numpy twin, mcwave.reference.wave), and
+    grows by r^2 sum_i (1 + v_i) s_i per layer: E10 summed once."""
     L, B, r, eps, ell, tau = 160, 5, 0.6, 0.5, 2, 3
     top = np.zeros((L, B))
     top[L // 2 - 3: L // 2 + 4] = np.random.default_rng(2).random((7, B))
     key = rng.stream_key(6, 0)
-    hist = reference.wave(top, 0.0, key, 0, 60, r, eps, ell, tau, history=True)
     x = np.arange(L) - L // 2
     P, S = top[None].copy(), np.zeros((1, L, B))
     A, U = np.ones((L // ell, B)), np.empty((2, B))
+    Pt, St, At = P.copy(), S.copy(), A.copy()          # the twin's state
     m = wave.WaveModel(parse_scene(scene_text(f'kind = "wave"\ncourant = {r}', lattice=f"width = {L}\ndepth = 60")))
     for n in range(1, 61):
+        s = Pt[0].copy()                                 # s[n - 1]
+        reference.wave.advance(Pt, St, np.zeros(1), key, 0, n - 1, n, r * r, eps, ell, tau, At, U)
+        onev = np.repeat(At, ell, axis=0)                # 1 + v[n - 1]
         wave.advance(P, S, np.zeros(1), key, 0, n - 1, n, r * r, eps, ell, tau, A, U)
         J = m.horizontal_moment((P, S, A, U), 0)
-        dM2 = (x**2) @ hist[n][0] - (x**2) @ hist[n - 1][0]
+        dM2 = (x**2) @ Pt[0] - (x**2) @ s
         np.testing.assert_allclose(2 * J, dM2, rtol=1e-10, atol=1e-10)
         if n >= 2:
-            s, onev = hist[n - 1]
             np.testing.assert_allclose(J - J_prev, r * r * (onev * s).sum(axis=0), rtol=1e-10, atol=1e-12)
         J_prev = J
 
 
 def test_threeleg_moment_identity_per_realisation():
     """J = sum_i x_i X_i grows by sum_i (1 - p_i) Ft_i per layer, p of the emitting grains
-    (numpy reference with the same p)."""
-    L, B, n_max, tan_psi = 96, 4, 30, 0.7
+    (numpy twin with the same p)."""
+    L, B, n_max = 96, 4, 30
     key = rng.stream_key(3, 0)
-    top = np.zeros((L, B))
-    top[L // 2] = 1.0
     x = (np.arange(L) - L // 2).astype(float)
-    Ft, Fx = top.copy(), np.zeros((L, B))
+    Ft, X = np.zeros((1, L, B)), np.zeros((1, L, B))
+    Ft[0, L // 2] = 1.0
+    P, buf = np.empty((L, B)), np.empty((5, B))
     J_prev = 0.0
     for n in range(n_max):
-        p = reference.uniform_layer(key, n, L, 0, B) * 0.6 + 0.1
-        growth = ((1.0 - p) * Ft).sum(axis=0)
-        Ft, Fx = reference.threeleg(Ft, Fx, 0.0, key, 0, n, n + 1, 0.1, 0.7, tan_psi)
-        J = threeleg.weighted_site_sums(np.ascontiguousarray(Fx / tan_psi), x)
+        p = reference.helpers.uniform_block(key, n, L, 0, B) * 0.6 + 0.1
+        growth = ((1.0 - p) * Ft[0]).sum(axis=0)
+        reference.threeleg.advance(Ft, X, np.zeros(1), key, 0, n, n + 1, 0.1, 0.7, P, buf)
+        J = threeleg.weighted_site_sums(X[0], x)
         np.testing.assert_allclose(J - J_prev, growth, rtol=1e-12, atol=1e-12)
         J_prev = J
 

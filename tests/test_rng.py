@@ -1,5 +1,5 @@
-"""The counter-based generator: kernel equals numpy twin, uniform, and no correlation
-between neighbouring counters, streams, realisations or seeds."""
+"""The counter-based generator: uniform, and no correlation between neighbouring counters,
+streams, realisations or seeds (the kernels against their numpy twins: test_twins.py)."""
 import numpy as np
 import pytest
 from scipy import stats
@@ -11,13 +11,6 @@ N_SITES, N_RIDS = 256, 4096   # 2^20 draws per layer
 
 def draws(seed=1, stream=0, layer=0, rid0=0, sites=N_SITES, rids=N_RIDS):
     return rng.uniform_block(rng.stream_key(seed, stream), layer, sites, rid0, rids)
-
-
-def test_kernel_equals_numpy_twin():
-    key = rng.stream_key(123, 4)
-    k = rng.uniform_block(key, 17, 33, 1000, 65)
-    n = rng.uniform01_np(key, 17, np.arange(33)[:, None], 1000 + np.arange(65)[None, :])
-    assert np.array_equal(k, n)
 
 
 def test_pure_function_of_counters():

@@ -1,5 +1,5 @@
-"""Random three-leg lattice: kernel against the numpy reference, and the exact results
-E5, E6, E7 of docs/physics.md, plus the tensile-leg count of section 3.5."""
+"""Random three-leg lattice: the exact results E5, E6, E7 of docs/physics.md, plus the
+tensile-leg count of section 3.5 (the kernels against their numpy twins: test_twins.py)."""
 import numpy as np
 import pytest
 
@@ -22,17 +22,12 @@ def kernel(L, B, K, n, p_lo, p_hi, gravity, tops, seed=3, rid0=0, tan_psi=1.0):
     return F, X * tan_psi, key
 
 
-@pytest.mark.parametrize("L,B,p", [(32, 1, (0.0, 1.0)), (33, 7, (0.2, 0.6)), (64, 16, (0.5, 0.5))])
-def test_kernel_equals_numpy_reference(L, B, p):
-    rs = np.random.default_rng(0)
-    tops = [rs.random((L, B)), np.zeros((L, B))]
-    tops[1][L // 2] = 1.0
-    gravity = [0.7, 0.0]
-    F, Fx, key = kernel(L, B, 2, 25, *p, gravity, tops, rid0=11)
-    for k in range(2):
-        Ft_ref, Fx_ref = reference.threeleg(tops[k], np.zeros((L, B)), gravity[k], key, 11, 0, 25, *p, 1.0)
-        np.testing.assert_allclose(F[k], Ft_ref, rtol=1e-12, atol=1e-13)
-        np.testing.assert_allclose(Fx[k], Fx_ref, rtol=1e-12, atol=1e-13)
+def pure_lattice(L, n, p=0.5):
+    """Ft of the pure lattice after n layers under a unit point load (the numpy twin)."""
+    F, X = np.zeros((1, L, 1)), np.zeros((1, L, 1))
+    F[0, L // 2] = 1.0
+    reference.threeleg.advance(F, X, np.zeros(1), 0, 0, 0, n, p, p, np.empty((L, 1)), np.empty((5, 1)))
+    return F[0, :, 0]
 
 
 def test_segments_equal_one_pass():
@@ -87,22 +82,6 @@ def test_E5_pure_lattice_two_peaks():
     assert abs(wr**2 / (p * n / 2) - 1) < 0.1
 
 
-def test_tensile_legs_match_reference():
-    L, B, n = 64, 6, 30
-    top = np.zeros((L, B))
-    top[L // 2] = 1.0
-    F, Fx, key = kernel(L, B, 1, n, 0.0, 1.0, [0.0], [top], rid0=5)
-    p = reference.uniform_layer(key, n, L, 5, B)
-    fR, fL = reference.threeleg_legs(F[0], Fx[0], p, 1.0)
-    i0, i1 = 10, 50
-    cuts = np.array([0.001, 0.01])
-    got = threeleg.tensile_levels(F[0], Fx[0], key, 5, n, 0.0, 1.0, i0, i1, cuts)
-    for row, scale in enumerate([1e-12 * np.abs(F[0][i0:i1]).mean(axis=0)] + list(cuts)):
-        expect = ((fR[i0:i1] < -scale).sum(axis=0) + (fL[i0:i1] < -scale).sum(axis=0)) / (2 * (i1 - i0))
-        assert np.array_equal(got[row], expect), row
-    assert (got[0] > got[2]).any() and (got[2] > 0).any()
-
-
 def test_tensile_legs_zero_for_pure_rays():
     """p = 0 sends all force along the two rays: no leg is ever tensile."""
     L, B, n = 64, 2, 20
@@ -130,11 +109,9 @@ def test_E6_mean_response_is_pure_lattice_at_mean_p(tmp_path):
     _, _, sections = run_in_process(scene)
     q = sections[0].quantities
     L = scene.lattice.width
-    top = np.zeros((L, 1))
-    top[L // 2] = 1.0
     z = []
     for di, n in enumerate(DEPTHS):
-        pure = reference.threeleg(top, np.zeros((L, 1)), 0.0, 0, 0, 0, n, 0.5, 0.5, 1.0)[0][:, 0]
+        pure = pure_lattice(L, n)
         mean, err = q["G"].data[di], q["G"].stderr[di]
         ok = err > 1e-6
         z.append((mean[ok] - pure[ok]) / err[ok])
@@ -156,11 +133,9 @@ def test_E6_ray_speed_equals_bare_c0(tmp_path):
     _, _, sections = run_in_process(scene)
     q = sections[0].quantities
     L = scene.lattice.width
-    top = np.zeros((L, 1))
-    top[L // 2] = 1.0
     half = []
     for n in DEPTHS:
-        pure = reference.threeleg(top, np.zeros((L, 1)), 0.0, 0, 0, 0, n, 0.5, 0.5, 1.0)[0][:, 0]
+        pure = pure_lattice(L, n)
         xr, xl, _, _ = two_peaks(pure, L // 2)
         half.append(0.5 * (xr - xl) * tan_psi)
     c_pure = ray_speed(np.array(DEPTHS, float), half)

@@ -1,4 +1,4 @@
-"""Stochastic wave equation: kernel against the numpy reference, E7, E8, E9, E10."""
+"""Stochastic wave equation: E7, E8, E9, E10 (the kernel against its numpy twin: test_twins.py)."""
 import numpy as np
 import pytest
 
@@ -22,12 +22,28 @@ def kernel(top, n, r, eps, ell=1, tau=1, gravity=0.0, seed=6, rid0=0, segments=(
     return P[0], key
 
 
+def twin_history(top, key, n_to, r, eps, ell, tau):
+    """s[n] for n = 0 .. n_to and 1 + v[n] on every site for n < n_to, from the numpy twin
+    advanced one layer at a time from s[0] = top (zero shear, no gravity)."""
+    L, B = top.shape
+    P, S = top[None].copy(), np.zeros((1, L, B))
+    A, U = np.ones((L // ell, B)), np.empty((2, B))
+    s, onev = [top.copy()], []
+    for n in range(n_to):
+        reference.wave.advance(P, S, np.zeros(1), key, 0, n, n + 1, r * r, eps, ell, tau, A, U)
+        s.append(P[0].copy())
+        onev.append(np.repeat(A, ell, axis=0))
+    return s, onev
+
+
 @pytest.mark.parametrize("eps,ell,tau", [(0.0, 1, 1), (0.4, 1, 1), (0.3, 3, 5), (0.5, 2, 0)])
-def test_kernel_equals_numpy_reference(eps, ell, tau):
+def test_staggered_kernel_equals_the_three_level_leapfrog(eps, ell, tau):
+    """The kernel's staggered (P, S) form against the textbook three-level leapfrog, an
+    independent formulation (S eliminated), to round-off, in segments, with gravity."""
     L, B, n, r = 48, 5, 41, 0.6
     top = np.random.default_rng(3).random((L, B))
     s, key = kernel(top, n, r, eps, ell, tau, gravity=0.3, rid0=9, segments=(0, 7, 30))
-    ref = reference.wave(top, 0.3, key, 9, n, r, eps, ell, tau)
+    ref = reference.wave.three_level(top, 0.3, key, 9, n, r, eps, ell, tau)
     np.testing.assert_allclose(s, ref, rtol=1e-12, atol=1e-12)
 
 
@@ -56,16 +72,13 @@ def test_E10_leapfrog_identity_per_realisation():
     top = np.zeros((L, B))
     top[L // 2] = F
     key = rng.stream_key(6, 0)
-    hist = reference.wave(top, 0.0, key, 0, 60, r, 0.5, 2, 3, history=True)
+    hist, onevs = twin_history(top, key, 60, r, 0.5, 2, 3)
     i2 = ((np.arange(L) - L // 2) ** 2)[:, None]
-    M2 = np.array([(i2 * s).sum(axis=0) for s, _ in hist])
+    M2 = np.array([(i2 * s).sum(axis=0) for s in hist])
     for n in range(1, 60):
-        s, onev = hist[n]
+        s, onev = hist[n], onevs[n]
         rhs = 2 * r * r * (F + ((onev - 1.0) * s).sum(axis=0))
         np.testing.assert_allclose(M2[n + 1] - 2 * M2[n] + M2[n - 1], rhs, rtol=1e-10, atol=1e-9)
-    # the kernel went through the same history
-    s60, _ = kernel(top, 60, r, 0.5, ell=2, tau=3)
-    np.testing.assert_allclose(s60, hist[60][0], rtol=1e-12, atol=1e-12)
 
 
 def wave_scene(tmp_path, noise, name, realisations=2048, depths=(30, 60, 90)):

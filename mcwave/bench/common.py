@@ -279,23 +279,30 @@ def numba_rates(cases, width, batch, layers, repeats):
 
 
 def numpy_timer(case, width, batch, layers):
-    """fn() -> seconds of the plain-numpy twin (mcwave.reference) of a kernel case."""
+    """fn() -> seconds of the plain-numpy twin (mcwave.reference) of a kernel case: its
+    `advance`, called as Model.advance calls the kernel, on the same state from the same top."""
     from .. import reference as ref
 
     model = kernel_model(case, width, layers)
     top = 1.0 + np.random.default_rng(1).random((width, batch))
     key = model.medium_key
+    gravity = np.ones(1)
+    state = model.new_state(1, batch)
     if model.kind == "wave":
         s = model.spec
-        call = lambda: ref.wave(top, 1.0, key, 0, layers, model.r, s.noise, s.ell, s.tau)
+        call = lambda: ref.wave.advance(*state[:2], gravity, key, 0, 0, layers, model.r * model.r, s.noise,
+                                        s.ell, s.tau, *state[2:])
     elif model.kind == "threeleg":
-        zero = np.zeros_like(top)
-        call = lambda: ref.threeleg(top, zero, 1.0, key, 0, 0, layers, model.p_lo, model.p_hi,
-                                    model.dx)
+        call = lambda: ref.threeleg.advance(*state[:2], gravity, key, 0, 0, layers, model.p_lo, model.p_hi,
+                                            *state[2:])
     else:
-        call = lambda: ref.qmodel(top, 1.0, key, 0, 0, layers, model.q_lo, model.q_hi)
+        call = lambda: ref.qmodel.advance(state[0], gravity, key, 0, 0, layers, model.q_lo, model.q_hi,
+                                          *state[1:])
 
     def once():
+        for a in state[:model.n_fields]:
+            a.fill(0.0)
+        model.set_top(state, 0, top)
         t = time.perf_counter()
         call()
         return time.perf_counter() - t

@@ -66,7 +66,7 @@ def bench_limits(sizes, kernels, tmp, out):
                      _e(s["per_s"]), _e(both), f"{100 * rng_share:.0f}%", f"{k['state_bytes'] / 2**20:.2f} MiB"])
     out.table(["model", "measured", "RNG alone", "stencil alone", "RNG + stencil", "time in RNG",
                "state + disorder"], rows)
-    out.line(f"RNG alone in numpy (reference.uniform_layer, the same hash on uint64 arrays): "
+    out.line(f"RNG alone in numpy (reference.helpers.uniform_block, the same hash on uint64 arrays): "
              f"{_e(res['numpy_rng_per_s'])} draws/s, numba {res['rng_per_s'] / res['numpy_rng_per_s']:.1f}x faster")
     c = res["copy"]
     out.line(f"copy bandwidth (read + write): {c['small_bytes'] // 1024} KiB arrays (in L2) "
@@ -83,7 +83,7 @@ def bench_limits(sizes, kernels, tmp, out):
 
 def rng_rates(sizes):
     """Draws / s of the counter-based generator alone, in numba (wave.draw_noise) and in
-    numpy (reference.uniform_layer), one (width, batch) layer per call."""
+    numpy (reference.helpers.uniform_block), one (width, batch) layer per call."""
     from .. import reference as ref
     from ..models import wave
     from ..rng import stream_key
@@ -100,7 +100,7 @@ def rng_rates(sizes):
     def numpy_once():
         t = time.perf_counter()
         for n in range(sizes.numpy_layers):
-            ref.uniform_layer(key, n, sizes.width, 0, sizes.batch)
+            ref.helpers.uniform_block(key, n, sizes.width, 0, sizes.batch)
         return time.perf_counter() - t
 
     warm_allocator()

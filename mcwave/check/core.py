@@ -107,19 +107,9 @@ def template_names():
 
 def load_template(name):
     """A check scene file as a dict (TOML)."""
-    try:
-        import tomllib
-    except ImportError:  # Python 3.10
-        import tomli as tomllib
+    import tomllib
+
     return tomllib.loads((templates_dir() / name).read_text())
-
-
-
-def _set(d, dotted, value):
-    keys = dotted.split(".")
-    for k in keys[:-1]:
-        d = d.setdefault(k, {})
-    d[keys[-1]] = value
 
 
 def dump_scene(d, comment=""):
@@ -134,13 +124,13 @@ def make_scene(template, label, out_dir, changes=(), scale=1.0):
 
     d = load_template(template)
     for k, v in dict(changes).items():
-        _set(d, k, v)
+        tomlw.set_key(d, k, v)
     ens = d.setdefault("ensemble", {})
+    more = {"output.path": os.path.join(out_dir, label + ".h5")}
     if scale != 1.0 and "ensemble.realisations" not in dict(changes):
         block = int(ens.get("block", 64))
-        ens["realisations"] = max(block, int(round(ens.get("realisations", 1024) * scale / block)) * block)
-    _set(d, "output.path", os.path.join(out_dir, label + ".h5"))
-    text = dump_scene(d, f"mcwave check scene {label}, from {template}")
+        more["ensemble.realisations"] = max(block, int(round(ens.get("realisations", 1024) * scale / block)) * block)
+    text = tomlw.derive(d, more, f"mcwave check scene {label}, from {template}")
     return parse_scene(text, source=f"checks/{template}[{label}]")
 
 

@@ -39,21 +39,18 @@ def scene_names():
 
 def coverage_scene(name, seed, scale=1.0):
     """The coverage scene `name` with ensemble.seed = seed and realisations x scale."""
+    import tomllib
+
     from .. import tomlw
     from ..scene import parse_scene
 
-    try:
-        import tomllib
-    except ImportError:  # Python 3.10
-        import tomli as tomllib
     d = tomllib.loads((resources.files("mcwave") / "scenes" / "coverage" / f"{name}.toml").read_text())
     ens = d.setdefault("ensemble", {})
-    ens["seed"] = seed
+    changes = {"ensemble.seed": seed, "output": {"path": f"coverage-{name}.h5"}}     # never written
     if scale != 1.0:
         block = int(ens.get("block", 64))
-        ens["realisations"] = max(2 * block, int(round(ens["realisations"] * scale / block)) * block)
-    d["output"] = {"path": f"coverage-{name}.h5"}     # never written
-    return parse_scene(tomlw.dumps(d), source=f"coverage/{name}.toml[seed {seed}]")
+        changes["ensemble.realisations"] = max(2 * block, int(round(ens["realisations"] * scale / block)) * block)
+    return parse_scene(tomlw.derive(d, changes), source=f"coverage/{name}.toml[seed {seed}]")
 
 
 def run_once(scene, comm):

@@ -8,7 +8,7 @@ P = sigma_zz on sites and S = sigma_xz (times dz/dx) on the half sites i + 1/2:
     P[n+1, i]       = P[n, i] + g - (S[n+1/2, i+1/2] - S[n+1/2, i-1/2])
 
 Eliminating S gives the leapfrog of docs/physics.md section 4.2, P[n+1] - 2 P[n] + P[n-1] = r^2 D2 u,
-for which mcwave/reference.py is the literal numpy transcription. The staggered form
+for which mcwave/reference/wave.py three_level is the literal numpy transcription. The staggered form
 is used because sum_i P changes only by the telescoping differences of S plus g L per
 layer: round-off then drifts like a random walk, whereas the two-level leapfrog
 integrates it twice (drift ~ n^(3/2)), which at 10^4 layers breaks E7 at 1e-12. The

@@ -1,0 +1,23 @@
+"""Plain vectorised numpy twins of the numba kernels: the independent reference the tests
+compare the kernels against (tests/test_twins.py), and the baseline `mcwave bench` measures.
+
+The convention: a twin has the name (without a leading underscore) and exactly the call
+signature of the numba function it mirrors, with the same in-place outputs and return
+values, so that `kernel(*args)` and `twin(*args)` on copies of the same arrays can be
+compared. Scratch arguments are accepted and may go unused. The twins are written from
+docs/physics.md on whole arrays (np.roll for the periodic neighbours) and draw their random
+numbers with the numpy twin of the counter-based generator, so they see the same medium:
+
+    threeleg   models/threeleg.py: advance, tensile_levels, _draw_p, _legs_row
+    qmodel     models/qmodel.py: advance, _draw_q
+    wave       models/wave.py: advance, draw_noise
+    helpers    rng.py (mix, layer_key, site_key, uniform01, uniform_block), models/base.py
+               (tension_floor, negative_levels, weighted_site_sums), observables/diagnostics.py
+               (site_sums), observables/profile.py (negative_cells), tails.py (bin_counts,
+               mean_square), plan.py (overload_rows), stats.py (_welford)
+
+The sandpile's twin is mcwave/pile/solver.py's march_wedge (tests/test_pile_engine.py).
+"""
+from . import helpers, qmodel, threeleg, wave
+
+__all__ = ["helpers", "qmodel", "threeleg", "wave"]

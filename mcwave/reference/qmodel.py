@@ -1,0 +1,33 @@
+"""numpy twin of the q-model's kernels (mcwave/models/qmodel.py), written from
+docs/physics.md section 2.1 on whole arrays: np.roll for the periodic neighbours.
+
+Grain (i, n) sends q+ w to its lower-right neighbour and the rest, w - q+ w, to its
+lower-left one (so every split conserves w to the bit), with q+ its own (the emitter's):
+w(i, n+1) = w_g + q+(i-1) w(i-1) + q-(i+1) w(i+1). These are the kernel's operations in the
+kernel's order, so the twin agrees with it to the bit.
+"""
+import numpy as np
+
+from .helpers import uniform_block
+
+
+def draw_q(Q, key, n, rid0, lo, hi):
+    """Q[i, b] = q+ ~ U[lo, hi] of grain (i, n) in realisation rid0 + b."""
+    L, B = Q.shape
+    Q[...] = lo + (hi - lo) * uniform_block(key, n, L, rid0, B)
+
+
+def advance(W, gravity, key, rid0, n_from, n_to, q_lo, q_hi, Q, buf):
+    """Advance W (K, L, B) in place from layer n_from to n_to, q+ ~ U[q_lo, q_hi] per grain
+    (fixed q_lo if q_hi <= q_lo); channel k gains gravity[k] per grain and layer. Q (L, B)
+    ends holding the last layer's q+, as the kernel's; buf is unused."""
+    g = np.asarray(gravity, dtype=np.float64)[:, None, None]
+    random = q_hi > q_lo
+    if not random:
+        Q[...] = q_lo
+    for n in range(n_from, n_to):
+        if random:
+            draw_q(Q, key, n, rid0, q_lo, q_hi)
+        right = Q * W                      # to (i+1, n+1)
+        left = W - right                   # to (i-1, n+1)
+        W[...] = g + np.roll(right, 1, axis=-2) + np.roll(left, -1, axis=-2)

@@ -1,0 +1,69 @@
+"""numpy twins of the three-leg lattice's kernels (mcwave/models/threeleg.py), written from
+docs/physics.md section 3 on whole arrays: np.roll for the periodic neighbours.
+
+The state is the kernel's: Ft and X = Fx / tan(psi), shape (K, L, B). A grain with force
+(Ft, X) and middle-leg fraction p (its own, the emitter's) sends down its right and left legs
+R = [(1 - p) Ft + X] / 2 and Lg = [(1 - p) Ft - X] / 2 (section 3.2), and the grain below
+receives Ft = w0 + p Ft(i) + R(i-1) + Lg(i+1), X = R(i-1) - Lg(i+1) (section 3.3). These are
+the kernel's operations in the kernel's order, so the twins agree with it to the bit.
+"""
+import numpy as np
+
+from .helpers import _count_below, tension_floor, uniform_block
+from .. import rng
+
+
+def _from_left(a):
+    """a[i-1] at site i (periodic; sites are axis -2)."""
+    return np.roll(a, 1, axis=-2)
+
+
+def _from_right(a):
+    """a[i+1] at site i."""
+    return np.roll(a, -1, axis=-2)
+
+
+def legs_row(F, X, p, R, Lg):
+    """Vertical components sent down the right (R) and left (Lg) legs, written into R, Lg
+    (the kernel works on one row; this twin on any broadcastable shape)."""
+    a = (1.0 - p) * F
+    R[...] = 0.5 * (a + X)
+    Lg[...] = 0.5 * (a - X)
+
+
+def draw_p(P, key, n, rid0, lo, hi):
+    """P[i, b] = p ~ U[lo, hi] of grain (i, n) in realisation rid0 + b."""
+    L, B = P.shape
+    P[...] = lo + (hi - lo) * uniform_block(key, n, L, rid0, B)
+
+
+def advance(F, X, gravity, key, rid0, n_from, n_to, p_lo, p_hi, P, buf):
+    """Advance F, X (K, L, B) in place from layer n_from to n_to, p ~ U[p_lo, p_hi] per grain
+    (fixed p_lo if p_hi <= p_lo); channel k gains gravity[k] per grain and layer. P (L, B)
+    ends holding the last layer's p, as the kernel's; buf is unused."""
+    g = np.asarray(gravity, dtype=np.float64)[:, None, None]
+    random = p_hi > p_lo
+    if not random:
+        P[...] = p_lo
+    R, Lg = np.empty_like(F), np.empty_like(F)
+    for n in range(n_from, n_to):
+        if random:
+            draw_p(P, key, n, rid0, p_lo, p_hi)
+        legs_row(F, X, P, R, Lg)
+        F[...] = g + P * F + _from_left(R) + _from_right(Lg)
+        X[...] = _from_left(R) - _from_right(Lg)
+
+
+def tensile_levels(F, X, key, rid0, n, p_lo, p_hi, i0, i1, cuts):
+    """Per realisation, fractions of the diagonal legs emitted by sites [i0, i1) of layer n
+    that are tensile, shape (1 + len(cuts), B): row 0 with R or Lg below -NEGATIVE_RTOL times
+    the region's mean |Ft|, row j below -cuts[j-1] (section 3.5)."""
+    B = F.shape[1]
+    if p_hi > p_lo:
+        u = rng.uniform01_np(key, n, np.arange(i0, i1)[:, None], rid0 + np.arange(B)[None, :])
+        p = p_lo + (p_hi - p_lo) * u
+    else:
+        p = p_lo
+    R, Lg = np.empty((i1 - i0, B)), np.empty((i1 - i0, B))
+    legs_row(F[i0:i1], X[i0:i1], p, R, Lg)
+    return _count_below([R, Lg], tension_floor(F, i0, i1), cuts) / (2.0 * (i1 - i0))

@@ -1,0 +1,213 @@
+"""Every numba kernel against its numpy twin in mcwave/reference, which has the kernel's call
+signature: kernel(*args) and twin(*args) run on copies of the same seeded random arguments,
+and the arrays they write in place and what they return must agree.
+
+rtol 0 in the table means bit for bit: the twin does the kernel's floating-point operations
+in the kernel's order (sums over sites in site order), only on whole arrays. Scratch
+arguments start as NaN, so neither side may read one before writing it.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from mcwave import plan, reference, rng, stats, tails
+from mcwave.models import base, qmodel, threeleg, wave
+from mcwave.observables import diagnostics, profile
+
+H, T, Q, W = reference.helpers, reference.threeleg, reference.qmodel, reference.wave
+
+SHAPES = [(33, 1), (32, 7), (15, 64)]     # (sites L, realisations B): odd widths, a batch of 1
+MEDIUM = rng.stream_key(2024, rng.STREAM_MEDIUM)
+OVERLOAD = rng.stream_key(2024, rng.STREAM_OVERLOAD)
+U64 = np.uint64
+
+
+@dataclass(frozen=True)
+class Pair:
+    kernel: object
+    twin: object
+    make: object            # (rs, L, B) -> the argument tuple
+    outputs: tuple = ()     # indices of the arguments written in place (compared too)
+    rtol: float = 0.0       # 0: bit for bit
+    why: str = "same operations in the same order"
+    scalar: bool = False    # a scalar kernel: called per element of the sample, the twin on the arrays
+
+
+def nan(*shape):
+    return np.full(shape, np.nan)
+
+
+def ell_for(L):
+    """Noise cells must tile the strip: the widest of 4, 3, 2, 1 sites that divides L."""
+    return next(e for e in (4, 3, 2, 1) if L % e == 0)
+
+
+def u64(rs, n):
+    return rs.integers(0, 2**64, size=n, dtype=U64)
+
+
+def stress(rs, *shape):
+    """O(1) values of both signs (so that tension, underflow and overflow all occur)."""
+    return rs.normal(0.3, 1.0, shape)
+
+
+def region(L):
+    return 2, L - 3
+
+
+def threeleg_args(rs, L, B, p, n_from, n_to):
+    return (rs.random((2, L, B)), rs.normal(0.0, 0.3, (2, L, B)), np.array([0.7, 0.0]), MEDIUM,
+            int(rs.integers(1000)), n_from, n_to, *p, nan(L, B), nan(5, B))
+
+
+def qmodel_args(rs, L, B, q, n_from, n_to):
+    return (rs.exponential(size=(2, L, B)), np.array([0.6, 0.0]), MEDIUM, int(rs.integers(1000)),
+            n_from, n_to, *q, nan(L, B), nan(5, B))
+
+
+def wave_args(rs, L, B, eps, tau, n_from, n_to, r=0.6):
+    ell = ell_for(L)
+    S = np.zeros((2, L, B)) if n_from == 0 else rs.normal(0.0, 0.1, (2, L, B))
+    return (rs.random((2, L, B)), S, np.array([0.3, 0.0]), MEDIUM, int(rs.integers(1000)), n_from, n_to,
+            r * r, eps, ell, tau, nan(L // ell, B), nan(2, B))
+
+
+def welford_args(rs, L, B, n0):
+    prior = rs.normal(3.0, 2.0, (L, n0))
+    mean = prior.mean(axis=1) if n0 else np.zeros(L)
+    m2 = ((prior - mean[:, None]) ** 2).sum(axis=1) if n0 else np.zeros(L)
+    return mean, m2, n0, rs.normal(3.0, 2.0, (L, B))
+
+
+def bin_args(rs, L, B):
+    field = stress(rs, L, B)
+    scale, lo, hi = 0.5, -0.25, 0.75
+    field[0, 0], field[-1, -1] = lo / scale, hi / scale      # exactly on the edges
+    return field, scale, lo, hi, 10
+
+
+PAIRS = {
+    # ---- rng.py
+    "rng.mix": Pair(rng.mix, H.mix, lambda rs, L, B: (u64(rs, L * B),), scalar=True),
+    "rng.layer_key": Pair(rng.layer_key, H.layer_key,
+                          lambda rs, L, B: (u64(rs, L * B), rs.integers(0, 10**6, L * B)), scalar=True),
+    "rng.site_key": Pair(rng.site_key, H.site_key,
+                         lambda rs, L, B: (u64(rs, L * B), rs.integers(0, 2**33, L * B)), scalar=True),
+    "rng.uniform01": Pair(rng.uniform01, H.uniform01,
+                          lambda rs, L, B: (u64(rs, L * B), rs.integers(0, 10**10, L * B)), scalar=True),
+    "rng.uniform_block": Pair(rng.uniform_block, H.uniform_block,
+                              lambda rs, L, B: (MEDIUM, int(rs.integers(10**4)), L, int(rs.integers(10**6)), B)),
+    # ---- models/threeleg.py
+    "threeleg._draw_p": Pair(threeleg._draw_p, T.draw_p,
+                             lambda rs, L, B: (nan(L, B), MEDIUM, 17, 5, 0.2, 0.6), outputs=(0,)),
+    "threeleg._legs_row": Pair(threeleg._legs_row, T.legs_row,
+                               lambda rs, L, B: (rs.random(B), rs.normal(size=B), rs.random(B), nan(B), nan(B)),
+                               outputs=(3, 4)),
+    "threeleg.advance, random p": Pair(threeleg.advance, T.advance,
+                                       lambda rs, L, B: threeleg_args(rs, L, B, (0.0, 1.0), 0, 23), outputs=(0, 1)),
+    "threeleg.advance, fixed p, from layer 5": Pair(
+        threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, L, B, (0.4, 0.4), 5, 19), outputs=(0, 1)),
+    "threeleg.tensile_levels, random p": Pair(
+        threeleg.tensile_levels, T.tensile_levels,
+        lambda rs, L, B: (stress(rs, L, B), stress(rs, L, B), MEDIUM, 7, 30, 0.0, 1.0, *region(L),
+                          np.array([0.01, 0.3]))),
+    "threeleg.tensile_levels, fixed p": Pair(
+        threeleg.tensile_levels, T.tensile_levels,
+        lambda rs, L, B: (stress(rs, L, B), stress(rs, L, B), MEDIUM, 7, 30, 0.5, 0.5, 0, L, np.zeros(0))),
+    # ---- models/qmodel.py
+    "qmodel._draw_q": Pair(qmodel._draw_q, Q.draw_q,
+                           lambda rs, L, B: (nan(L, B), MEDIUM, 3, 11, 0.1, 0.9), outputs=(0,)),
+    "qmodel.advance, random q": Pair(qmodel.advance, Q.advance,
+                                     lambda rs, L, B: qmodel_args(rs, L, B, (0.0, 1.0), 0, 33), outputs=(0,)),
+    "qmodel.advance, fixed q, from layer 4": Pair(
+        qmodel.advance, Q.advance, lambda rs, L, B: qmodel_args(rs, L, B, (0.5, 0.5), 4, 21), outputs=(0,)),
+    # ---- models/wave.py
+    "wave.draw_noise": Pair(wave.draw_noise, W.draw_noise,
+                            lambda rs, L, B: (nan(L, B), MEDIUM, 9, 40, 0.3, 2**32 - 5), outputs=(0,)),
+    "wave.advance, white noise": Pair(wave.advance, W.advance,
+                                      lambda rs, L, B: wave_args(rs, L, B, 0.4, 1, 0, 29), outputs=(0, 1)),
+    "wave.advance, noise held 3 layers": Pair(wave.advance, W.advance,
+                                              lambda rs, L, B: wave_args(rs, L, B, 0.3, 3, 0, 29), outputs=(0, 1)),
+    "wave.advance, frozen noise, from layer 7": Pair(
+        wave.advance, W.advance, lambda rs, L, B: wave_args(rs, L, B, 0.5, 0, 7, 30), outputs=(0, 1)),
+    "wave.advance, no noise, from layer 2": Pair(
+        wave.advance, W.advance, lambda rs, L, B: wave_args(rs, L, B, 0.0, 1, 2, 31, r=1.0), outputs=(0, 1)),
+    # ---- models/base.py, observables
+    "base.tension_floor": Pair(base.tension_floor, H.tension_floor,
+                               lambda rs, L, B: (stress(rs, L, B), *region(L))),
+    "base.negative_levels": Pair(base.negative_levels, H.negative_levels,
+                                 lambda rs, L, B: (stress(rs, L, B), *region(L), np.array([0.05, 0.5]))),
+    "base.weighted_site_sums": Pair(base.weighted_site_sums, H.weighted_site_sums,
+                                    lambda rs, L, B: (stress(rs, L, B), np.arange(L) - L // 2 + 0.5)),
+    "diagnostics.site_sums": Pair(diagnostics.site_sums, H.site_sums, lambda rs, L, B: (stress(rs, 3, L, B),)),
+    "profile.negative_cells": Pair(profile.negative_cells, H.negative_cells,
+                                   lambda rs, L, B: (stress(rs, L, B), *region(L))),
+    # ---- tails.py, plan.py, stats.py
+    "tails.bin_counts": Pair(tails.bin_counts, H.bin_counts, bin_args),
+    "tails.mean_square": Pair(tails.mean_square, H.mean_square, lambda rs, L, B: (stress(rs, L, B), 0.7)),
+    "plan.overload_rows, fixed": Pair(plan.overload_rows, H.overload_rows,
+                                      lambda rs, L, B: (OVERLOAD, 3, L, B, 0, 1.5, 0.0, 0.25)),
+    "plan.overload_rows, uniform": Pair(plan.overload_rows, H.overload_rows,
+                                        lambda rs, L, B: (OVERLOAD, 3, L, B, 1, 0.5, 2.0, 1.25)),
+    # unshifted: a shift near the draw would turn the last-bit difference into a large relative one
+    "plan.overload_rows, exponential": Pair(plan.overload_rows, H.overload_rows,
+                                            lambda rs, L, B: (OVERLOAD, 3, L, B, 2, 1.5, 0.0, 0.0), rtol=1e-14,
+                                            why="np.log1p (numpy's own loop) and numba's (libm) differ in the "
+                                                "last bit for ~7% of arguments"),
+    "stats._welford, empty": Pair(stats._welford, H.welford, lambda rs, L, B: welford_args(rs, L, B, 0),
+                                  outputs=(0, 1), rtol=1e-13,
+                                  why="Chan's batch update against Welford's recurrence: other operations"),
+    "stats._welford, after 37": Pair(stats._welford, H.welford, lambda rs, L, B: welford_args(rs, L, B, 37),
+                                     outputs=(0, 1), rtol=1e-13,
+                                     why="Chan's batch update against Welford's recurrence: other operations"),
+}
+
+
+def copies(args):
+    return tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)
+
+
+def results(args, ret, outputs):
+    ret = ret if isinstance(ret, tuple) else () if ret is None else (ret,)
+    return [np.asarray(args[i]) for i in outputs] + [np.asarray(r) for r in ret]
+
+
+def assert_agree(got, want, rtol):
+    assert len(got) == len(want)
+    for j, (g, w) in enumerate(zip(got, want)):
+        assert g.shape == w.shape and g.dtype == w.dtype, (j, g.shape, w.shape, g.dtype, w.dtype)
+        if rtol == 0.0:
+            assert g.tobytes() == w.tobytes(), (j, np.flatnonzero(g != w)[:5])
+        else:
+            np.testing.assert_allclose(g, w, rtol=rtol, atol=0.0, err_msg=f"output {j}")
+
+
+@pytest.mark.parametrize("L,B", SHAPES)
+@pytest.mark.parametrize("name", list(PAIRS))
+def test_kernel_equals_twin(name, L, B):
+    pair = PAIRS[name]
+    args = pair.make(np.random.default_rng([L, B, sorted(PAIRS).index(name)]), L, B)
+    if pair.scalar:
+        twin = np.asarray(pair.twin(*args))
+        kernel = np.array([pair.kernel(*x) for x in zip(*args)], dtype=twin.dtype)
+        assert_agree([kernel], [twin], pair.rtol)
+        return
+    a_k, a_t = copies(args), copies(args)
+    got = results(a_k, pair.kernel(*a_k), pair.outputs)
+    want = results(a_t, pair.twin(*a_t), pair.outputs)
+    assert_agree(got, want, pair.rtol)
+    assert all(np.isfinite(g).all() for g in got if g.dtype.kind == "f")
+
+
+NOT_TWINS = {W.three_level}     # an independent formulation, tested against the kernel in test_wave.py
+
+
+def test_the_table_covers_every_kernel_with_a_twin():
+    """Every public twin in mcwave/reference is some row's twin."""
+    twins = {p.twin for p in PAIRS.values()} | NOT_TWINS
+    for mod in (H, T, Q, W):
+        for fname in dir(mod):
+            f = getattr(mod, fname)
+            if callable(f) and not fname.startswith("_") and getattr(f, "__module__", None) == mod.__name__:
+                assert f in twins, f"{mod.__name__}.{fname} has no row in PAIRS"
