@@ -4,9 +4,12 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed
+MIN_VENV  ?= .venv-min
+MIN_BIN    = $(MIN_VENV)/bin
+MIN_STAMP  = $(MIN_VENV)/.installed
 NP     ?= 2
 
-.PHONY: install run test test-slow test-all bench check check-full coverage cost clean
+.PHONY: install run test test-min lint test-slow test-all bench check check-full coverage cost clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -23,6 +26,27 @@ run: $(STAMP)
 # The default test suite (what CI runs): everything not marked slow.
 test: $(STAMP)
 	$(BIN)/python -m pytest
+
+# The same tests against the oldest versions pyproject.toml allows (constraints-min.txt, the build
+# backend's included), in $(MIN_VENV). mpi4py 3.1 has no wheel: it compiles with the mpich wheel's
+# mpicc, so mpich goes in first, and never from pip's cache (a wheel built for another venv links
+# that venv's libmpi). Its own numba cache, so neither venv recompiles the other's kernels.
+$(MIN_STAMP): pyproject.toml constraints-min.txt
+	$(PYTHON) -m venv $(MIN_VENV)
+	$(MIN_BIN)/python -m pip install --quiet --upgrade pip
+	$(MIN_BIN)/python -m pip install --quiet -c constraints-min.txt mpich
+	MPICC=$(abspath $(MIN_BIN))/mpicc $(MIN_BIN)/python -m pip install --quiet --no-cache-dir \
+		-c constraints-min.txt --build-constraint constraints-min.txt mpi4py
+	$(MIN_BIN)/python -m pip install --quiet -c constraints-min.txt --build-constraint constraints-min.txt \
+		-e '.[test,analysis]'
+	touch $(MIN_STAMP)
+
+test-min: $(MIN_STAMP)
+	NUMBA_CACHE_DIR=$(abspath $(MIN_VENV))/numba-cache $(MIN_BIN)/python -m pytest
+
+# ruff with the rules in pyproject.toml (also a test: tests/test_lint.py)
+lint: $(STAMP)
+	$(BIN)/python -m ruff check mcwave tests analysis
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow
@@ -54,5 +78,5 @@ cost: $(STAMP)
 	$(BIN)/python analysis/plot_cost.py results/cost-$(basename $(notdir $(SCENE))).h5
 
 clean:
-	rm -rf $(VENV) results build *.egg-info .pytest_cache .hypothesis
+	rm -rf $(VENV) $(MIN_VENV) results build *.egg-info .pytest_cache .hypothesis
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -21,7 +21,8 @@ BIN = os.path.dirname(sys.executable)
 
 
 def jobs():
-    return sorted(glob.glob(os.path.join(ROOT, "jobs", "*.toml")) + glob.glob(os.path.join(ROOT, "jobs", "checks", "*.toml")))
+    return sorted(glob.glob(os.path.join(ROOT, "jobs", "*.toml"))
+                  + glob.glob(os.path.join(ROOT, "jobs", "checks", "*.toml")))
 
 
 def run(out, ranks=2):

@@ -30,7 +30,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-
 def _save(fig, out):
     """Write a figure as PNG and free it; returns the path."""
     fig.tight_layout()
@@ -49,7 +48,8 @@ def plot_cR(g, out):
         eps = _g(f, "eps")
         vb = eps**2 / 3
         ax = axes[0]
-        ax.errorbar(eps, _g(f, "shift") / vb, _g(f, "shift_se") / vb, fmt="o", color="k", label="measured (second moments)")
+        ax.errorbar(eps, _g(f, "shift") / vb, _g(f, "shift_se") / vb, fmt="o", color="k",
+                    label="measured (second moments)")
         ce = _g(f, "curve_eps")[1:]
         ax.plot(ce, _g(f, "curve_hom")[1:] / (ce**2 / 3), "-", label="homogenised (exact, k->0)")
         ax.plot(ce, _g(f, "curve_second")[1:] / (ce**2 / 3), "--", label="second order: vbar2")

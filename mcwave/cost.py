@@ -2,9 +2,10 @@
 
 1. Statistical error against realisations and core-seconds: the scene runs once, one
    block per jackknife group (up to MAX_COST_GROUPS); its groups, cut into disjoint
-   sets of 1, 2, 4, ... groups, give independent estimates whose scatter is the error at that number of realisations; it is fitted to N^rate
-   (rate = -1/2 for a healthy estimator) and converted to core-seconds with the
-   measured time per realisation (compile time excluded).
+   sets of 1, 2, 4, ... groups, give independent estimates whose scatter is the error at
+   that number of realisations; it is fitted to N^rate (rate = -1/2 for a healthy
+   estimator) and converted to core-seconds with the measured time per realisation
+   (compile time excluded).
 2. Discretisation error (wave equation): the scene is rerun with the grid refined by
    f = 1, 2, 4 at fixed physics: dx/f, and width, depth, recorded depths, noise cells
    `ell`, noise time `tau` and the point load's width all times f. Noise is drawn per
@@ -163,7 +164,7 @@ def paired_differences(plans, results, q):
     def estimator(merged_groups):
         vals = []
         for plan, tallies in zip(plans, merged_groups):
-            o = next(x for x in plan.observables if x.name == obs)
+            o = plan.observable(obs)
             s = o.finalize(tallies, [tallies])
             vals.append(float(np.atleast_1d(s.quantities[q[1]].data)[q[2]]))
         return np.array(vals + [a - b for a, b in zip(vals[:-1], vals[1:])])
@@ -320,8 +321,8 @@ def report_text(scene, rep):
                              f"{qi:.6g}, grid errors " + ", ".join(f"{x:.2g}" for x in errs))
             else:
                 lines.append("    differences not resolved: grid error below the statistical resolution")
-        lines.append("  core-s per realisation by grid: " + ", ".join(f"x{f}: {c:.3g}" for f, c in
-                                                                     zip(disc["levels"], disc["core_s_per_realisation"])))
+        lines.append("  core-s per realisation by grid: "
+                     + ", ".join(f"x{f}: {c:.3g}" for f, c in zip(disc["levels"], disc["core_s_per_realisation"])))
     lines += ["", "relative error eps costs T core-seconds (grid: refinement factor needed)"]
     lines.append(f"  {'quantity':34s} {'eps':>8s} {'grid':>6s} {'realisations':>13s} {'core-s':>11s}  note")
     for name, eps, f, n, t, note in rep["table"]:

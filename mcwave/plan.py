@@ -129,11 +129,18 @@ class Plan:
             self._baseline = tallies
         return self._baseline
 
+    def observable(self, name):
+        """The scene's Observable called `name` (KeyError if the scene has none)."""
+        for o in self.observables:
+            if o.name == name:
+                return o
+        raise KeyError(name)
+
     def _check_target(self):
         t = self.scene.run.target
         if t is None:
             return
-        obs = next(o for o in self.observables if o.name == t.observable)
+        obs = self.observable(t.observable)
         if t.name not in obs.estimates:
             raise SceneError(f"{t.key}: {t.quantity!r} has no error bar to aim at; "
                              f"choose one of {', '.join(t.observable + '.' + n for n in obs.estimates)}")

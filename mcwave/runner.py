@@ -4,10 +4,9 @@ import os
 
 from .ensemble import EnsembleResult, RunOptions, collective, run_ensemble
 from .errors import McwaveError, RunError
-from .stopping import TargetRule
 from .outputs import Lock, check_target, remove_dirs, resolve
+from .stopping import TargetRule
 from .store import check_format, code_fingerprint, open_result, read_groups, write_result
-
 
 FINISHED = ("complete", "target_reached")   # statuses a resume has nothing to add to
 

@@ -13,7 +13,6 @@ import numpy as np
 
 from .stats import merge_all
 
-
 MIN_BLOCKS = 8   # a jackknife over fewer groups gives too rough an error to stop on
 
 
@@ -34,7 +33,7 @@ class TargetRule:
 
     def __init__(self, plan, target):
         self.target = target
-        self.observable = next(o for o in plan.observables if o.name == target.observable)
+        self.observable = plan.observable(target.observable)
         self.schedule = schedule(plan.scene.ensemble.n_blocks)[:-1]   # all blocks: the run is over
         self.reached = None      # (prefix length, worst stderr) once met
         self.history = []        # (prefix length, worst stderr, bound) of every evaluation

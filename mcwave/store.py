@@ -13,9 +13,10 @@ Layout (README, "Result files"):
     /summary          the summary table (label, value, stderr, reference, note)
 
 Bulky datasets (the group tallies, profiles) are gzip + shuffle compressed; the file's
-size is O(groups x tally), whatever the number of realisations. Every write goes to a temporary file of its own next to PATH (mcwave.outputs: created
-exclusively, never through a link) renamed over PATH, so an interrupted write never leaves a
-damaged file behind.
+size is O(groups x tally), whatever the number of realisations. Every write goes to a
+temporary file of its own next to PATH (mcwave.outputs: created exclusively, never
+through a link) renamed over PATH, so an interrupted write never leaves a damaged file
+behind.
 """
 import datetime
 import functools
@@ -28,9 +29,9 @@ import numpy as np
 
 from . import __version__
 from .errors import RunError
+from .groups import GroupTallies
 from .outputs import check_target, resolve
 from .outputs import write_h5 as _write_h5
-from .groups import GroupTallies
 from .stats import Counts, Extreme, Moments
 
 FORMAT = "mcwave-result"
@@ -76,7 +77,7 @@ def provenance(n_ranks):
         "mpi_library": MPI.Get_library_version().splitlines()[0].strip(),
         "n_ranks": n_ranks,
         "host": platform.node(),
-        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         **config.provenance(),    # vector_width, mcwave_memory_limit, mcwave_inject_fault
     }
 

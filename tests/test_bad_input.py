@@ -4,17 +4,15 @@ traceback - and nothing is written for a refused scene."""
 import glob
 import os
 
+import numpy as np
 import pytest
+from conftest import mcwave, run_in_process
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-import numpy as np
 
 from mcwave import cli, tomlw
 from mcwave.errors import MESSAGE_LIMIT, SceneError, one_line
 from mcwave.scene import MAX_SCENE_BYTES, TINY_LOAD, load_scene, parse_scene
-
-from conftest import mcwave, run_in_process
 
 CORPUS = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "bad_scenes", "*.toml")))
 

@@ -6,7 +6,8 @@ import math
 import pytest
 from conftest import mcwave
 
-from mcwave.bench import common as bench_common, engine as bench_engine
+from mcwave.bench import common as bench_common
+from mcwave.bench import engine as bench_engine
 
 
 def _positive(x):

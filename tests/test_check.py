@@ -7,13 +7,12 @@ import sys
 import h5py
 import numpy as np
 import pytest
+from conftest import mcwave
 
 from mcwave import check as C
 from mcwave import theory as T
 from mcwave.errors import RunError
 from mcwave.scene import load_scene, parse_scene
-
-from conftest import mcwave
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -75,7 +74,8 @@ def test_templates_roundtrip_through_the_writer():
         text = C.dump_scene(d)
         a = parse_scene(text)
         b = load_scene(os.path.join(C.templates_dir(), name))
-        assert (a.model, a.lattice, a.load, a.observables, a.ensemble) == (b.model, b.lattice, b.load, b.observables, b.ensemble)
+        assert ((a.model, a.lattice, a.load, a.observables, a.ensemble)
+                == (b.model, b.lattice, b.load, b.observables, b.ensemble))
 
 
 @pytest.mark.parametrize("mode", ["quick", "full"])
@@ -102,7 +102,8 @@ def test_check_scenes_have_the_depths_their_analyses_need(tmp_path):
             plan = Plan(C.make_scene(template, lab, str(tmp_path), changes))
             resp = next(o for o in plan.observables if isinstance(o, Response))
             s = plan.scene.model
-            assert resp.c_window[0] is not None and resp.c_window[0] >= T.ray_transient(s.noise, s.courant, s.ell, s.tau)
+            assert (resp.c_window[0] is not None
+                    and resp.c_window[0] >= T.ray_transient(s.noise, s.courant, s.ell, s.tau))
 
 
 def test_scale_rounds_to_whole_blocks(tmp_path):

@@ -7,15 +7,14 @@ import subprocess
 import sys
 
 import pytest
+from conftest import run_in_process, scene_text
+from test_bad_input import GOOD, listing, refused, run_cli
 
 from mcwave import config
 from mcwave.errors import SceneError
 from mcwave.plan import inject_fault
 from mcwave.scene import parse_scene
 from mcwave.store import open_result
-
-from conftest import run_in_process, scene_text
-from test_bad_input import GOOD, listing, refused, run_cli
 
 QMODEL = 'kind = "qmodel"\nq = {dist = "uniform", lo = 0.1, hi = 0.9}'
 VECTOR_WIDTHS = ("512 (NUMBA_CPU_FEATURES set by mcwave)", "256 (MCWAVE_VECTOR_BITS=256)",

@@ -1,7 +1,6 @@
 """mcwave cost: refined grids see the same medium, errors fall like N^-1/2, Richardson's
 rule, the table, and the plot script."""
 import argparse
-import math
 import os
 import subprocess
 import sys
@@ -9,11 +8,10 @@ import sys
 import h5py
 import numpy as np
 import pytest
+from conftest import scene_text
 
 from mcwave import cost, reference, rng
 from mcwave.scene import parse_scene
-
-from conftest import scene_text
 
 WAVE = scene_text('kind = "wave"\ncourant = 0.5\nnoise = {amplitude = 0.3, ell = 4, tau = 3}',
                   lattice="width = 480\ndepth = 120", load="point = 1.0\npoint_width = 3.0",

@@ -1,15 +1,13 @@
 """`mcwave check --coverage`: the statistics on synthetic estimates with known errors, a
 small run end to end, and (slow) the full coverage table."""
 import math
-import os
 
 import h5py
 import numpy as np
 import pytest
+from conftest import mcwave
 
 from mcwave.check import coverage
-
-from conftest import mcwave
 
 
 def synthetic(sigma, quoted, S=64, seed=0, mean=1.0):
@@ -71,6 +69,7 @@ def test_small_coverage_run_end_to_end(tmp_path):
 def test_full_coverage_every_error_bar_is_honest(tmp_path):
     """The README's coverage table: 64 seeds of every coverage scene, each headline scalar's
     scatter/stderr in [0.75, 1.3] and each known bias within 3 standard errors."""
-    r = mcwave(["check", "--coverage", "--force", "--output", str(tmp_path / "cov.h5")], cwd=tmp_path, np_=2, timeout=3000)
+    r = mcwave(["check", "--coverage", "--force", "--output", str(tmp_path / "cov.h5")], cwd=tmp_path, np_=2,
+               timeout=3000)
     assert r.returncode == 0, r.stdout + r.stderr
     assert " 0 fail" in r.stdout

@@ -3,6 +3,7 @@ every rank, stops happen at block boundaries."""
 import h5py
 import numpy as np
 import pytest
+from conftest import assert_files_identical, run_in_process, scene_text
 from mpi4py import MPI
 
 from mcwave.ensemble import RunOptions, run_ensemble
@@ -10,8 +11,6 @@ from mcwave.errors import RunError
 from mcwave.plan import Plan
 from mcwave.scene import parse_scene
 from mcwave.stats import Moments, merge_all
-
-from conftest import assert_files_identical, run_in_process, scene_text
 
 
 def threeleg_scene(tmp_path, name, batch, block=24, realisations=120):

@@ -3,12 +3,11 @@ Courant number 1, 10^4 layers, p_M = 1, q_M = 1, parametric growth under white n
 conservation to round-off in all of them, and non-finite values caught by name."""
 import numpy as np
 import pytest
+from conftest import mcwave, run_in_process, scene_text
+from test_wave import kernel as wave_kernel
 
 from mcwave import theory
 from mcwave.scene import parse_scene
-
-from conftest import mcwave, run_in_process, scene_text
-from test_wave import kernel as wave_kernel
 
 
 def run(tmp_path, name, model, lattice, load, observables, ensemble):
@@ -32,7 +31,8 @@ def test_strong_frozen_noise_gives_homogenised_speed(tmp_path):
                 ensemble="realisations = 2048\nblock = 64\nseed = 1", **common)
     clean = run(tmp_path, "clean", 'kind = "wave"\ncourant = 0.7', ensemble="realisations = 8\nblock = 8", **common)
     c, err = noisy["response"].quantities["c_R"].data[0], noisy["response"].quantities["c_R"].stderr[0]
-    ratio, ratio_err = c / clean["response"].quantities["c_R"].data[0], err / clean["response"].quantities["c_R"].data[0]
+    ratio, ratio_err = (c / clean["response"].quantities["c_R"].data[0],
+                        err / clean["response"].quantities["c_R"].data[0])
     assert abs(ratio - theory.cR_homogenised(0.9)) < 4 * ratio_err
     assert abs(ratio - theory.cR_frozen(theory.vbar2_uniform(0.9))) > 20 * ratio_err
     assert conservation(noisy) < 1e-12

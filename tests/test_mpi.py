@@ -4,7 +4,6 @@ import os
 import h5py
 import numpy as np
 import pytest
-
 from conftest import assert_files_identical, mcwave, scene_text
 
 pytestmark = pytest.mark.mpi
@@ -28,7 +27,8 @@ QMODEL = scene_text('kind = "qmodel"\nq = {dist = "uniform", lo = 0.1, hi = 0.9}
 
 WAVE = scene_text('kind = "wave"\ncourant = 0.6\nnoise = {amplitude = 0.4, ell = 2, tau = 3}',
                   lattice="width = 260\ndepth = 60",
-                  load="point = 1.0\npoint_width = 1.5\ngravity = 0.5\noverload = {dist = \"uniform\", lo = 0.0, hi = 2.0}",
+                  load="point = 1.0\npoint_width = 1.5\ngravity = 0.5\n"
+                       "overload = {dist = \"uniform\", lo = 0.0, hi = 2.0}",
                   observables="depths = [30, 60]\nresponse = true\nnegative = true\ncorrelation = true\n"
                               "histogram = {bins = 30, range = [-2.0, 6.0]}",
                   ensemble="realisations = 130\nblock = 10\nbatch = 4\nseed = 79",

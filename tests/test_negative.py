@@ -5,12 +5,11 @@ import math
 
 import numpy as np
 import pytest
+from conftest import run_in_process, scene_text
 
 from mcwave import reference
 from mcwave.models.base import NEGATIVE_RTOL
 from mcwave.scene import parse_scene
-
-from conftest import run_in_process, scene_text
 
 
 def pure_lattice(p, n, L):
@@ -47,7 +46,8 @@ def test_baseline_is_the_pure_lattice_counted_independently(tmp_path):
     fractions (any tension, below -1% and -10% of the mean) equal a numpy count on the
     reference response, and the excess is the disordered fraction minus it."""
     p_lo, p_hi, tan_psi, L, n = 0.2, 0.6, 0.7, 256, 100
-    s = parse_scene(scene_text(f'kind = "threeleg"\ntan_psi = {tan_psi}\np = {{dist = "uniform", lo = {p_lo}, hi = {p_hi}}}',
+    s = parse_scene(scene_text(f'kind = "threeleg"\ntan_psi = {tan_psi}\n'
+                               f'p = {{dist = "uniform", lo = {p_lo}, hi = {p_hi}}}',
                                lattice=f"width = {L}\ndepth = {n}", load="point = 1.0",
                                observables=f"depths = [{n}]\nnegative = true",
                                ensemble="realisations = 512\nblock = 32\nseed = 2", output=str(tmp_path / "n.h5")))

@@ -12,12 +12,11 @@ import time
 import h5py
 import numpy as np
 import pytest
+from conftest import BIN, MPIRUN, mcwave, run_in_process, scene_text
 
 from mcwave import outputs, store
 from mcwave.errors import RunError
 from mcwave.scene import parse_scene
-
-from conftest import BIN, MPIRUN, mcwave, run_in_process, scene_text
 
 B = scene_text('kind = "threeleg"\np = {dist = "uniform", lo = 0.0, hi = 1.0}',
                ensemble="realisations = 64\nblock = 16\nseed = 5", output="out.h5")
@@ -250,7 +249,7 @@ def test_a_real_second_job_is_refused_and_the_first_goes_on(tmp_path):
         for args in (["slow.toml"], ["--force", "B.toml"]):
             r = mcwave(["run", "--quiet", *args], cwd=tmp_path)
             assert r.returncode == 2, r.stderr
-            assert f"out.h5 is in use by another mcwave job (host " in one_line(r.stderr)
+            assert "out.h5 is in use by another mcwave job (host " in one_line(r.stderr)
             assert f"pid {first.pid};" in r.stderr
         assert first.poll() is None, "the first job was disturbed"
         assert f"pid={first.pid}" in lock.read_text()

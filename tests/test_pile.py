@@ -8,10 +8,24 @@ import math
 import numpy as np
 import pytest
 
-from mcwave.pile import (base_load, bcc_profile, characteristic_slopes, check_wedge,
-                         convergence_study, fit_order, fpa_centre, fpa_params, fpa_peak_x,
-                         l1_error, osl_cell_averages, osl_profile, osl_sxx, slip_plane_c0sq,
-                         solve_wedge, yield_function)
+from mcwave.pile import (
+    base_load,
+    bcc_profile,
+    characteristic_slopes,
+    check_wedge,
+    convergence_study,
+    fit_order,
+    fpa_centre,
+    fpa_params,
+    fpa_peak_x,
+    l1_error,
+    osl_cell_averages,
+    osl_profile,
+    osl_sxx,
+    slip_plane_c0sq,
+    solve_wedge,
+    yield_function,
+)
 from mcwave.pile.arching import arching_profile_nodiff, solve_arching
 
 PHI = math.radians(30.0)

@@ -10,16 +10,13 @@ import sys
 import h5py
 import numpy as np
 import pytest
+from conftest import assert_files_identical, mcwave, run_in_process, scene_text
 
-from mcwave import rng
 from mcwave.errors import SceneError
 from mcwave.models import pile as pm
 from mcwave.pile import fit_order, march_wedge, solve_wedge
-from mcwave.plan import Batch, Plan
-from mcwave.plan import prepare
+from mcwave.plan import Batch, Plan, prepare
 from mcwave.scene import parse_scene
-
-from conftest import assert_files_identical, mcwave, run_in_process, scene_text
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

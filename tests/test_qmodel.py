@@ -2,13 +2,12 @@
 against its numpy twin: test_twins.py)."""
 import numpy as np
 import pytest
+from conftest import run_in_process, scene_text
 from scipy.special import gammaln
 
 from mcwave import rng
 from mcwave.models import qmodel
 from mcwave.scene import parse_scene
-
-from conftest import run_in_process, scene_text
 
 
 def kernel(top, n, q_lo, q_hi, gravity=0.0, seed=4, rid0=0):
@@ -130,10 +129,13 @@ def test_v2_of_a_plain_run_matches_the_exact_recursion(tmp_path):
     from mcwave import theory
 
     for q, load, depths in (("lo = 0.0, hi = 1.0", "gravity = 1.0", [50, 200]),
-                            ("lo = 0.2, hi = 0.8", 'gravity = 1.0\noverload = {dist = "uniform", lo = 0.0, hi = 4.0}', [30, 120])):
-        s = parse_scene(scene_text(f'kind = "qmodel"\nq = {{dist = "uniform", {q}}}', lattice="width = 256\ndepth = 200",
+                            ("lo = 0.2, hi = 0.8", 'gravity = 1.0\noverload = {dist = "uniform", lo = 0.0, hi = 4.0}',
+                             [30, 120])):
+        s = parse_scene(scene_text(f'kind = "qmodel"\nq = {{dist = "uniform", {q}}}',
+                                   lattice="width = 256\ndepth = 200",
                                    load=load, observables=f"depths = {depths}\nhistogram = true",
-                                   ensemble="realisations = 1024\nblock = 32\nseed = 8", output=str(tmp_path / "v2.h5")))
+                                   ensemble="realisations = 1024\nblock = 32\nseed = 8",
+                                   output=str(tmp_path / "v2.h5")))
         _, _, sections = run_in_process(s)
         sec = {x.name: x for x in sections}["histogram"]
         v2, err = sec.quantities["v2"].data, sec.quantities["v2"].stderr

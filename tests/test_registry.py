@@ -4,6 +4,7 @@ headlines, the result file) follows from its declarations."""
 import h5py
 import numpy as np
 import pytest
+from conftest import run_in_process, scene_text
 
 from mcwave.errors import SceneError
 from mcwave.observables import REGISTRY, register
@@ -11,8 +12,6 @@ from mcwave.observables.base import Moments, Observable, key
 from mcwave.plan import channel_names, prepare
 from mcwave.results import Quantity, Row, Section
 from mcwave.scene import parse_scene
-
-from conftest import run_in_process, scene_text
 
 
 class Total(Observable):

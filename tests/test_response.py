@@ -5,13 +5,12 @@ import math
 
 import numpy as np
 import pytest
+from conftest import run_in_process, scene_text
 
 from mcwave import peaks, reference, rng, theory
 from mcwave.models import threeleg, wave
 from mcwave.scene import parse_scene
 from mcwave.store import open_result
-
-from conftest import run_in_process, scene_text
 
 
 def run(tmp_path, model, lattice, load, observables, ensemble, name="r"):
@@ -41,6 +40,7 @@ def test_wave_moment_identity_per_realisation():
     A, U = np.ones((L // ell, B)), np.empty((2, B))
     Pt, St, At = P.copy(), S.copy(), A.copy()          # the twin's state
     m = wave.WaveModel(parse_scene(scene_text(f'kind = "wave"\ncourant = {r}', lattice=f"width = {L}\ndepth = 60")))
+    J_prev = None
     for n in range(1, 61):
         s = Pt[0].copy()                                 # s[n - 1]
         reference.wave.advance(Pt, St, np.zeros(1), key, 0, n - 1, n, r * r, eps, ell, tau, At, U)
@@ -49,7 +49,7 @@ def test_wave_moment_identity_per_realisation():
         J = m.horizontal_moment((P, S, A, U), 0)
         dM2 = (x**2) @ Pt[0] - (x**2) @ s
         np.testing.assert_allclose(2 * J, dM2, rtol=1e-10, atol=1e-10)
-        if n >= 2:
+        if J_prev is not None:
             np.testing.assert_allclose(J - J_prev, r * r * (onev * s).sum(axis=0), rtol=1e-10, atol=1e-12)
         J_prev = J
 
@@ -216,7 +216,8 @@ def test_fit_peak_exact_for_a_gaussian_and_continuous():
 def test_buried_mean_refuses_c_R(tmp_path):
     """White noise eps = 0.99 at the CFL limit: the mean is buried in noise, so c_R and every
     window's c_R are NaN with the note, not a number with a tiny error bar."""
-    s, sec = run(tmp_path, f'kind = "wave"\ncourant = {1 / math.sqrt(1.99)!r}\nnoise = {{amplitude = 0.99, ell = 1, tau = 1}}',
+    s, sec = run(tmp_path, f'kind = "wave"\ncourant = {1 / math.sqrt(1.99)!r}\n'
+                           f'noise = {{amplitude = 0.99, ell = 1, tau = 1}}',
                  "width = 256\ndepth = 100", "point = 1.0", "depths = [50, 100]\nresponse = true",
                  "realisations = 256\nblock = 16\nseed = 1")
     resp = sec["response"]

@@ -9,7 +9,6 @@ import time
 import h5py
 import numpy as np
 import pytest
-
 from conftest import BIN, MPIRUN, assert_files_identical, mcwave, scene_text
 
 pytestmark = pytest.mark.mpi
@@ -302,7 +301,9 @@ def test_failing_rank_aborts_the_job_and_keeps_the_checkpoint(tmp_path, how, blo
         assert r.returncode == 2 and f"injected fault in block {block}" in r.stderr
         assert "block 21" in r.stderr and r.stderr.count("mcwave: error") == 1
     st, done = status(d / "out.h5")
-    assert st == "partial" and 0 < done <= block
+    # 48 blocks, one per group, the groups alternating over the 2 ranks: the failing rank computes none
+    # of its blocks from `block` on; how far the other rank got depends on the MPI library (mpich 4 lags)
+    assert st == "partial" and 0 < done <= 48 - len(range(block, 48, 2))
     r = mcwave(["run", "--quiet", "--resume", "scene.toml"], cwd=d, np_=2)
     assert r.returncode == 0, r.stderr
     assert_files_identical(ref, d / "out.h5")

@@ -1,11 +1,10 @@
 """Scene validation: every problem is one SceneError naming the key, before any work."""
 import pytest
+from conftest import scene_text
 
 from mcwave.errors import SceneError
 from mcwave.plan import prepare
 from mcwave.scene import default_scene_path, load_scene, parse_scene
-
-from conftest import scene_text
 
 THREELEG = 'kind = "threeleg"\np = {dist = "uniform", lo = 0.0, hi = 1.0}'
 

@@ -7,7 +7,6 @@ import subprocess
 import time
 
 import pytest
-
 from conftest import BIN, MPIRUN, assert_files_identical, mcwave, scene_text
 from test_resume import kill9, status, wait_for
 
@@ -133,7 +132,8 @@ def test_sigterm_to_the_batch_shell_is_forwarded_then_requeued(tmp_path, referen
                                                    (1, 1, False), (137, 137, False)])
 def test_exit_codes(tmp_path, code, expect, requeued):
     d, env = job_dir(tmp_path)
-    env.update(MCWAVE=fake_mcwave(d, 'echo "$*" > args.txt\nexit "$FAKE_RC"\n'), MCWAVE_LAUNCH="none", FAKE_RC=str(code), MCWAVE_SLOT_SECONDS="7200",
+    env.update(MCWAVE=fake_mcwave(d, 'echo "$*" > args.txt\nexit "$FAKE_RC"\n'), MCWAVE_LAUNCH="none",
+               FAKE_RC=str(code), MCWAVE_SLOT_SECONDS="7200",
                MCWAVE_MARGIN_SECONDS="900")
     r = script(d, env, "a.toml", "b.toml", timeout=20)
     assert r.returncode == expect, r.stderr

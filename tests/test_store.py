@@ -3,12 +3,11 @@ and sample counts beside estimates, provenance and timings; block tallies read b
 import h5py
 import numpy as np
 import pytest
+from conftest import run_in_process, scene_text
 
 from mcwave.scene import parse_scene
 from mcwave.stats import merge_all
 from mcwave.store import open_result, read_groups
-
-from conftest import run_in_process, scene_text
 
 
 def test_layout_and_provenance(tmp_path):
@@ -48,7 +47,8 @@ def test_layout_and_provenance(tmp_path):
 def test_model_parameters_are_root_attributes(tmp_path):
     """A file can be read without parsing its scene text: the noise, the disorder, the
     geometry as simulated."""
-    s = parse_scene(scene_text('kind = "wave"\ncourant = 0.4\ndx = 2.0\nc0 = 3.0\nnoise = {amplitude = 0.2, ell = 4, tau = "frozen"}',
+    s = parse_scene(scene_text('kind = "wave"\ncourant = 0.4\ndx = 2.0\nc0 = 3.0\n'
+                               'noise = {amplitude = 0.2, ell = 4, tau = "frozen"}',
                                lattice="width = 256\ndepth = 40", load="point = 1.0\npoint_width = 3.0",
                                ensemble="realisations = 4\nblock = 2", output=str(tmp_path / "w.h5")))
     run_in_process(s)

@@ -104,7 +104,8 @@ def test_bourret_cells_reproduces_real_space_forms(vb, c0, ell, tau):
     # the sinc^2 spectrum with its oscillatory tail, against the derived real-space results
     s = T.spectrum_cells(vb, ell)
     assert T.cR_bourret(c0, s, T.time_block(tau)) == pytest.approx(T.cR_cells_block(vb, c0, ell, tau), abs=1e-10)
-    assert T.cR_bourret(c0, s, T.time_exponential(tau)) == pytest.approx(T.cR_cells_exponential(vb, c0, ell, tau), abs=1e-10)
+    assert (T.cR_bourret(c0, s, T.time_exponential(tau))
+            == pytest.approx(T.cR_cells_exponential(vb, c0, ell, tau), abs=1e-10))
 
 
 @pytest.mark.parametrize("ell", [1.0, 8.0, 100.0])
@@ -139,7 +140,8 @@ def test_lattice_cells_against_real_space_sum():
     for ell, tau in ((4, 4.0), (3, 10.0), (6, 2.0)):
         a, d = c0 * tau, np.arange(-ell + 1, ell)
         C = vb * (1 - np.abs(d) / ell)
-        mean_C = np.sum(C * (special.sici(math.pi * (a + d))[0] + special.sici(math.pi * (a - d))[0])) / (2 * math.pi * a)
+        mean_C = np.sum(C * (special.sici(math.pi * (a + d))[0]
+                             + special.sici(math.pi * (a - d))[0])) / (2 * math.pi * a)
         cR = T.cR_bourret(c0, T.spectrum_lattice_cells(vb, ell), T.time_block(tau))
         assert cR**2 == pytest.approx(1 - (vb - mean_C), abs=1e-10)
 
@@ -188,9 +190,11 @@ def test_gamma_bourret_reproduces_closed_forms(vb, c0, ell, tau):
     A = T.a_parameter(c0, ell, tau)
     bl, ce = T.spectrum_bandlimited(vb, ell), T.spectrum_cells(vb, ell)
     scale = 0.25 * c0 * vb * ell
-    assert T.gamma_bourret(c0, bl, T.time_exponential(tau)) == pytest.approx(T.gamma_broadening(vb, c0, ell, A), rel=1e-8)
+    assert (T.gamma_bourret(c0, bl, T.time_exponential(tau))
+            == pytest.approx(T.gamma_broadening(vb, c0, ell, A), rel=1e-8))
     assert T.gamma_bourret(c0, bl, T.time_block(tau)) == pytest.approx(scale * T.broadening_F_block(A), rel=1e-8)
-    assert T.gamma_bourret(c0, ce, T.time_exponential(tau)) == pytest.approx(T.gamma_cells_exponential(vb, c0, ell, tau), rel=1e-8)
+    assert (T.gamma_bourret(c0, ce, T.time_exponential(tau))
+            == pytest.approx(T.gamma_cells_exponential(vb, c0, ell, tau), rel=1e-8))
     assert T.gamma_bourret(c0, ce, T.time_block(tau)) == pytest.approx(T.gamma_cells_block(vb, c0, ell, tau), rel=1e-8)
 
 
@@ -279,7 +283,8 @@ def test_qmodel_response_is_the_binomial_walk(n):
     assert np.dot(i, G) == pytest.approx(0.0, abs=1e-9 * n)
     assert np.dot(i * i, G) == pytest.approx(n, rel=1e-10)
     assert np.all(G[(i + n) % 2 == 1] == 0) and np.all(G[np.abs(i) > n] == 0)
-    assert np.allclose(G[(i + n) % 2 == 0], stats.binom.pmf((i[(i + n) % 2 == 0] + n) // 2, n, 0.5), rtol=1e-9, atol=1e-300)
+    assert np.allclose(G[(i + n) % 2 == 0], stats.binom.pmf((i[(i + n) % 2 == 0] + n) // 2, n, 0.5),
+                       rtol=1e-9, atol=1e-300)
 
 
 def test_qmodel_response_against_averaged_iteration():
@@ -411,7 +416,8 @@ def test_e10_shift_cyclostationary_average_is_the_stationary_one():
     # averaged over whole redraw periods, the engine's fixed redraw layers give (1 - t/tau)
     for tau in (2, 4, 7):
         s = T.e10_shift_lattice(0.03, 0.5, 4, tau, 1000 + 10 * tau)
-        assert T.e10_window(s, 1000, 1000 + 10 * tau) == pytest.approx(T.e10_shift_stationary(0.03, 0.5, 4, tau), rel=1e-10)
+        assert (T.e10_window(s, 1000, 1000 + 10 * tau)
+                == pytest.approx(T.e10_shift_stationary(0.03, 0.5, 4, tau), rel=1e-10))
     assert T.e10_shift_stationary(1.0, 0.5, 4, 2) == pytest.approx(1 / 16)   # r^2 (1/2) (2 - 2 C(1))
 
 

@@ -2,13 +2,12 @@
 tensile-leg count of section 3.5 (the kernels against their numpy twins: test_twins.py)."""
 import numpy as np
 import pytest
+from conftest import run_in_process, scene_text
 
 from mcwave import reference, rng
 from mcwave.models import threeleg
 from mcwave.peaks import ray_speed, two_peaks
 from mcwave.scene import parse_scene
-
-from conftest import run_in_process, scene_text
 
 
 def kernel(L, B, K, n, p_lo, p_hi, gravity, tops, seed=3, rid0=0, tan_psi=1.0):

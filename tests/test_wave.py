@@ -1,12 +1,11 @@
 """Stochastic wave equation: E7, E8, E9, E10 (the kernel against its numpy twin: test_twins.py)."""
 import numpy as np
 import pytest
+from conftest import run_in_process, scene_text
 
 from mcwave import reference, rng
 from mcwave.models import wave
 from mcwave.scene import parse_scene
-
-from conftest import run_in_process, scene_text
 
 
 def kernel(top, n, r, eps, ell=1, tau=1, gravity=0.0, seed=6, rid0=0, segments=(0,)):

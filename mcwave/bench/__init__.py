@@ -38,7 +38,6 @@ import tempfile
 import time
 from dataclasses import asdict
 
-
 from ..errors import RunError
 from .common import FULL, QUICK, RETRY_BUDGET_S, Printer, Retry, _loadavg, machine
 from .engine import bench_only_what_is_asked
@@ -46,7 +45,6 @@ from .ensemble import bench_ensemble
 from .kernels import bench_kernels, bench_limits, probe  # noqa: F401 (probe: run by child processes)
 from .mpi import bench_ranks, bench_startup
 from .report import print_readme_table, print_targets, targets
-
 
 # ----------------------------------------------------------------- command line
 

@@ -10,8 +10,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-
 # ----------------------------------------------------------------- what is measured
 
 TARGETS = {  # site updates / s / core on this 2-core machine, float64, noise on

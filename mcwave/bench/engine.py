@@ -3,9 +3,7 @@ costs, and two loads in one pass against two scenes."""
 import re
 import time
 
-
 from .common import CASES, POINT_WIDTH, _e, scene_text
-
 
 # ----------------------------------------------------------------- 3. only what is asked
 

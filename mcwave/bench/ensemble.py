@@ -16,8 +16,8 @@ import time
 
 import numpy as np
 
-from .common import CASES, POINT_WIDTH, _e, _verdict, scene_text
 from ..scene import DEFAULT_GROUPS
+from .common import CASES, POINT_WIDTH, _e, _verdict, scene_text
 from .mpi import _timed_run
 
 BLOCK_SECONDS = 0.005
@@ -96,8 +96,8 @@ def bench_ensemble(sizes, kernels, tmp, out):
     block = max(1, int(round(BLOCK_SECONDS * rate / per_real)))
     out.section("6. Ensemble: the engine's own costs against ~5 ms blocks (wave, noise)",
                 f"width {sizes.engine_width}, depth {sizes.engine_depth}, response + negative at {DEPTHS} depths, "
-                f"block {block} realisations, {DEFAULT_GROUPS} jackknife groups (the default); rank r computes groups r, "
-                f"r + P, ...; no message per block, states travel only at checkpoints")
+                f"block {block} realisations, {DEFAULT_GROUPS} jackknife groups (the default); "
+                f"rank r computes groups r, r + P, ...; no message per block, states travel only at checkpoints")
     ip = in_process(sizes, block, tmp)
     big = in_process(sizes, block, tmp, LARGE_GROUPS) if sizes.full else None
     out.table(["per block", "seconds", "share of the block"],
@@ -109,7 +109,8 @@ def bench_ensemble(sizes, kernels, tmp, out):
     out.table(["per checkpoint", "value", "share of the interval"],
               [["a rank's state (half the groups), pickled", f"{ip['part_bytes'] / 2**20:.2f} MiB, "
                 f"{1e3 * ip['pickle_s']:.1f} ms to pickle + unpickle", "(while it computes on)"],
-               ["root: estimates of all groups", f"{ip['estimates_s']:.3f} s", f"{100 * ip['estimates_s'] / every:.2f}%"],
+               ["root: estimates of all groups", f"{ip['estimates_s']:.3f} s",
+                f"{100 * ip['estimates_s'] / every:.2f}%"],
                ["root: the compressed file", f"{ip['write_s']:.3f} s, {ip['file_bytes'] / 2**20:.2f} MiB",
                 f"{100 * ip['write_s'] / every:.2f}%"],
                ["root: checkpoint in all", f"{ip['checkpoint_s']:.3f} s", (
@@ -141,7 +142,8 @@ def bench_ensemble(sizes, kernels, tmp, out):
     out.line(f"{n} realisations in blocks of {block}; best of 2 runs at -n 1 and -n 2, 1 at -n {OVERSUBSCRIBED}; "
              f"-n {OVERSUBSCRIBED} shares the same cores, so against -n 2 it shows what 4x the ranks cost "
              f"(time-slicing, idle polls, imbalance at the end)")
-    return {**ip, "large_groups": big, "realisations": n, "rank1_per_s": r1, "rank2_per_s": r2, f"rank{OVERSUBSCRIBED}_per_s": r8,
+    return {**ip, "large_groups": big, "realisations": n, "rank1_per_s": r1, "rank2_per_s": r2,
+            f"rank{OVERSUBSCRIBED}_per_s": r8,
             "efficiency": eff, "oversubscribed_over_rank2": r8 / r2,
             "other_load": max(v[1] for v in best.values())}
 

@@ -11,8 +11,24 @@ import time
 import numpy as np
 
 from ..errors import RunError
-from .common import CASES, MODELS, OtherLoad, SHORT, STENCIL_ALONE, TARGETS, WAVE_NUMPY_RATIO_TARGET, _e, _l2_bytes, _verdict, best_of, interleaved, numba_rates, numba_timer, numpy_rates, warm_allocator
-
+from .common import (
+    CASES,
+    MODELS,
+    SHORT,
+    STENCIL_ALONE,
+    TARGETS,
+    WAVE_NUMPY_RATIO_TARGET,
+    OtherLoad,
+    _e,
+    _l2_bytes,
+    _verdict,
+    best_of,
+    interleaved,
+    numba_rates,
+    numba_timer,
+    numpy_rates,
+    warm_allocator,
+)
 
 # ----------------------------------------------------------------- 1. kernels
 

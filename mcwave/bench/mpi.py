@@ -11,9 +11,8 @@ import time
 import numpy as np
 
 from ..errors import RunError
-from .common import CASES, EFFICIENCY_TARGET, OtherLoad, POINT_WIDTH, QUIET_SHARE, _e, _verdict, scene_text
+from .common import CASES, EFFICIENCY_TARGET, POINT_WIDTH, QUIET_SHARE, OtherLoad, _e, _verdict, scene_text
 from .kernels import _child_env
-
 
 # ----------------------------------------------------------------- 4. ranks
 
@@ -153,7 +152,8 @@ def bench_startup(sizes, tmp, out):
                 f"{scene}; launch = mpirun + Python + imports + MPI init (measured apart), compile_s and "
                 f"run_s from the result file, after = the rest (estimates with jackknife, file, exit)")
     env = _child_env(NUMBA_CACHE_DIR=tempfile.mkdtemp(prefix="numba-cold-", dir=tmp)) if sizes.full else _child_env()
-    imports = "import mcwave.cli, mcwave.runner, mcwave.plan, h5py, scipy; from mpi4py import MPI; MPI.COMM_WORLD.Barrier()"
+    imports = ("import mcwave.cli, mcwave.runner, mcwave.plan, h5py, scipy; "
+               "from mpi4py import MPI; MPI.COMM_WORLD.Barrier()")
     launch = mpirun(2, ["python", "-c", imports], cwd=where)
     starts = ("first (empty numba cache)", "second") if sizes.full else ("second (package cache)",)
     res, rows = {"launch_s": launch, "starts": {}}, []

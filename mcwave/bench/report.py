@@ -5,7 +5,6 @@ from .common import EFFICIENCY_TARGET, MODELS, SHORT, TARGETS, WAVE_NUMPY_RATIO_
 from .ensemble import CHECKPOINT_SHARE, EFFICIENCY_TARGET_SHORT
 from .mpi import BIG_BLOCK
 
-
 # ----------------------------------------------------------------- targets and output
 
 
@@ -56,8 +55,8 @@ def _why(t, report):
                         for c, r in report["ranks"].items() if "big_block" in r)
         return (f"  why the 2-rank efficiency misses: per-rank rate {ranks}. Two bare kernel processes at once "
                 f"reach {bare or '(not measured with --quick)'} of 2x (section 2): that share is the machine "
-                f"(clock, shared cache, hypervisor, other load); the rest is the ranks' imbalance (each computes its own "
-                f"groups, so the slower one sets the end) and the engine's own work per block (section 6): "
+                f"(clock, shared cache, hypervisor, other load); the rest is the ranks' imbalance (each computes its "
+                f"own groups, so the slower one sets the end) and the engine's own work per block (section 6): "
                 f"{big} (section 4)")
     if "numpy" in t["name"]:
         k = report["kernels"]

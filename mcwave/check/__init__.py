@@ -48,17 +48,57 @@ import time
 import traceback
 
 from ..errors import McwaveError, RunError
+
 # the public names of the submodules, for scripts and tests: mcwave.check.Row, ...
-from .core import (AGREES, DISAGREES, FORMAT, FULL_FACTOR, MEASURED, OUTSIDE, TRUNCATION_FRACTION,  # noqa: F401
-                   Z_AGREE, Check, Row, Run, dump_scene, load_template, look_elsewhere_z, make_scene,
-                   ray_speeds, template_names, templates_dir, verdict, z_score)
-from .core import _fake  # noqa: F401
-from .lattice import (_analyse_correlation, _analyse_negative, _analyse_qmodel, _analyse_threeleg,
-                      _scenes_correlation, _scenes_negative, _scenes_qmodel, _scenes_threeleg)
-from .lattice import MIN_BIN_COUNT, MIN_BINS, _binned_E1, neighbour_mean, richardson  # noqa: F401
+from .core import (  # noqa: F401
+    AGREES,
+    DISAGREES,
+    FORMAT,
+    FULL_FACTOR,
+    MEASURED,
+    OUTSIDE,
+    TRUNCATION_FRACTION,
+    Z_AGREE,
+    Check,
+    Row,
+    Run,
+    _fake,  # noqa: F401
+    dump_scene,
+    load_template,
+    look_elsewhere_z,
+    make_scene,
+    ray_speeds,
+    template_names,
+    templates_dir,
+    verdict,
+    z_score,
+)
+from .lattice import (  # noqa: F401
+    MIN_BIN_COUNT,
+    MIN_BINS,
+    _analyse_correlation,
+    _analyse_negative,
+    _analyse_qmodel,
+    _analyse_threeleg,
+    _binned_E1,
+    _scenes_correlation,
+    _scenes_negative,
+    _scenes_qmodel,
+    _scenes_threeleg,
+    neighbour_mean,
+    richardson,
+)
 from .report import read_table, report, write_check  # noqa: F401
-from .wave import (_analyse_cR_block, _analyse_cR_frozen, _analyse_peaks, _analyse_white, _scenes_cR_block,
-                   _scenes_cR_frozen, _scenes_peaks, _scenes_white)
+from .wave import (
+    _analyse_cR_block,
+    _analyse_cR_frozen,
+    _analyse_peaks,
+    _analyse_white,
+    _scenes_cR_block,
+    _scenes_cR_frozen,
+    _scenes_peaks,
+    _scenes_white,
+)
 
 EXIT_DISAGREES = 4   # a check row disagrees with its theory
 
@@ -118,9 +158,9 @@ def main(args, comm):
     from .. import signals
     from ..ensemble import RunOptions, collective
     from ..plan import prepare
-    from ..summary import stderr_is_terminal
     from ..runner import run_scene
     from ..store import check_writable
+    from ..summary import stderr_is_terminal
 
     root = comm.Get_rank() == 0
     if not args.scale > 0:

@@ -139,10 +139,10 @@ def make_scene(template, label, out_dir, changes=(), scale=1.0):
 
 
 def _obs(plan, name):
-    for o in plan.observables:
-        if o.name == name:
-            return o
-    raise RunError(f"check: scene {plan.scene.source} has no {name} observable")
+    try:
+        return plan.observable(name)
+    except KeyError:
+        raise RunError(f"check: scene {plan.scene.source} has no {name} observable") from None
 
 
 def _groups(result, name):

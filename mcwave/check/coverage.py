@@ -140,7 +140,6 @@ def report(results, seeds, times, total):
 
 
 def write(path, results, seeds, times, total, n_ranks):
-    import h5py
 
     from ..store import provenance, write_h5
 

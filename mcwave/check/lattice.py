@@ -7,9 +7,20 @@ import numpy as np
 
 from ..errors import RunError
 from ..observables.base import key
-from .core import (TRUNCATION_FRACTION, Z_AGREE, Row, _common_validity, _eps_label, _fake, _obs, _section,
-                   jackknife, look_elsewhere_z, ray_speeds, resolved_depths)
-
+from .core import (
+    TRUNCATION_FRACTION,
+    Z_AGREE,
+    Row,
+    _common_validity,
+    _eps_label,
+    _fake,
+    _obs,
+    _section,
+    jackknife,
+    look_elsewhere_z,
+    ray_speeds,
+    resolved_depths,
+)
 
 # ---- three-leg lattice, E5/E6
 
@@ -318,14 +329,14 @@ def _analyse_negative(runs, mode):
         pM = run.plan.scene.model.p.b
         q = _section(run.sections, "negative").quantities
         n = run.plan.depths[-1]
-        for key, what in (("point_tensile_legs", "tensile legs, point load, light cone"),
-                          ("body_tensile_legs", "tensile legs, gravity"),
-                          ("body_stress", "grains pulled upward, gravity")):
-            rows.append(Row("negative", f"{what}, p_M={pM:g}, n={n}", float(q[key].data[-1]),
-                            float(q[key].stderr[-1]), role="measurement", scene=label))
+        for name, what in (("point_tensile_legs", "tensile legs, point load, light cone"),
+                           ("body_tensile_legs", "tensile legs, gravity"),
+                           ("body_stress", "grains pulled upward, gravity")):
+            rows.append(Row("negative", f"{what}, p_M={pM:g}, n={n}", float(q[name].data[-1]),
+                            float(q[name].stderr[-1]), role="measurement", scene=label))
         data["p_M"].append(pM)
-        for key, short in (("point_tensile_legs", "point_legs"), ("body_tensile_legs", "body_legs"),
-                           ("body_stress", "body_stress")):
-            data[short].append(float(q[key].data[-1]))
-            data[short + "_se"].append(float(q[key].stderr[-1]))
+        for name, short in (("point_tensile_legs", "point_legs"), ("body_tensile_legs", "body_legs"),
+                            ("body_stress", "body_stress")):
+            data[short].append(float(q[name].data[-1]))
+            data[short + "_se"].append(float(q[name].stderr[-1]))
     return rows, data

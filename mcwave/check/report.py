@@ -45,7 +45,8 @@ def report(rows, timing, total, mode, n_ranks):
         out += ["", "outside range / disagreements:"]
         out += [f"  {r.check}: {r.quantity} [{r.theory}]: {r.reason}" for r in notes]
     if refs:
-        out += ["", "docs/physics.md's continuum formulas against the same measurements (superseded by the grid theory):"]
+        out += ["", "docs/physics.md's continuum formulas against the same measurements "
+                    "(superseded by the grid theory):"]
         out += _table(refs, with_time=False)
     counts = {v: sum(r.verdict == v for r in checks) for v in (AGREES, DISAGREES, OUTSIDE, MEASURED)}
     out += ["", "time per check: " + ", ".join(f"{k} {v['wall_s']:.1f} s" for k, v in timing.items()),
@@ -89,7 +90,8 @@ def write_check(path, rows, data, timing, total, mode, plans, n_ranks):
         _write_tree(f.create_group("checks"), data)
         sg = f.create_group("scenes")
         for c, scenes in plans:
-            for lab, sc in scenes:
+            for lab, plan in scenes:
+                sc = plan.scene
                 ds = sg.create_dataset(lab, data=sc.text)
                 ds.attrs.update({"check": c.name, "result": sc.output,
                                  "wall_s": timing.get(c.name, {}).get("scenes", {}).get(lab, math.nan)})

@@ -6,8 +6,20 @@ import math
 
 import numpy as np
 
-from .core import (TRUNCATION_FRACTION, Row, _common_validity, _eps_label, _fake, _obs, _section, jackknife,
-                   ray_speeds, resolved_depths, slope, widths)
+from .core import (
+    TRUNCATION_FRACTION,
+    Row,
+    _common_validity,
+    _eps_label,
+    _fake,
+    _obs,
+    _section,
+    jackknife,
+    ray_speeds,
+    resolved_depths,
+    slope,
+    widths,
+)
 
 
 def _cR_rows(check, label, run, what):
@@ -242,7 +254,8 @@ def _analyse_peaks(runs, mode):
         # the Gamma of docs/physics.md 6.5 is the k -> 0 limit: meant for loads much wider than the cells
         wide = wl >= 4 * w.ell
         rows.append(Row(name, q, float(val[1]), float(err[1]), 2 * gamma_formula,
-                        "docs/physics.md 6.5: 2 Gamma, Gamma = c0 vbar2 ell/4 (k->0)", role="check" if wide else "reference",
+                        "docs/physics.md 6.5: 2 Gamma, Gamma = c0 vbar2 ell/4 (k->0)",
+                        role="check" if wide else "reference",
                         valid=ok, scene=name, reason=why or ("" if wide else "k->0 formula; the load is not wider "
                                                              "than 4 cells")))
         nd = use.size

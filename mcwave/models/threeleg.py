@@ -17,8 +17,8 @@ import numpy as np
 from numba import njit
 
 from .. import rng
-from ..scene import Dist
 from ..errors import SceneError
+from ..scene import Dist
 from .base import Model, count_tension, negative_levels, skewed_arrays, tension_floor, weighted_site_sums
 
 

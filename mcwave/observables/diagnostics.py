@@ -9,8 +9,8 @@ import numpy as np
 from numba import njit
 
 from ..results import Quantity, Row, Section
-from .base import Observable, key
 from ..stats import Extreme
+from .base import Observable, key
 
 
 @njit(cache=True)

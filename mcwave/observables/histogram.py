@@ -17,8 +17,8 @@ import numpy as np
 
 from .. import tails
 from ..errors import SceneError
-from ..schema import Table
 from ..results import Quantity, Row, Section
+from ..schema import Table
 from .base import Counts, Moments, Observable, jackknife_groups, key
 
 

@@ -105,7 +105,8 @@ class Negative(Observable):
                                                  np.hypot(err[:, j], berr[:, j]), n, "standard errors in quadrature")
                 label = f"{noun} ({c}) n={self.depths[-1]}"
                 rows.append(Row(label, mean[-1, 0], err[-1, 0], bmean[-1, 0], f"reference: {what}"))
-                rows.append(Row(f"  excess over {what}", mean[-1, 0] - bmean[-1, 0], math.hypot(err[-1, 0], berr[-1, 0])))
+                rows.append(Row(f"  excess over {what}", mean[-1, 0] - bmean[-1, 0],
+                                math.hypot(err[-1, 0], berr[-1, 0])))
                 rows.append(Row(f"  below -{LEVELS[1]:.0%} of the mean", mean[-1, 2], err[-1, 2], bmean[-1, 2],
                                 f"reference: {what}"))
         attrs = {"negative_rtol": 1e-12, "levels": list(LEVELS)}

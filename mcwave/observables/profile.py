@@ -19,12 +19,12 @@ import numpy as np
 from numba import njit
 
 from ..errors import SceneError
+from ..models.base import NEGATIVE_RTOL, negative_fraction
 from ..pile.closed_form import osl_cell_averages, osl_profile
 from ..results import Quantity, Row, Section
+from ..stats import Extreme
 from .base import Moments, Observable, jackknife_groups, key
 from .diagnostics import Diagnostics, site_sums
-from ..models.base import NEGATIVE_RTOL, negative_fraction
-from ..stats import Extreme
 
 
 @njit(cache=True)

@@ -214,7 +214,8 @@ class Response(Observable):
         q["width_clean"] = Quantity(ref[:, 1], "length", "rms width of the same scheme's response without "
                                     "disorder" + (" (the exact mean, E4)" if exact else ""))
         what = self.model.baseline_name() + (", exact" if exact else "")
-        rows.append(Row(f"response width^2 at n={self.depths[-1]}", table[-1, 1] ** 2, 2 * table[-1, 1] * table_err[-1, 1],
+        rows.append(Row(f"response width^2 at n={self.depths[-1]}", table[-1, 1] ** 2,
+                        2 * table[-1, 1] * table_err[-1, 1],
                         ref[-1, 1] ** 2, f"reference: {what}", exact))
 
     def _finalize_rays(self, total, blocks, q, rows, attrs, base, buried, exact):
@@ -260,7 +261,8 @@ class Response(Observable):
         q["window_end"] = Quantity(np.array([w[1] for w in self.windows]), "layers", "depth b of each window (a, b]")
         q["c0"] = Quantity(np.array([m.c0]), "1", "bare ray speed of the model (horizontal length per unit depth)")
         q["resolved"] = Quantity(resolved, "1", f"peaks resolved at this depth: separation >= {RESOLVED_WIDTHS:g} "
-                                 "widths, predicted from the baseline (no disorder) widened by the disorder's broadening")
+                                 "widths, predicted from the baseline (no disorder) widened by the disorder's "
+                                 "broadening")
         for j, (name, what) in enumerate((("peak_right", "position of the right peak"),
                                           ("peak_left", "position of the left peak"),
                                           ("width_right", "Gaussian width of the right peak"),
@@ -287,8 +289,9 @@ class Response(Observable):
         if ok and self.scene.kind == "wave":      # a refused c_R has nothing to compare
             rows += self._theory_rows(val["c_R"][0], err["c_R"][0])
         deepest = use[-1] if use.size else None
-        rows.append(Row(f"peak speed (depths {', '.join(str(self.depths[i]) for i in use) or 'none'})", ps[0], ps_err[0],
-                        ref_speed, peak_note if refused else "; ".join(x for x in (f"reference: {what}", peak_note) if x),
+        rows.append(Row(f"peak speed (depths {', '.join(str(self.depths[i]) for i in use) or 'none'})", ps[0],
+                        ps_err[0], ref_speed,
+                        peak_note if refused else "; ".join(x for x in (f"reference: {what}", peak_note) if x),
                         exact))
         if deepest is not None and not buried:
             w = 0.5 * (table[deepest, 2] + table[deepest, 3])
@@ -346,7 +349,7 @@ class Response(Observable):
         s, m = self.scene.model, self.model
         a, b = self.c_window
         out = []
-        for name, value, exact, valid, reason in wave_ray_speed(s.noise, s.courant, s.ell, s.tau, a, b, se / m.c0):
+        for name, value, _exact, valid, reason in wave_ray_speed(s.noise, s.courant, s.ell, s.tau, a, b, se / m.c0):
             pred = value * m.c0
             z = (c - pred) / se if se > 0 else math.nan
             z_note = f"z = {z:+.2f}" if math.isfinite(z) else "no z-score: c_R refused" if not math.isfinite(c) else ""

@@ -6,13 +6,33 @@ docs/physics.md section 7; seed equations bcc, osl, fpa, epe, ife. See each modu
 explicit grid with an optional random c0^2, the numpy twin of the engine's kernel, and the
 active IFE solution by shooting), ``arching`` (Edwards' scalar arching, seed eq. epe).
 """
-from .closed_form import (base_load, bcc_profile, characteristic_slopes, check_wedge,
-                          fpa_centre, fpa_params, fpa_peak_x, osl_cell_averages, osl_profile,
-                          osl_sxx, slip_plane_c0sq, yield_function)
 from .arching import arching_profile_nodiff, solve_arching
-from .solver import (cell_slopes, convergence_study, fit_order, ife_active_profile,
-                     ife_active_similarity, ife_sxx, l1_error, march_wedge, solve_wedge,
-                     wedge_edges)
+from .closed_form import (
+                          base_load,
+                          bcc_profile,
+                          characteristic_slopes,
+                          check_wedge,
+                          fpa_centre,
+                          fpa_params,
+                          fpa_peak_x,
+                          osl_cell_averages,
+                          osl_profile,
+                          osl_sxx,
+                          slip_plane_c0sq,
+                          yield_function,
+)
+from .solver import (
+                          cell_slopes,
+                          convergence_study,
+                          fit_order,
+                          ife_active_profile,
+                          ife_active_similarity,
+                          ife_sxx,
+                          l1_error,
+                          march_wedge,
+                          solve_wedge,
+                          wedge_edges,
+)
 
 __all__ = [
     "base_load", "bcc_profile", "characteristic_slopes", "check_wedge", "fpa_centre",

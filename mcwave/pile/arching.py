@@ -34,7 +34,6 @@ source ``rho c (z1^2 - z0^2)/2`` per unit ``xi``. Weight is conserved to round-o
 
 from __future__ import annotations
 
-
 import numpy as np
 from scipy.linalg import solve_banded
 

@@ -49,8 +49,7 @@ import math
 
 import numpy as np
 
-from .closed_form import (_check_phi, _check_rho, _finite, base_load, check_wedge,
-                          osl_cell_averages)
+from .closed_form import _check_phi, _check_rho, _finite, base_load, check_wedge, osl_cell_averages
 
 __all__ = ["solve_wedge", "march_wedge", "wedge_edges", "cell_slopes", "l1_error",
            "convergence_study", "fit_order", "LIMITERS", "ife_sxx", "ife_active_similarity",
@@ -471,9 +470,11 @@ def ife_active_similarity(phi: float, npts: int = 2001) -> dict:
     p = np.where(sigma <= s_a, np.interp(sigma, s_lo, p_lo), p_a * (c - sigma) / (c - s_a))
     q = np.where(sigma <= s_a, np.interp(sigma, s_lo, q_lo), q_a * (c - sigma) / (c - s_a))
     p[-1] = q[-1] = 0.0
+    from scipy.integrate import trapezoid  # np.trapezoid is numpy >= 2.0 only
+
     # exact integral of the (piecewise linear) sampled p, plus the linear tail
     keep = s_lo <= s_a
-    load = 2.0 * (np.trapezoid(p_lo[keep], s_lo[keep]) + 0.5 * p_a * (c - s_a))
+    load = 2.0 * (trapezoid(p_lo[keep], s_lo[keep]) + 0.5 * p_a * (c - s_a))
     out = {"sigma": sigma, "p": p, "q": q, "p0": 0.5 * (lo + hi), "load": float(load),
            "sigma_matched": float(s_a), "c": c, "wing_ratio": t / (1.0 + 2.0 * t * t),
            "wing_slope": t * (1.0 + 2.0 * t * t) / (1.0 + t * t)}

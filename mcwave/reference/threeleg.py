@@ -9,8 +9,8 @@ the kernel's operations in the kernel's order, so the twins agree with it to the
 """
 import numpy as np
 
-from .helpers import _count_below, tension_floor, uniform_block
 from .. import rng
+from .helpers import _count_below, tension_floor, uniform_block
 
 
 def _from_left(a):

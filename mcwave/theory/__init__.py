@@ -15,6 +15,21 @@ Gamma is the diffusive broadening of each ray peak, variance 2 Gamma H after dep
 comes from the O(k^2) imaginary part of the Bourret dispersion relation taken on shell
 (omega = c0 k); see the derivation note in `gamma_bourret`.
 """
+from .bourret import (  # noqa: F401
+    Spectrum,
+    TimeCorrelation,
+    bourret_gamma_kernel,
+    bourret_speed_kernel,
+    cR_bourret,
+    gamma_bourret,
+    spectrum_bandlimited,
+    spectrum_cells,
+    spectrum_lattice_cells,
+    time_block,
+    time_exponential,
+    time_frozen,
+    time_white,
+)
 from .continuum import (  # noqa: F401
     a_parameter,
     arctan_ratio,
@@ -38,34 +53,11 @@ from .continuum import (  # noqa: F401
     si_ratio,
     vbar2_uniform,
 )
-from .bourret import (  # noqa: F401
-    Spectrum,
-    TimeCorrelation,
-    bourret_gamma_kernel,
-    bourret_speed_kernel,
-    cR_bourret,
-    gamma_bourret,
-    spectrum_bandlimited,
-    spectrum_cells,
-    spectrum_lattice_cells,
-    time_block,
-    time_exponential,
-    time_frozen,
-    time_white,
-)
-from .grid import (  # noqa: F401
-    bourret_mean_response,
-    cells_correlation,
-    e10_shift_lattice,
-    e10_shift_stationary,
-    e10_window,
-    leapfrog_kick_response,
-)
 from .exact import (  # noqa: F401
     correlation_no_disorder,
-    qmodel_P,
     qmodel_beta,
     qmodel_mean,
+    qmodel_P,
     qmodel_response,
     qmodel_two_point,
     qmodel_v2,
@@ -74,5 +66,13 @@ from .exact import (  # noqa: F401
     threeleg_pure_response,
     threeleg_second_moment,
     wave_noiseless_r1,
+)
+from .grid import (  # noqa: F401
+    bourret_mean_response,
+    cells_correlation,
+    e10_shift_lattice,
+    e10_shift_stationary,
+    e10_window,
+    leapfrog_kick_response,
 )
 from .rays import block_truncation, moment_window, ray_transient, wave_ray_speed  # noqa: F401,E402

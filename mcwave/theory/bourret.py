@@ -1,14 +1,13 @@
 """The general second-order (Bourret) formulas by quadrature: spatial spectra, time
 correlations, and c_R and Gamma for any of their products (see mcwave.theory)."""
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 from scipy import integrate
 
 from ._util import _QUAD, _check_vbar2, _out
-
 
 # ---- spectra and time correlations
 

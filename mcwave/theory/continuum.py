@@ -8,7 +8,6 @@ from scipy import special
 
 from ._util import _check_vbar2, _out
 
-
 # ---- noise
 
 

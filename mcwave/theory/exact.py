@@ -8,7 +8,6 @@ from scipy import special
 
 from ._util import _out
 
-
 # ---- correlation
 
 

@@ -7,7 +7,6 @@ import numpy as np
 
 from ._util import _check_vbar2
 
-
 # ---- the leapfrog on the grid: exact second order and the Bourret mean response (derived)
 #
 # The engine integrates s[n+1] = 2 s[n] - s[n-1] + r^2 D2((1 + v[n]) s[n]) (first step

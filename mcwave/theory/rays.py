@@ -72,7 +72,6 @@ def wave_ray_speed(eps, r, ell, tau, a, b, se):
         return [("no noise: c0 exactly", 1.0, True, True, "")]
     if tau == 1:
         return [("E9, white noise: c0 exactly", 1.0, True, True, "")]
-    vb = vbar2_uniform(eps)
     second = second_order_window(eps, r, ell, tau, a, b)
     out = []
     if tau == 0:
