@@ -123,33 +123,27 @@ def fit_rate(n, err, m=None):
 def refined_text(scene, f, realisations, output):
     """Scene text with the grid refined f times at fixed physics (wave equation; f = 1
     leaves the scene as it is), `realisations` and the result written to `output`."""
+    if f != 1 and scene.kind != "wave":
+        raise RunError(f"{scene.source}: only the wave equation has a grid to refine")
     d = tomllib.loads(scene.text)
     lat, model = d["lattice"], d["model"]
-    if f == 1:
-        pass
-    elif scene.kind != "wave":
-        raise RunError(f"{scene.source}: only the wave equation has a grid to refine")
-    lat["width"] = int(lat["width"]) * f
-    lat["depth"] = int(lat["depth"]) * f
+    load, obs = d.get("load", {}), d.get("observables", {})
+    changes = {"lattice.width": int(lat["width"]) * f, "lattice.depth": int(lat["depth"]) * f,
+               "ensemble.realisations": realisations,
+               "ensemble.groups": min(-(-realisations // scene.ensemble.block), MAX_COST_GROUPS),  # one block each
+               "output": {"path": output}, "run": None}
     if f > 1:
-        model["dx"] = float(model.get("dx", 1.0)) / f
+        changes["model.dx"] = float(model.get("dx", 1.0)) / f
     noise = model.get("noise")
     if isinstance(noise, dict):
-        noise["ell"] = int(noise.get("ell", 1)) * f
+        changes["model.noise.ell"] = int(noise.get("ell", 1)) * f
         if noise.get("tau", 1) != "frozen":
-            noise["tau"] = int(noise.get("tau", 1)) * f
-    load = d.setdefault("load", {})
+            changes["model.noise.tau"] = int(noise.get("tau", 1)) * f
     if "point_width" in load:
-        load["point_width"] = float(load["point_width"]) * f
-    obs = d.setdefault("observables", {})
+        changes["load.point_width"] = float(load["point_width"]) * f
     if "depths" in obs:
-        obs["depths"] = [int(n) * f for n in obs["depths"]]
-    e = d.setdefault("ensemble", {})
-    e["realisations"] = realisations
-    e["groups"] = min(-(-realisations // scene.ensemble.block), MAX_COST_GROUPS)   # one block each
-    d["output"] = {"path": output}
-    d.pop("run", None)
-    return tomlw.dumps(d, header=f"{scene.source} refined x{f} by mcwave cost (same physics, dx/{f})")
+        changes["observables.depths"] = [int(n) * f for n in obs["depths"]]
+    return tomlw.derive(d, changes, header=f"{scene.source} refined x{f} by mcwave cost (same physics, dx/{f})")
 
 
 def paired_differences(plans, results, q):

@@ -57,7 +57,7 @@ def load_checkpoint(path, scene):
         try:
             return read_groups(f, scene.ensemble), dict(f["timing"].attrs), str(f.attrs["status"])
         except (KeyError, ValueError, IndexError, TypeError):
-            raise RunError(f"--resume: {path} is incomplete (no block tallies, timing or status); "
+            raise RunError(f"--resume: {path} is incomplete (no group tallies, timing or status); "
                            f"refusing to resume it (use --force to start again)") from None
 
 

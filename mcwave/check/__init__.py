@@ -24,7 +24,7 @@ Rows have a role: "check" rows carry the verdict of the suite (exit code 4 if an
 disagrees); "reference" rows put the continuum formulas of docs/physics.md next to the same
 measurement where the grid theory supersedes them, to show by how much they fail.
 
-Estimators: the ones `mcwave run` stores, applied to the runs' per-block tallies with the
+Estimators: the ones `mcwave run` stores, applied to the runs' group tallies with the
 delete-a-group jackknife over groups, and to the theory's profiles through fake tallies:
 
 * ray speed: Response.speeds, c_R/c0 from the growth of the first moment of the horizontal

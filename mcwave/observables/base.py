@@ -63,7 +63,7 @@ class Observable:
         raise NotImplementedError
 
     def finalize(self, total, blocks):
-        """Turn the merged tally and the per-block tallies (in block order) into a Section."""
+        """Turn the merged tally and the group tallies (in group order) into a Section."""
         raise NotImplementedError
 
     def headline(self, section):
