@@ -17,18 +17,23 @@ def fmt(value, err=math.nan):
     return f"{value:.{digits}f} +- {err:.2g}"
 
 
+def aligned(head, rows, indent=""):
+    """A text table as lines: columns left-aligned two spaces apart, a dashed rule under the
+    head (the one table layout of run, check and bench)."""
+    head = [str(c) for c in head]
+    rows = [[str(c) for c in r] for r in rows]
+    widths = [max(len(r[i]) for r in [head] + rows) for i in range(len(head))]
+    line = lambda r: indent + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip()
+    return [line(head), indent + "  ".join("-" * w for w in widths)] + [line(r) for r in rows]
+
+
 def table(rows):
     """Rows (observable, label, value, stderr, reference, note, exact) as aligned text; an
     exact reference (the estimate's expectation) is marked '='."""
-    lines = []
     head = ("observable", "quantity", "estimate", "reference", "note")
     body = [(o, lab, fmt(v, e), "" if not math.isfinite(r) else ("= " if exact else "") + f"{r:.6g}", note)
             for o, lab, v, e, r, note, exact in rows]
-    widths = [max(len(str(x[i])) for x in [head] + body) for i in range(len(head))]
-    for x in [head] + body:
-        lines.append("  ".join(str(c).ljust(w) for c, w in zip(x, widths)).rstrip())
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines)
+    return "\n".join(aligned(head, body))
 
 
 def run_header(scene, result):
@@ -79,7 +84,7 @@ def _describe_file(f):
         _need(e, name, "attribute /ensemble/")
     v = {k: _s(a.get(k, "?")) for k in ("mcwave_version", "numpy_version", "numba_version", "mpi4py_version",
                                          "h5py_version", "mpi_library", "created", "host")}
-    num = lambda k: float(t.get(k, math.nan))  # noqa: E731
+    num = lambda k: float(t.get(k, math.nan))
     out = [f"{printable(f.filename)}: {_s(a.get('title', '')) or '(untitled)'}",
            f"  model {_s(a['model'])}, status {_s(a['status'])} ({_s(a['stop_reason'])}), seed {_s(a['seed'])}",
            f"  {_s(e['blocks_done'])}/{_s(e['n_blocks'])} blocks of {_s(e['block'])} realisations "

@@ -360,12 +360,10 @@ class Printer:
             self.line("  " + subtitle)
 
     def table(self, head, rows):
-        widths = [max(len(str(r[i])) for r in [head] + rows) for i in range(len(head))]
-        fmt = lambda r: "  " + "  ".join(str(c).ljust(w) for c, w in zip(r, widths)).rstrip()
-        print(fmt(head), file=self.stream)
-        print("  " + "  ".join("-" * w for w in widths), file=self.stream)
-        for r in rows:
-            print(fmt(r), file=self.stream)
+        from ..summary import aligned
+
+        for line in aligned(head, rows, indent="  "):
+            print(line, file=self.stream)
         self.stream.flush()
 
     def header(self, report):

@@ -4,7 +4,7 @@ import math
 import numpy as np
 
 from ..errors import RunError
-from ..summary import fmt
+from ..summary import aligned, fmt
 from .core import AGREES, DISAGREES, FORMAT, FORMAT_VERSION, MEASURED, OUTSIDE, TRUNCATION_FRACTION, Z_AGREE
 
 
@@ -24,10 +24,7 @@ def _table(rows, with_time=True):
         body.append((r.check, r.quantity, r.theory, _fmt_pred(r.prediction, r.se), fmt(r.measured, r.se),
                      zs if r.role != "measurement" else "-", r.verdict) +
                     ((f"{r.time_s:.1f} s",) if with_time else ()))
-    widths = [max(len(str(x[i])) for x in [head] + body) for i in range(len(head))]
-    lines = ["  ".join(str(c).ljust(w) for c, w in zip(x, widths)).rstrip() for x in [head] + body]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return lines
+    return aligned(head, body)
 
 
 def report(rows, timing, total, mode, n_ranks):
