@@ -25,7 +25,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from mcwave.pile import ife_active_profile, osl_profile  # noqa: E402
+from mcwave.theory.pile import osl_profile  # noqa: E402
+from mcwave.theory.pile_numerics import ife_active_profile  # noqa: E402
 
 MARKERS = "osD^v<>p"
 

@@ -19,7 +19,6 @@ from .errors import SceneError, shorten
 from .schema import Table
 
 PILE_CLOSURES = ("bcc", "osl", "fpa")
-PILE_LIMITERS = ("none", "minmod", "superbee", "mc", "vanleer")
 MAX_SEED = 2**63 - 1
 DEFAULT_GROUPS = 128           # jackknife groups (and units of checkpointed state); >= the ranks
 MAX_GROUPS = 1 << 16
@@ -393,7 +392,7 @@ def _noise(n):
 
 def _pile(t):
     """model.kind = "pile": geometry, closure, grid and noise of a 2D sandpile."""
-    from .pile.closed_form import characteristic_slopes, fpa_params, slip_plane_c0sq
+    from .theory.pile import LIMITERS, characteristic_slopes, fpa_params, slip_plane_c0sq
 
     if t.has("phi") == t.has("c"):
         raise SceneError(f"{t.key('phi')}: give the repose angle phi (degrees) or c = cot(phi), "
@@ -442,7 +441,7 @@ def _pile(t):
             c0sq = slip_plane_c0sq(phi, mu)
     courant = t.number("courant", 0.9, lo=GRID_RANGE[0], hi=1.0)
     dx = t.number("dx", 1.0, lo=GRID_RANGE[0], hi=GRID_RANGE[1])
-    limiter = t.string("limiter", "mc", choices=PILE_LIMITERS)
+    limiter = t.string("limiter", "mc", choices=LIMITERS)
     eps, ell, tau = _noise(t.sub("noise", {}))
     _check_slopes(t, closure, c0_key, c0sq, mu, phi)
     lp, lm = characteristic_slopes(math.sqrt(c0sq), mu)
@@ -458,10 +457,13 @@ def _pile(t):
     if courant * speed_e / speed > 1.0 + 1e-12:
         raise SceneError(f"model.courant: CFL violated: courant * (fastest noisy ray / bare ray) = "
                          f"{courant * speed_e / speed:.6g} > 1; use courant <= {speed / speed_e:.6g}")
+    if not GRID_RANGE[0] <= c <= GRID_RANGE[1]:       # phi given: c = cot(phi) checked like model.c
+        raise SceneError(f"{t.key('phi')}: {t.raw('phi')!r} degrees gives c = cot(phi) = {c:.3g}, "
+                         f"outside [{GRID_RANGE[0]:g}, {GRID_RANGE[1]:g}] (the range of model.c)")
     return Pile(closure, phi, c, c0sq, mu, slip_plane, courant, dx, limiter, eps, ell, tau)
 
 
-# l+ = (mu + sqrt(mu^2 + 4 c0^2)) / 2 (pile/closed_form.py, models/pile.py, the solver) cancels
+# l+ = (mu + sqrt(mu^2 + 4 c0^2)) / 2 (theory/pile.py characteristic_slopes_c0sq) cancels
 # for mu < 0: l+ ~ c0^2/|mu| comes out with a relative error ~ 2^-53 mu^2 / c0^2, and is 0 (then
 # l- = -c0^2/l+ divides by zero) once mu^2 > 2^53 c0^2. Refused where that error would pass 1e-8.
 MAX_MU_OVER_C0 = math.sqrt(1e-8 * 2.0**53)     # about 9.5e3

@@ -8,25 +8,22 @@ import math
 import numpy as np
 import pytest
 
-from mcwave.pile import (
+from mcwave.theory.arching import arching_profile_nodiff, solve_arching
+from mcwave.theory.pile import (
     base_load,
     bcc_profile,
     characteristic_slopes,
     check_wedge,
-    convergence_study,
-    fit_order,
     fpa_centre,
     fpa_params,
     fpa_peak_x,
-    l1_error,
     osl_cell_averages,
     osl_profile,
     osl_sxx,
     slip_plane_c0sq,
-    solve_wedge,
     yield_function,
 )
-from mcwave.pile.arching import arching_profile_nodiff, solve_arching
+from mcwave.theory.pile_numerics import convergence_study, fit_order, l1_error, solve_wedge
 
 PHI = math.radians(30.0)
 C = 1.0 / math.tan(PHI)
@@ -416,7 +413,7 @@ def test_arching_validity_checks():
 
 
 def test_ife_active_solution_is_a_hump_at_failure_everywhere():
-    from mcwave.pile import ife_active_profile, ife_active_similarity, ife_sxx
+    from mcwave.theory.pile_numerics import ife_active_profile, ife_active_similarity, ife_sxx
 
     sim = ife_active_similarity(PHI)
     c, sg, p, q = sim["c"], sim["sigma"], sim["p"], sim["q"]
@@ -457,7 +454,7 @@ def test_ife_active_solution_is_a_hump_at_failure_everywhere():
 
 
 def test_ife_closure_checks():
-    from mcwave.pile import ife_sxx
+    from mcwave.theory.pile_numerics import ife_sxx
 
     with pytest.raises(ValueError, match="tan"):
         ife_sxx(1.0, 1.0, PHI)  # |sxz| > tan(phi) szz

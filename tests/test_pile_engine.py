@@ -1,5 +1,5 @@
 """Sandpiles through the engine (issue 8): the numba kernel against its numpy twin
-(pile/solver.py), the closed forms of docs/physics.md section 7.4 under grid refinement with the
+(reference/pile.py), the closed forms of docs/physics.md section 7.4 under grid refinement with the
 measured order, conservation of the pile's weight per realisation (E7), disorder, rank
 invariance under mpirun, validation, and the plot script."""
 import math
@@ -14,9 +14,10 @@ from conftest import assert_files_identical, mcwave, run_in_process, scene_text
 
 from mcwave.errors import SceneError
 from mcwave.models import pile as pm
-from mcwave.pile import fit_order, march_wedge, solve_wedge
 from mcwave.plan import Batch, Plan, prepare
+from mcwave.reference.pile import march_wedge
 from mcwave.scene import parse_scene
+from mcwave.theory.pile_numerics import fit_order, solve_wedge
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -29,7 +30,7 @@ CLOSURES = {
 
 # Observed L1 orders of the engine's base profile against the closed form (depth 25..200
 # layers, i.e. 50..800 cells across the base, phi = 30 deg), measured when this was written;
-# the same as pile/solver.py's (tests/test_pile.py), as the kernel is its twin:
+# the same as theory/pile_numerics.py's solve_wedge (tests/test_pile.py), as the kernel is its twin:
 #   MC limiter:   bcc 1.73/1.71, fpa 1.38/1.44, osl_dip 1.49/1.56, osl_peak 1.73/1.66 (szz/sxz)
 #   first order:  bcc 1.01/1.08, fpa 0.88/0.88, osl_dip 0.91/0.91, osl_peak 0.99/1.00
 ORDER_BOUNDS = {"mc": (1.3, 2.1), "none": (0.8, 1.2)}
@@ -72,7 +73,7 @@ def run_kernel(model, B, rid0, segments, n):
 @pytest.mark.parametrize("closure", sorted(CLOSURES))
 @pytest.mark.parametrize("limiter", ["mc", "none", "superbee", "minmod", "vanleer"])
 def test_kernel_equals_numpy_solver_without_noise(closure, limiter, tmp_path):
-    """The numba kernel and pile/solver.py's march on the same grid: the same bits."""
+    """The numba kernel and reference/pile.py's march on the same grid: the same bits."""
     s = pile_scene(pile_model(closure, f'limiter = "{limiter}"\ncourant = 0.85\ndx = 0.7'), 47,
                    tmp_path / "k.h5", rho=1.3)
     m = Plan(s).model

@@ -4,7 +4,7 @@
     sxx = c0^2 (1 + v) szz + mu sign(x) sxz,            chi: the pile |x| < c z,
 
 marched in depth from the apex (z = 0, no stress) with the f-wave finite-volume scheme of
-mcwave/pile/solver.py (``march_wedge`` is this kernel's numpy twin, and the tests hold them
+mcwave/reference/pile.py (``march_wedge`` is this kernel's numpy twin, and the tests hold them
 to round-off): x = 0 is a cell interface, where sign(x) jumps; at every interface the flux
 jump is split into a left-going wave along the left cell's eigenvector and a right-going one
 along the right cell's, the exact Riemann solution of the spatially varying linear flux, so
@@ -42,10 +42,11 @@ from numba import njit
 
 from .. import rng
 from ..errors import SceneError
+from ..theory.pile import LIMITERS, characteristic_slopes_c0sq
 from .base import Model, negative_levels
 from .wave import draw_noise
 
-LIMITER_CODES = {"none": 0, "minmod": 1, "superbee": 2, "mc": 3, "vanleer": 4}
+LIMITER_CODES = {name: code for code, name in enumerate(LIMITERS)}   # the codes of _limiter
 PAD = 3                     # empty cells the grid must keep beyond each side of the base
 MARGIN = 4                  # cells computed beyond the pile's reach at each step
 CELL_COUNTER0 = 2**32       # site counter of the first noise cell right of the axis (cell q of a
@@ -89,7 +90,7 @@ def _antiderivative(y, w):
 @njit(inline="always")
 def _pile_area(a, b, z0, z1, c):
     """Area of {a < x < b, z0 < z < z1, |x| < c z} for a cell not straddling x = 0
-    (the numba twin of pile/solver.py's _pile_area)."""
+    (the numba twin of reference/pile.py's _pile_area)."""
     lo = a if a >= 0.0 else -b
     w = b - a
     return (_antiderivative(c * z1 - lo, w) - _antiderivative(c * z0 - lo, w)) / c
@@ -242,8 +243,7 @@ class PileModel(Model):
         super().__init__(scene)
         s = self.spec
         self.dx = s.dx
-        self.lp = 0.5 * (s.mu + math.sqrt(s.mu * s.mu + 4.0 * s.c0sq))
-        self.lm = -s.c0sq / self.lp
+        self.lp, self.lm = characteristic_slopes_c0sq(s.c0sq, s.mu)
         self.speed = max(self.lp, -self.lm)
         self.dz = s.courant * s.dx / self.speed
         self.limiter = LIMITER_CODES[s.limiter]

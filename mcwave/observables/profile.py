@@ -20,9 +20,9 @@ from numba import njit
 
 from ..errors import SceneError
 from ..models.base import NEGATIVE_RTOL, negative_fraction
-from ..pile.closed_form import osl_cell_averages, osl_profile
 from ..results import Quantity, Row, Section
 from ..stats import Extreme
+from ..theory.pile import osl_cell_averages, osl_profile
 from .base import Moments, Observable, jackknife_groups, key
 from .diagnostics import Diagnostics, site_sums
 

@@ -15,9 +15,9 @@ numbers with the numpy twin of the counter-based generator, so they see the same
                (tension_floor, negative_levels, weighted_site_sums), observables/diagnostics.py
                (site_sums), observables/profile.py (negative_cells), tails.py (bin_counts,
                mean_square), plan.py (overload_rows), stats.py (_welford)
-
-The sandpile's twin is mcwave/pile/solver.py's march_wedge (tests/test_pile_engine.py).
+    pile       models/pile.py: the kernel's march, as march_wedge with its own signature
+               (compared in tests/test_pile_engine.py, not tests/test_twins.py)
 """
-from . import helpers, qmodel, threeleg, wave
+from . import helpers, pile, qmodel, threeleg, wave
 
-__all__ = ["helpers", "qmodel", "threeleg", "wave"]
+__all__ = ["helpers", "pile", "qmodel", "threeleg", "wave"]

@@ -14,7 +14,12 @@ int dq/(2 pi) Shat = vbar2 and g(0) = 1 a time correlation. Second-order (Bourre
 Gamma is the diffusive broadening of each ray peak, variance 2 Gamma H after depth H. It
 comes from the O(k^2) imaginary part of the Bourret dispersion relation taken on shell
 (omega = c0 k); see the derivation note in `gamma_bourret`.
+
+The sandpile (section 7): `pile` (closed-form wedge stresses, characteristic slopes, limiter
+names), `arching` (Edwards' scalar arching) and `pile_numerics` (the wedge solver built on the
+numpy march of mcwave/reference/pile.py, its convergence study, the IFE solution).
 """
+from .arching import arching_profile_nodiff, solve_arching  # noqa: F401
 from .bourret import (  # noqa: F401
     Spectrum,
     TimeCorrelation,
@@ -74,5 +79,30 @@ from .grid import (  # noqa: F401
     e10_shift_stationary,
     e10_window,
     leapfrog_kick_response,
+)
+from .pile import (  # noqa: F401
+    LIMITERS,
+    base_load,
+    bcc_profile,
+    characteristic_slopes,
+    characteristic_slopes_c0sq,
+    check_wedge,
+    fpa_centre,
+    fpa_params,
+    fpa_peak_x,
+    osl_cell_averages,
+    osl_profile,
+    osl_sxx,
+    slip_plane_c0sq,
+    yield_function,
+)
+from .pile_numerics import (  # noqa: F401
+    convergence_study,
+    fit_order,
+    ife_active_profile,
+    ife_active_similarity,
+    ife_sxx,
+    l1_error,
+    solve_wedge,
 )
 from .rays import block_truncation, moment_window, ray_transient, wave_ray_speed  # noqa: F401,E402

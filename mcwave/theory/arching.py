@@ -37,7 +37,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_banded
 
-from .closed_form import _check_rho, _check_z, _finite
+from .pile import _check_rho, _check_z, _finite
 
 __all__ = ["solve_arching", "arching_profile_nodiff"]
 

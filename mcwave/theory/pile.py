@@ -48,8 +48,14 @@ import math
 
 import numpy as np
 
+# the pile's flux limiters, by name: "none" is first-order Godunov; a name's index here is its
+# code in the numba kernel (models/pile.py), and reference/pile.py holds the numpy functions
+LIMITERS = ("none", "minmod", "superbee", "mc", "vanleer")
+
 __all__ = [
+    "LIMITERS",
     "characteristic_slopes",
+    "characteristic_slopes_c0sq",
     "check_wedge",
     "bcc_profile",
     "osl_profile",
@@ -95,6 +101,21 @@ def _check_z(z) -> np.ndarray:
     return z
 
 
+def characteristic_slopes_c0sq(c0sq, mu: float):
+    """``(l+, l-)`` for ``c0^2 = c0sq``, a number (floats back) or an array (elementwise); no checks.
+
+    The one definition of the slopes, used by ``characteristic_slopes``, the pile Model
+    (models/pile.py) and the numpy twin (reference/pile.py); the numba kernel's ``_set_medium``
+    spells out the same two lines. ``l+ = (mu + sqrt(mu^2 + 4 c0^2))/2``, ``l- = -c0^2/l+``
+    (= ``(mu - sqrt(...))/2`` without cancellation).
+    """
+    lp = 0.5 * (mu + np.sqrt(mu * mu + 4.0 * c0sq))
+    lm = -c0sq / lp
+    if np.ndim(lp) == 0:
+        return float(lp), float(lm)
+    return lp, lm
+
+
 def characteristic_slopes(c0: float, mu: float = 0.0) -> tuple[float, float]:
     """Characteristic slopes ``(l+, l-)`` on ``x > 0``: roots of ``l^2 - mu l - c0^2 = 0``."""
     c0 = _finite("c0", c0)
@@ -102,10 +123,7 @@ def characteristic_slopes(c0: float, mu: float = 0.0) -> tuple[float, float]:
     if c0 <= 0.0:
         raise ValueError(f"c0 must be > 0 (c0^2 > 0 keeps the closure hyperbolic with rays "
                          f"on both sides of the vertical), got {c0!r}")
-    root = math.sqrt(mu * mu + 4.0 * c0 * c0)
-    lp = 0.5 * (mu + root)
-    lm = -(c0 * c0) / lp  # = (mu - root)/2 without cancellation
-    return lp, lm
+    return characteristic_slopes_c0sq(c0 * c0, mu)
 
 
 def check_wedge(c: float, c0: float, mu: float = 0.0) -> tuple[float, float, float]:
