@@ -245,7 +245,7 @@ def balance_note(ensemble, ranks):
     import numpy as np
 
     sizes = ensemble.group_sizes()
-    work = np.array([sizes[r::ranks].sum() for r in range(ranks)])
+    work = np.array([sizes[ensemble.groups_of(r, ranks)].sum() for r in range(ranks)])
     share = work.mean() / work.max()
     if share >= 0.95:
         return None

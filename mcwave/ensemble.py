@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 from . import signals
 from .errors import McwaveError, RunError
-from .groups import GroupTallies, realisations_of
+from .groups import GroupTallies
 
 REPORT, CONTROL = 11, 12     # message tags: to root, from root
 IDLE_S = 0.0005              # poll interval of a rank with nothing to compute
@@ -117,7 +117,7 @@ def run_ensemble(plan, comm, opts=None, done=None, on_checkpoint=None):
     rank, size = comm.Get_rank(), comm.Get_size()
     ens = plan.scene.ensemble
     if comm.bcast(done is not None if rank == 0 else None, root=0):    # resumed: each rank its groups
-        part = comm.scatter([done.part(done.owned(r, size)) for r in range(size)] if rank == 0 else None, root=0)
+        part = comm.scatter([done.part(ens.groups_of(r, size)) for r in range(size)] if rank == 0 else None, root=0)
         state = done if rank == 0 else GroupTallies.assembled(ens, [part])
     else:
         state = GroupTallies(ens)
@@ -178,7 +178,7 @@ class _Worker:
 
     def __init__(self, plan, comm, state, points):
         self.plan, self.comm, self.state = plan, comm, state
-        self.mine = list(state.owned(comm.Get_rank(), comm.Get_size()))
+        self.mine = list(state.ensemble.groups_of(comm.Get_rank(), comm.Get_size()))
         self.points = list(points)
         self.sends = []
         self.waiting = None        # a prefix length sent to root and not yet judged
@@ -261,7 +261,7 @@ class _Root:
         self.workers = list(range(1, self.size))
         self.live = set(self.workers)        # workers that have not sent "done"
         self.finals = {}                     # worker -> its last part
-        self.mine = list(state.owned(0, self.size))
+        self.mine = list(self.ens.groups_of(0, self.size))
         self.points = list(points)
         self.pieces = {}                     # k -> {rank: part}
         self.request = None                  # [c, {rank: part}] of the checkpoint in progress
@@ -361,23 +361,21 @@ class _Root:
         return True
 
     def _checkpoint(self):
+        """Ask every live worker for its state every checkpoint_every seconds; write once all
+        have answered (or finished: their last part stands for them)."""
         if self.opts.checkpoint_every is None or self.on_checkpoint is None or self.stop_reason is not None:
             return
-        now = time.perf_counter()
         if self.request is None:
-            if now - self.last_checkpoint >= self.opts.checkpoint_every and self.live:
+            if time.perf_counter() - self.last_checkpoint >= self.opts.checkpoint_every:
                 self.n_request += 1
                 self.request = [self.n_request, {0: self.state.part(self.mine)}]
                 for r in self.live:
                     self.send(r, ("checkpoint", self.n_request))
-            elif now - self.last_checkpoint >= self.opts.checkpoint_every:
-                self._write(self.state_now([self.state.part(self.mine)]))
             return
         replies = self.request[1]
         if all(r in replies or r in self.finals for r in self.workers):
-            parts = [self.finals[r] for r in self.workers if r not in replies] + list(replies.values())
             self.request = None
-            self._write(GroupTallies.assembled(self.ens, parts))
+            self._write(self.state_now(list(replies.values())))
 
     def state_now(self, parts):
         return GroupTallies.assembled(self.ens, [*self.finals.values(), *parts])
@@ -426,7 +424,7 @@ def _any_source():
 def _finish_timings(result, plan, compile_s, t_start, t_run):
     state = result.state
     n_real = state.realisations()
-    n_resumed = realisations_of(state.ensemble, result.resumed) if result.resumed is not None else 0
+    n_resumed = state.ensemble.realisations_in(result.resumed) if result.resumed is not None else 0
     now = time.perf_counter()
     run_s = now - t_run
     updates = plan.site_updates(n_real - n_resumed)

@@ -31,10 +31,6 @@ class GroupTallies:
             raise ValueError("group tallies do not match the groups with blocks")
 
     # ---- the work
-    def owned(self, rank, size):
-        """The groups rank `rank` of `size` computes: g = rank, rank + size, ..."""
-        return range(rank, self.ensemble.groups, size)
-
     def pending(self, groups):
         """The blocks of `groups` not yet merged, in increasing id order (a generator)."""
         G, n = self.ensemble.groups, self.ensemble.n_blocks
@@ -87,18 +83,7 @@ class GroupTallies:
 
     def realisations(self):
         """Realisations merged."""
-        return realisations_of(self.ensemble, self.counts)
-
-    def sizes(self):
-        """Realisations in each non-empty group, in group order."""
-        ens = self.ensemble
-        out = []
-        for g in np.flatnonzero(self.counts):
-            n = int(self.counts[g]) * ens.block
-            if g + (int(self.counts[g]) - 1) * ens.groups == ens.n_blocks - 1:
-                n -= ens.block * ens.n_blocks - ens.realisations
-            out.append(n)
-        return out
+        return self.ensemble.realisations_in(self.counts)
 
     def ordered(self):
         """Tallies of the non-empty groups, in group order."""
@@ -111,14 +96,3 @@ class GroupTallies:
         """Whether no group holds a block beyond the first k (the state may still be k)."""
         return bool((self.counts <= self.ensemble.prefix_counts(k)).all())
 
-
-def realisations_of(ensemble, counts):
-    """Realisations in the blocks that group counts stand for (every block is full but
-    possibly the last one)."""
-    ens = ensemble
-    n = int(np.sum(counts)) * ens.block
-    last = ens.n_blocks - 1
-    g = last % ens.groups
-    if counts[g] * ens.groups + g > last:          # the last block is in
-        n -= ens.block * ens.n_blocks - ens.realisations
-    return n

@@ -194,9 +194,19 @@ class Ensemble:
         start = block_id * self.block
         return start, min(start + self.block, self.realisations)
 
-    def realisations_in(self, block_ids):
-        """How many realisations the given blocks hold (the last block may be short)."""
-        return sum(stop - start for start, stop in map(self.block_range, block_ids))
+    def groups_of(self, rank, size):
+        """The groups rank `rank` of `size` computes: g = rank, rank + size, ..."""
+        return range(rank, self.groups, size)
+
+    def realisations_in(self, counts):
+        """Realisations in the blocks that group counts stand for: counts[g] blocks of each
+        group g (every block is full but possibly the last one)."""
+        n = int(np.sum(counts)) * self.block
+        last = self.n_blocks - 1
+        g = last % self.groups
+        if counts[g] * self.groups + g > last:          # the last block is in
+            n -= self.block * self.n_blocks - self.realisations
+        return n
 
 
 @dataclass(frozen=True)

@@ -51,7 +51,7 @@ def test_partial_last_block(tmp_path):
     _, result, sections = run_in_process(s)
     assert result.state.counts.tolist() == [1, 1, 1]        # three blocks, one per group
     assert [result.state.tallies[g]["response"]["G@0"].n for g in range(3)] == [50, 50, 20]
-    assert result.state.sizes() == [50, 50, 20]
+    assert result.state.realisations() == 120
     with h5py.File(s.output) as f:
         assert f["response/G"].attrs["n_samples"] == 120
         assert f.attrs["status"] == "complete"
@@ -111,6 +111,7 @@ def test_groups_cut_the_blocks_round_robin():
     order = list(st.pending(range(5)))
     assert order == list(range(16))
     assert list(st.pending([1, 3])) == [1, 3, 6, 8, 11, 13]
+    assert list(ens.groups_of(1, 2)) == [1, 3]
     for b in range(7):
         st.add(b, {"x": {"m": Moments(1, np.zeros(1), np.zeros(1))}})
     assert st.counts.tolist() == ens.prefix_counts(7).tolist() == [2, 2, 1, 1, 1]
@@ -121,7 +122,8 @@ def test_groups_cut_the_blocks_round_robin():
     for b in range(7, 16):
         st.add(b, {"x": {"m": Moments(1, np.zeros(1), np.zeros(1))}})
     assert st.complete and st.realisations() == 1000
-    assert sum(st.sizes()) == 1000 and st.sizes()[0] == 3 * 64 + 40
+    assert ens.realisations_in([4, 0, 0, 0, 0]) == 3 * 64 + 40          # group 0 holds the last block
+    assert ens.realisations_in([0, 3, 3, 3, 3]) == 12 * 64 and ens.realisations_in([3, 0, 0, 0, 0]) == 3 * 64
 
 
 def test_weighted_jackknife_reduces_to_the_textbook_one_and_weights_unequal_groups():

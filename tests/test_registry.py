@@ -20,10 +20,7 @@ class Total(Observable):
 
     name = "total"
     estimates = ("total",)
-
-    @classmethod
-    def channels(cls, scene):
-        return ("point",)
+    reads = ("point",)
 
     @classmethod
     def check(cls, scene):

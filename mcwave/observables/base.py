@@ -17,7 +17,8 @@ class Observable:
         name         its key in the scene's [observables] table and its file section
         estimates    the quantities with error bars (what a target may aim at)
         option(t)    its scene value (default: `name = true`), None when off
-        channels(s)  the load channels it reads in scene s (plan.CHANNELS)
+        reads        the load channels it reads (plan.CHANNELS), or channels(s) when they
+                     depend on the scene
         check(s)     the scene's loads it needs (raises SceneError naming the key)
         baseline     whether the run also computes it without disorder (plan.baseline)
         kinds        the model kinds it is for (None: any model that offers it, Model.offers)
@@ -29,6 +30,7 @@ class Observable:
     estimates = ()     # names of the quantities with error bars (targets may aim at them)
     baseline = False   # compared with the same scheme and load without disorder
     kinds = None       # model kinds it is restricted to (None: any)
+    reads = ()         # the load channels it reads
 
     @classmethod
     def option(cls, t):
@@ -38,7 +40,7 @@ class Observable:
     @classmethod
     def channels(cls, scene):
         """The load channels this observable reads in `scene`."""
-        return ()
+        return cls.reads
 
     @classmethod
     def check(cls, scene):

@@ -27,10 +27,7 @@ def circular_autocorrelation(y):
 
 class Correlation(Observable):
     name = "correlation"
-
-    @classmethod
-    def channels(cls, scene):
-        return ("fluct",)
+    reads = ("fluct",)
 
     @classmethod
     def check(cls, scene):

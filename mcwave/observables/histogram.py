@@ -37,6 +37,7 @@ class Options:
 
 class Histogram(Observable):
     name = "histogram"
+    reads = ("body",)
 
     @classmethod
     def option(cls, t):
@@ -58,10 +59,6 @@ class Histogram(Observable):
         prefactor = t.number("prefactor", 0.0, lo=-10.0, hi=10.0)
         t.finish()
         return Options(bins, lo, hi, tail_lo, tail_hi, prefactor)
-
-    @classmethod
-    def channels(cls, scene):
-        return ("body",)
 
     @classmethod
     def check(cls, scene):

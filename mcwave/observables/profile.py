@@ -59,15 +59,12 @@ class Profile(Observable):
     """szz, sxz at the base against x/(c z); load, centre value, dip, negative stresses."""
 
     name = "profile"
+    reads = ("body",)
     kinds = ("pile",)
     baseline = True
     estimates = ("szz", "sxz", "centre", "load", "dip", "peak_xi", "negative_fraction",
                  "negative_frequency")
     PER_SITE = ("szz", "sxz", "negative")
-
-    @classmethod
-    def channels(cls, scene):
-        return ("body",)
 
     @classmethod
     def check(cls, scene):

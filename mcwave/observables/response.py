@@ -56,11 +56,8 @@ class Response(Observable):
     """<G(x, z)>: stress per site at the recorded depths per unit point load."""
 
     name = "response"
+    reads = ("point",)
     baseline = True
-
-    @classmethod
-    def channels(cls, scene):
-        return ("point",)
 
     @classmethod
     def check(cls, scene):
