@@ -9,6 +9,7 @@ from conftest import run_in_process, scene_text
 
 from mcwave import reference
 from mcwave.models.base import NEGATIVE_RTOL
+from mcwave.models.threeleg import Medium
 from mcwave.scene import parse_scene
 
 
@@ -17,7 +18,7 @@ def pure_lattice(p, n, L):
     under a unit point load (the numpy twins)."""
     F, X = np.zeros((1, L, 1)), np.zeros((1, L, 1))
     F[0, L // 2] = 1.0
-    reference.threeleg.advance(F, X, np.zeros(1), 0, 0, 0, n, p, p, np.empty((L, 1)), np.empty((5, 1)))
+    reference.threeleg.advance((F, X, np.empty((L, 1)), None), np.zeros(1), Medium(0, p, p), 0, 0, n)
     Ft, fR, fL = F[0, :, 0], np.empty(L), np.empty(L)
     reference.threeleg.legs_row(Ft, X[0, :, 0], p, fR, fL)
     return Ft, fR, fL

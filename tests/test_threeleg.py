@@ -16,8 +16,8 @@ def kernel(L, B, K, n, p_lo, p_hi, gravity, tops, seed=3, rid0=0, tan_psi=1.0):
     X = np.zeros((K, L, B))
     for k in range(K):
         F[k] = tops[k]
-    threeleg.advance(F, X, np.asarray(gravity, float), key, rid0, 0, n, p_lo, p_hi,
-                     np.empty((L, B)), np.empty((5, B)))
+    threeleg.advance((F, X, np.empty((L, B)), np.empty((5, B))), np.asarray(gravity, float),
+                     threeleg.Medium(key, p_lo, p_hi), rid0, 0, n)
     return F, X * tan_psi, key
 
 
@@ -25,7 +25,7 @@ def pure_lattice(L, n, p=0.5):
     """Ft of the pure lattice after n layers under a unit point load (the numpy twin)."""
     F, X = np.zeros((1, L, 1)), np.zeros((1, L, 1))
     F[0, L // 2] = 1.0
-    reference.threeleg.advance(F, X, np.zeros(1), 0, 0, 0, n, p, p, np.empty((L, 1)), np.empty((5, 1)))
+    reference.threeleg.advance((F, X, np.empty((L, 1)), None), np.zeros(1), threeleg.Medium(0, p, p), 0, 0, n)
     return F[0, :, 0]
 
 
@@ -37,10 +37,10 @@ def test_segments_equal_one_pass():
     b = [np.zeros((1, L, B)) for _ in range(2)]
     a[0][0, L // 2] = b[0][0, L // 2] = 1.0
     P, buf = np.empty((L, B)), np.empty((5, B))
-    g = np.array([0.3])
-    threeleg.advance(a[0], a[1], g, key, 0, 0, 25, 0.0, 1.0, P, buf)
-    threeleg.advance(b[0], b[1], g, key, 0, 0, 10, 0.0, 1.0, P, buf)
-    threeleg.advance(b[0], b[1], g, key, 0, 10, 25, 0.0, 1.0, P, buf)
+    g, m = np.array([0.3]), threeleg.Medium(key, 0.0, 1.0)
+    threeleg.advance((*a, P, buf), g, m, 0, 0, 25)
+    threeleg.advance((*b, P, buf), g, m, 0, 0, 10)
+    threeleg.advance((*b, P, buf), g, m, 0, 10, 25)
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
 
 
@@ -87,7 +87,7 @@ def test_tensile_legs_zero_for_pure_rays():
     top = np.zeros((L, B))
     top[L // 2] = 1.0
     F, Fx, key = kernel(L, B, 1, n, 0.0, 0.0, [0.0], [top])
-    assert (threeleg.tensile_levels(F[0], Fx[0], key, 0, n, 0.0, 0.0, 0, L, np.zeros(0)) == 0).all()
+    assert (threeleg.tensile_levels(F[0], Fx[0], threeleg.Medium(key, 0.0, 0.0), 0, n, 0, L, np.zeros(0)) == 0).all()
 
 
 DEPTHS = [20, 40, 60, 80]

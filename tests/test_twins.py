@@ -28,7 +28,7 @@ class Pair:
     kernel: object
     twin: object
     make: object            # (rs, L, B) -> the argument tuple
-    outputs: tuple = ()     # indices of the arguments written in place (compared too)
+    outputs: tuple = ()     # the arguments written in place (compared too): i, or (i, j) for args[i][j]
     rtol: float = 0.0       # 0: bit for bit
     why: str = "same operations in the same order"
     scalar: bool = False    # a scalar kernel: called per element of the sample, the twin on the arrays
@@ -57,20 +57,21 @@ def region(L):
 
 
 def threeleg_args(rs, L, B, p, n_from, n_to):
-    return (rs.random((2, L, B)), rs.normal(0.0, 0.3, (2, L, B)), np.array([0.7, 0.0]), MEDIUM,
-            int(rs.integers(1000)), n_from, n_to, *p, nan(L, B), nan(5, B))
+    state = (rs.random((2, L, B)), rs.normal(0.0, 0.3, (2, L, B)), nan(L, B), nan(5, B))
+    return state, np.array([0.7, 0.0]), threeleg.Medium(MEDIUM, *p), int(rs.integers(1000)), n_from, n_to
 
 
 def qmodel_args(rs, L, B, q, n_from, n_to):
-    return (rs.exponential(size=(2, L, B)), np.array([0.6, 0.0]), MEDIUM, int(rs.integers(1000)),
-            n_from, n_to, *q, nan(L, B), nan(5, B))
+    state = (rs.exponential(size=(2, L, B)), nan(L, B), nan(5, B))
+    return state, np.array([0.6, 0.0]), qmodel.Medium(MEDIUM, *q), int(rs.integers(1000)), n_from, n_to
 
 
 def wave_args(rs, L, B, eps, tau, n_from, n_to, r=0.6):
     ell = ell_for(L)
     S = np.zeros((2, L, B)) if n_from == 0 else rs.normal(0.0, 0.1, (2, L, B))
-    return (rs.random((2, L, B)), S, np.array([0.3, 0.0]), MEDIUM, int(rs.integers(1000)), n_from, n_to,
-            r * r, eps, ell, tau, nan(L // ell, B), nan(2, B))
+    state = (rs.random((2, L, B)), S, nan(L // ell, B), nan(2, B))
+    return (state, np.array([0.3, 0.0]), wave.Medium(MEDIUM, r * r, eps, ell, tau), int(rs.integers(1000)),
+            n_from, n_to)
 
 
 def welford_args(rs, L, B, n0):
@@ -78,6 +79,13 @@ def welford_args(rs, L, B, n0):
     mean = prior.mean(axis=1) if n0 else np.zeros(L)
     m2 = ((prior - mean[:, None]) ** 2).sum(axis=1) if n0 else np.zeros(L)
     return mean, m2, n0, rs.normal(3.0, 2.0, (L, B))
+
+
+def state(*j):
+    """Outputs: arrays j of the state tuple, the first argument of a model's advance."""
+    return tuple((0, i) for i in j)
+
+
 
 
 def bin_args(rs, L, B):
@@ -104,35 +112,38 @@ PAIRS = {
     "threeleg._legs_row": Pair(threeleg._legs_row, T.legs_row,
                                lambda rs, L, B: (rs.random(B), rs.normal(size=B), rs.random(B), nan(B), nan(B)),
                                outputs=(3, 4)),
-    "threeleg.advance, random p": Pair(threeleg.advance, T.advance,
-                                       lambda rs, L, B: threeleg_args(rs, L, B, (0.0, 1.0), 0, 23), outputs=(0, 1)),
+    "threeleg.advance, random p": Pair(
+        threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, L, B, (0.0, 1.0), 0, 23),
+        outputs=state(0, 1, 2)),
     "threeleg.advance, fixed p, from layer 5": Pair(
-        threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, L, B, (0.4, 0.4), 5, 19), outputs=(0, 1)),
+        threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, L, B, (0.4, 0.4), 5, 19),
+        outputs=state(0, 1, 2)),
     "threeleg.tensile_levels, random p": Pair(
         threeleg.tensile_levels, T.tensile_levels,
-        lambda rs, L, B: (stress(rs, L, B), stress(rs, L, B), MEDIUM, 7, 30, 0.0, 1.0, *region(L),
+        lambda rs, L, B: (stress(rs, L, B), stress(rs, L, B), threeleg.Medium(MEDIUM, 0.0, 1.0), 7, 30, *region(L),
                           np.array([0.01, 0.3]))),
     "threeleg.tensile_levels, fixed p": Pair(
         threeleg.tensile_levels, T.tensile_levels,
-        lambda rs, L, B: (stress(rs, L, B), stress(rs, L, B), MEDIUM, 7, 30, 0.5, 0.5, 0, L, np.zeros(0))),
+        lambda rs, L, B: (stress(rs, L, B), stress(rs, L, B), threeleg.Medium(MEDIUM, 0.5, 0.5), 7, 30, 0, L,
+                          np.zeros(0))),
     # ---- models/qmodel.py
     "qmodel._draw_q": Pair(qmodel._draw_q, Q.draw_q,
                            lambda rs, L, B: (nan(L, B), MEDIUM, 3, 11, 0.1, 0.9), outputs=(0,)),
     "qmodel.advance, random q": Pair(qmodel.advance, Q.advance,
-                                     lambda rs, L, B: qmodel_args(rs, L, B, (0.0, 1.0), 0, 33), outputs=(0,)),
+                                     lambda rs, L, B: qmodel_args(rs, L, B, (0.0, 1.0), 0, 33), outputs=state(0, 1)),
     "qmodel.advance, fixed q, from layer 4": Pair(
-        qmodel.advance, Q.advance, lambda rs, L, B: qmodel_args(rs, L, B, (0.5, 0.5), 4, 21), outputs=(0,)),
+        qmodel.advance, Q.advance, lambda rs, L, B: qmodel_args(rs, L, B, (0.5, 0.5), 4, 21), outputs=state(0, 1)),
     # ---- models/wave.py
     "wave.draw_noise": Pair(wave.draw_noise, W.draw_noise,
                             lambda rs, L, B: (nan(L, B), MEDIUM, 9, 40, 0.3, 2**32 - 5), outputs=(0,)),
     "wave.advance, white noise": Pair(wave.advance, W.advance,
-                                      lambda rs, L, B: wave_args(rs, L, B, 0.4, 1, 0, 29), outputs=(0, 1)),
-    "wave.advance, noise held 3 layers": Pair(wave.advance, W.advance,
-                                              lambda rs, L, B: wave_args(rs, L, B, 0.3, 3, 0, 29), outputs=(0, 1)),
+                                      lambda rs, L, B: wave_args(rs, L, B, 0.4, 1, 0, 29), outputs=state(0, 1, 2)),
+    "wave.advance, noise held 3 layers": Pair(
+        wave.advance, W.advance, lambda rs, L, B: wave_args(rs, L, B, 0.3, 3, 0, 29), outputs=state(0, 1, 2)),
     "wave.advance, frozen noise, from layer 7": Pair(
-        wave.advance, W.advance, lambda rs, L, B: wave_args(rs, L, B, 0.5, 0, 7, 30), outputs=(0, 1)),
+        wave.advance, W.advance, lambda rs, L, B: wave_args(rs, L, B, 0.5, 0, 7, 30), outputs=state(0, 1, 2)),
     "wave.advance, no noise, from layer 2": Pair(
-        wave.advance, W.advance, lambda rs, L, B: wave_args(rs, L, B, 0.0, 1, 2, 31, r=1.0), outputs=(0, 1)),
+        wave.advance, W.advance, lambda rs, L, B: wave_args(rs, L, B, 0.0, 1, 2, 31, r=1.0), outputs=state(0, 1)),
     # ---- models/base.py, observables
     "base.tension_floor": Pair(base.tension_floor, H.tension_floor,
                                lambda rs, L, B: (stress(rs, L, B), *region(L))),
@@ -165,12 +176,18 @@ PAIRS = {
 
 
 def copies(args):
-    return tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)
+    """Fresh copies of the arrays among args (and in a state tuple), the rest as they are."""
+    def copy(a):
+        if isinstance(a, np.ndarray):
+            return a.copy()
+        return tuple(copy(x) for x in a) if type(a) is tuple else a
+    return tuple(copy(a) for a in args)
 
 
 def results(args, ret, outputs):
     ret = ret if isinstance(ret, tuple) else () if ret is None else (ret,)
-    return [np.asarray(args[i]) for i in outputs] + [np.asarray(r) for r in ret]
+    pick = lambda o: args[o] if isinstance(o, int) else args[o[0]][o[1]]
+    return [np.asarray(pick(o)) for o in outputs] + [np.asarray(r) for r in ret]
 
 
 def assert_agree(got, want, rtol):

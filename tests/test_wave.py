@@ -17,7 +17,7 @@ def kernel(top, n, r, eps, ell=1, tau=1, gravity=0.0, seed=6, rid0=0, segments=(
     A, U = np.ones((L // ell, B)), np.empty((2, B))
     bounds = list(segments) + [n]
     for a, b in zip(bounds[:-1], bounds[1:]):
-        wave.advance(P, S, np.array([gravity]), key, rid0, a, b, r * r, eps, ell, tau, A, U)
+        wave.advance((P, S, A, U), np.array([gravity]), wave.Medium(key, r * r, eps, ell, tau), rid0, a, b)
     return P[0], key
 
 
@@ -29,7 +29,7 @@ def twin_history(top, key, n_to, r, eps, ell, tau):
     A, U = np.ones((L // ell, B)), np.empty((2, B))
     s, onev = [top.copy()], []
     for n in range(n_to):
-        reference.wave.advance(P, S, np.zeros(1), key, 0, n, n + 1, r * r, eps, ell, tau, A, U)
+        reference.wave.advance((P, S, A, U), np.zeros(1), wave.Medium(key, r * r, eps, ell, tau), 0, n, n + 1)
         s.append(P[0].copy())
         onev.append(np.repeat(A, ell, axis=0))
     return s, onev

@@ -283,19 +283,10 @@ def numpy_timer(case, width, batch, layers):
 
     model = kernel_model(case, width, layers)
     top = 1.0 + np.random.default_rng(1).random((width, batch))
-    key = model.medium_key
     gravity = np.ones(1)
     state = model.new_state(1, batch)
-    if model.kind == "wave":
-        s = model.spec
-        call = lambda: ref.wave.advance(*state[:2], gravity, key, 0, 0, layers, model.r * model.r, s.noise,
-                                        s.ell, s.tau, *state[2:])
-    elif model.kind == "threeleg":
-        call = lambda: ref.threeleg.advance(*state[:2], gravity, key, 0, 0, layers, model.p_lo, model.p_hi,
-                                            *state[2:])
-    else:
-        call = lambda: ref.qmodel.advance(state[0], gravity, key, 0, 0, layers, model.q_lo, model.q_hi,
-                                          *state[1:])
+    twin = getattr(ref, model.kind).advance
+    call = lambda: twin(state, gravity, model.medium, 0, 0, layers)
 
     def once():
         for a in state[:model.n_fields]:

@@ -21,6 +21,8 @@ class Model:
     """Base class; subclasses set `kind`, `n_fields` and implement the kernel calls."""
 
     kind = "?"
+    kernel = None             # staticmethod: the numba kernel advance(state, gravity, medium, rid0, n_from, n_to)
+    medium = None             # the kernel's parameters, a NamedTuple (set by the subclass)
     only_observables = None   # None: every registered observable whose `kinds` allow this model
     n_fields = 1
     has_rays = True
@@ -104,8 +106,11 @@ class Model:
         state[0][k] = top
 
     def advance(self, state, gravity, rid0, n_from, n_to):
-        """Advance all channels from layer n_from to n_to (gravity: per-channel weights)."""
-        raise NotImplementedError
+        """Advance all channels from layer n_from to n_to (gravity: per-channel weights)
+        with the model's kernel, `kernel(state, gravity, medium, rid0, n_from, n_to)`:
+        every model's kernel takes its state tuple and its `medium`, the typed record
+        (a NamedTuple) of the model's parameters and stream key, built once per scene."""
+        type(self).kernel(state, np.asarray(gravity, dtype=np.float64), self.medium, rid0, n_from, n_to)
 
     def stress(self, state, n):
         """The vertical stress at the current layer n, shape (K, L, B)."""

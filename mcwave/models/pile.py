@@ -36,6 +36,7 @@ a fixed x it depends on the depth modulo tau.
 """
 import dataclasses
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -52,6 +53,23 @@ MARGIN = 4                  # cells computed beyond the pile's reach at each ste
 CELL_COUNTER0 = 2**32       # site counter of the first noise cell right of the axis (cell q of a
                             # row with q0 cells left of the axis has counter CELL_COUNTER0 + q - q0,
                             # so the medium at a given x does not depend on the width)
+
+
+class Medium(NamedTuple):
+    """The kernel's parameters: the medium's stream key, the surface slope c = cot(phi), the
+    closure (c0sq, mu), the grid (dx, dz), the noise (eps on cells of ell sites redrawn every
+    tau layers, tau = 0: frozen; ell = L without noise) and the limiter's code."""
+
+    key: np.uint64
+    c: float
+    c0sq: float
+    mu: float
+    dx: float
+    dz: float
+    eps: float
+    ell: int
+    tau: int
+    limiter: int
 
 
 def cells_left(L, ell):
@@ -106,10 +124,11 @@ def _add_source(P, a, e, half, dx, za, zb, c, rho):
 
 
 @njit(cache=True)
-def _step(P, S, loss, rho, a, e, half, dx, nu, c, mu, z0, z1, ell, q0, C2, LP, LM, limiter, W):
+def _step(P, S, loss, rho, m, a, e, half, nu, z0, z1, q0, C2, LP, LM, W):
     """One depth step of one channel on cells [a, e) (zero stress outside them); site j
     lies in noise cell (j - half) // ell + q0."""
     B = P.shape[1]
+    dx, c, mu, ell, limiter = m.dx, m.c, m.mu, m.ell, m.limiter
     zm = 0.5 * (z0 + z1)
     _add_source(P, a, e, half, dx, z0, zm, c, rho)
     # waves at interface j (between cells j and j+1): W[0:2] = b1 (1, s1), W[2:4] = b2 (1, s2)
@@ -202,39 +221,41 @@ def _set_medium(C2, LP, LM, c0sq, mu, A):
 
 
 @njit(cache=True)
-def advance(P, S, loss, rho, key, rid0, n_from, n_to, c, c0sq, mu, dx, dz, eps, ell, tau,
-            limiter, A, C2, LP, LM, W):
-    """Advance P = szz, S = sxz (K, L, B) and the surface loss (K, B) from layer n_from to n_to.
+def advance(state, rho, m, rid0, n_from, n_to):
+    """Advance P = szz, S = sxz (K, L, B) and the surface loss (K, B) of state = (P, S, loss,
+    A, C2, LP, LM, W) from layer n_from to n_to; m: the Medium.
 
     rho[k]: weight density of channel k. A, C2, LP, LM (2 cells_left(L, ell), B): 1 + v,
     c0^2 and the slopes of each noise cell, counted from the axis (cells of width L, i.e.
     one each side, when eps = 0); W (8, L, B): scratch."""
+    P, S, loss, A, C2, LP, LM, W = state
     K, L, B = P.shape
     half = L // 2
-    q0 = (half + ell - 1) // ell
-    nu = dz / dx
+    q0 = (half + m.ell - 1) // m.ell
+    nu = m.dz / m.dx
+    eps, tau = m.eps, m.tau
     noisy = eps > 0.0
     if not noisy:
         A[:, :] = 1.0
-        _set_medium(C2, LP, LM, c0sq, mu, A)
+        _set_medium(C2, LP, LM, m.c0sq, m.mu, A)
     for n in range(n_from, n_to):
         if noisy and (n == n_from or (tau > 0 and n % tau == 0)):
-            draw_noise(A, key, n // tau if tau > 0 else 0, rid0, eps, CELL_COUNTER0 - q0)
-            _set_medium(C2, LP, LM, c0sq, mu, A)
-        z0 = n * dz
-        z1 = (n + 1) * dz
-        reach = int(math.ceil(c * z1 / dx)) + MARGIN
+            draw_noise(A, m.key, n // tau if tau > 0 else 0, rid0, eps, CELL_COUNTER0 - q0)
+            _set_medium(C2, LP, LM, m.c0sq, m.mu, A)
+        z0 = n * m.dz
+        z1 = (n + 1) * m.dz
+        reach = int(math.ceil(m.c * z1 / m.dx)) + MARGIN
         a = max(0, half - reach)
         e = min(L, half + reach)
         for k in range(K):
-            _step(P[k], S[k], loss[k], rho[k], a, e, half, dx, nu, c, mu, z0, z1, ell, q0,
-                  C2, LP, LM, limiter, W)
+            _step(P[k], S[k], loss[k], rho[k], m, a, e, half, nu, z0, z1, q0, C2, LP, LM, W)
 
 
 class PileModel(Model):
     """The sandpile: szz, sxz on a fixed x-grid covering the base, marched in depth."""
 
     kind = "pile"
+    kernel = staticmethod(advance)
     only_observables = ("profile", "negative")
     n_fields = 2
     has_rays = True
@@ -248,6 +269,9 @@ class PileModel(Model):
         self.dz = s.courant * s.dx / self.speed
         self.limiter = LIMITER_CODES[s.limiter]
         self.rho = scene.load.gravity
+        ell, _ = self.noise_cells()
+        self.medium = Medium(self.medium_key, float(s.c), float(s.c0sq), float(s.mu), float(self.dx),
+                             float(self.dz), float(s.noise), int(ell), int(s.tau), self.limiter)
 
     # ---- geometry
     @property
@@ -313,14 +337,6 @@ class PileModel(Model):
 
     def state_arrays(self, K):
         return 2 * K + 8 + 4
-
-    def advance(self, state, gravity, rid0, n_from, n_to):
-        P, S, loss, A, C2, LP, LM, W = state
-        s = self.spec
-        ell, _ = self.noise_cells()
-        advance(P, S, loss, np.asarray(gravity, dtype=np.float64), self.medium_key, rid0, n_from,
-                n_to, s.c, s.c0sq, s.mu, self.dx, self.dz, s.noise, ell, s.tau, self.limiter,
-                A, C2, LP, LM, W)
 
     def shear(self, state):
         """sxz at the current layer, shape (K, L, B)."""

@@ -8,6 +8,7 @@ lives on one of them. There are no rays: the averaged response is the unbiased
 binomial walk of variance n when <q+> = 1/2 (E4).
 """
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -15,6 +16,15 @@ from numba import njit
 from .. import rng
 from ..scene import Dist
 from .base import Model, skewed_arrays
+
+
+class Medium(NamedTuple):
+    """The kernel's parameters: the medium's stream key and q+ ~ U[q_lo, q_hi] (fixed q_lo
+    when q_hi <= q_lo)."""
+
+    key: np.uint64
+    q_lo: float
+    q_hi: float
 
 
 @njit(inline="always")
@@ -57,17 +67,20 @@ def _draw_q(Q, key, n, rid0, lo, hi):
 
 
 @njit(cache=True)
-def advance(W, gravity, key, rid0, n_from, n_to, q_lo, q_hi, Q, buf):
-    """Advance W (K, L, B) from layer n_from to n_to; q+ ~ U[q_lo, q_hi] per grain.
+def advance(state, gravity, m, rid0, n_from, n_to):
+    """Advance W (K, L, B) of state = (W, Q, buf) from layer n_from to n_to; q+ ~
+    U[m.q_lo, m.q_hi] per grain.
 
     Q (L, B) and buf (5, B) are scratch. Gravity adds gravity[k] to every new layer."""
+    W, Q, buf = state
     K = W.shape[0]
+    q_lo, q_hi = m.q_lo, m.q_hi
     random = q_hi > q_lo
     if not random:
         Q[:, :] = q_lo
     for n in range(n_from, n_to):
         if random:
-            _draw_q(Q, key, n, rid0, q_lo, q_hi)
+            _draw_q(Q, m.key, n, rid0, q_lo, q_hi)
         for k in range(K):
             _layer(W[k], Q, gravity[k], buf)
 
@@ -77,12 +90,14 @@ class QModel(Model):
 
     kind = "qmodel"
     n_fields = 1
+    kernel = staticmethod(advance)
     has_rays = False
 
     def __init__(self, scene):
         super().__init__(scene)
         q = self.spec.q
         self.q_lo, self.q_hi = (q.a, q.a) if q.kind == "fixed" else (q.a, q.b)
+        self.medium = Medium(self.medium_key, float(self.q_lo), float(self.q_hi))
 
     @property
     def c0_cells(self):
@@ -96,10 +111,6 @@ class QModel(Model):
 
     def new_state(self, K, B):
         return skewed_arrays([(K, self.L, B), (self.L, B), (5, B)])
-
-    def advance(self, state, gravity, rid0, n_from, n_to):
-        W, Q, buf = state
-        advance(W, gravity, self.medium_key, rid0, n_from, n_to, self.q_lo, self.q_hi, Q, buf)
 
     def baseline_name(self):
         return "the pure q-model at <q+>"

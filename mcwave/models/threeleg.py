@@ -12,6 +12,7 @@ ray speed is c0 = sqrt(1 - <p>) tan(psi) (E5, E6). A leg is tensile when R < 0 o
 """
 import dataclasses
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -20,6 +21,15 @@ from .. import rng
 from ..errors import SceneError
 from ..scene import Dist
 from .base import Model, count_tension, negative_levels, skewed_arrays, tension_floor, weighted_site_sums
+
+
+class Medium(NamedTuple):
+    """The kernels' parameters: the medium's stream key and p ~ U[p_lo, p_hi] (fixed p_lo
+    when p_hi <= p_lo)."""
+
+    key: np.uint64
+    p_lo: float
+    p_hi: float
 
 
 @njit(inline="always")
@@ -66,28 +76,32 @@ def _draw_p(P, key, n, rid0, lo, hi):
 
 
 @njit(cache=True)
-def advance(F, X, gravity, key, rid0, n_from, n_to, p_lo, p_hi, P, buf):
-    """Advance F, X (K, L, B) from layer n_from to n_to; p ~ U[p_lo, p_hi] per grain.
+def advance(state, gravity, m, rid0, n_from, n_to):
+    """Advance F, X (K, L, B) of state = (F, X, P, buf) from layer n_from to n_to; p ~
+    U[m.p_lo, m.p_hi] per grain.
 
     P (L, B) and buf (5, B) are scratch. Gravity adds gravity[k] to every new layer."""
+    F, X, P, buf = state
     K = F.shape[0]
+    p_lo, p_hi = m.p_lo, m.p_hi
     random = p_hi > p_lo
     if not random:
         P[:, :] = p_lo
     for n in range(n_from, n_to):
         if random:
-            _draw_p(P, key, n, rid0, p_lo, p_hi)
+            _draw_p(P, m.key, n, rid0, p_lo, p_hi)
         for k in range(K):
             _layer(F[k], X[k], P, gravity[k], buf)
 
 
 @njit(cache=True)
-def tensile_levels(F, X, key, rid0, n, p_lo, p_hi, i0, i1, cuts):
+def tensile_levels(F, X, m, rid0, n, i0, i1, cuts):
     """Per realisation, fractions of the diagonal legs emitted by sites [i0, i1) of layer n
     that are tensile, shape (1 + len(cuts), B): row 0 with R or Lg below -NEGATIVE_RTOL
     times the region's mean |Ft|, row j below -cuts[j-1] (absolute)."""
     B = F.shape[1]
-    kn = rng.layer_key(key, n)
+    p_lo, p_hi = m.p_lo, m.p_hi
+    kn = rng.layer_key(m.key, n)
     floor = tension_floor(F, i0, i1)
     out = np.zeros((cuts.shape[0] + 1, B))
     for i in range(i0, i1):
@@ -107,6 +121,7 @@ class ThreeLegModel(Model):
 
     kind = "threeleg"
     n_fields = 2
+    kernel = staticmethod(advance)
     negative_quantities = ("stress", "tensile_legs")
 
     def __init__(self, scene):
@@ -114,6 +129,7 @@ class ThreeLegModel(Model):
         self.dx = self.spec.tan_psi
         p = self.spec.p
         self.p_lo, self.p_hi = (p.a, p.a) if p.kind == "fixed" else (p.a, p.b)
+        self.medium = Medium(self.medium_key, float(self.p_lo), float(self.p_hi))
 
     @property
     def c0_cells(self):
@@ -133,17 +149,12 @@ class ThreeLegModel(Model):
     def new_state(self, K, B):
         return skewed_arrays([(K, self.L, B), (K, self.L, B), (self.L, B), (5, B)])
 
-    def advance(self, state, gravity, rid0, n_from, n_to):
-        F, X, P, buf = state
-        advance(F, X, gravity, self.medium_key, rid0, n_from, n_to, self.p_lo, self.p_hi, P, buf)
-
     def negative_fractions(self, state, rid0, n, k, i0, i1, cuts):
         # a diagonal leg carries (1 - <p>)/2 of its grain's stress on average
         F, X = state[0][k], state[1][k]
         leg_cuts = np.asarray(cuts, dtype=np.float64) * 0.5 * (1.0 - self.spec.p.mean)
         return {"stress": negative_levels(F, i0, i1, cuts),
-                "tensile_legs": tensile_levels(F, X, self.medium_key, rid0, n, self.p_lo, self.p_hi,
-                                               i0, i1, leg_cuts)}
+                "tensile_legs": tensile_levels(F, X, self.medium, rid0, n, i0, i1, leg_cuts)}
 
     def horizontal_moment(self, state, k):
         # X = Fx / tan(psi); sum_i x_i X_i grows by sum_i (1 - p_i) Ft_i per layer

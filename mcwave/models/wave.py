@@ -20,6 +20,7 @@ with layer counter n // tau and site counter = cell index; tau = 0: frozen, one 
 The CFL condition r^2 (1 + eps) <= 1 is checked by the scene.
 """
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -27,6 +28,17 @@ from numba import njit
 from .. import rng
 from ..errors import SceneError
 from .base import Model, skewed_arrays, weighted_site_sums
+
+
+class Medium(NamedTuple):
+    """The kernel's parameters: the medium's stream key, r^2, and the noise (eps, cells of
+    ell sites, redrawn every tau layers; tau = 0: frozen)."""
+
+    key: np.uint64
+    r2: float
+    eps: float
+    ell: int
+    tau: int
 
 
 @njit(cache=True)
@@ -88,19 +100,22 @@ def _layer_clean(P, S, c, g):
 
 
 @njit(cache=True)
-def advance(P, S, gravity, key, rid0, n_from, n_to, r2, eps, ell, tau, A, U):
-    """Advance P, S (K, L, B) from layer n_from to n_to (S = 0 before the first step).
+def advance(state, gravity, m, rid0, n_from, n_to):
+    """Advance P, S (K, L, B) of state = (P, S, A, U) from layer n_from to n_to (S = 0
+    before the first step); m: the Medium.
 
     A (L // ell, B) holds 1 + v of the current noise layer; U (2, B) is scratch."""
+    P, S, A, U = state
     K = P.shape[0]
+    eps, tau = m.eps, m.tau
     noisy = eps > 0.0
     for n in range(n_from, n_to):
         if noisy and (n == n_from or (tau > 0 and n % tau == 0)):
-            draw_noise(A, key, n // tau if tau > 0 else 0, rid0, eps, 0)
-        c = 0.5 * r2 if n == 0 else r2
+            draw_noise(A, m.key, n // tau if tau > 0 else 0, rid0, eps, 0)
+        c = 0.5 * m.r2 if n == 0 else m.r2
         for k in range(K):
             if noisy:
-                _layer_noisy(P[k], S[k], A, ell, c, gravity[k], U)
+                _layer_noisy(P[k], S[k], A, m.ell, c, gravity[k], U)
             else:
                 _layer_clean(P[k], S[k], c, gravity[k])
 
@@ -110,6 +125,7 @@ class WaveModel(Model):
 
     kind = "wave"
     n_fields = 1
+    kernel = staticmethod(advance)
 
     def __init__(self, scene):
         super().__init__(scene)
@@ -117,6 +133,7 @@ class WaveModel(Model):
         self.r = s.courant
         self.dx = s.dx
         self.dz = s.courant * s.dx / s.c0
+        self.medium = Medium(self.medium_key, float(self.r * self.r), float(s.noise), int(s.ell), int(s.tau))
 
     @property
     def c0_cells(self):
@@ -169,10 +186,3 @@ class WaveModel(Model):
 
     def broadening_cells(self):
         return self.diffusion_cells()
-
-    def advance(self, state, gravity, rid0, n_from, n_to):
-        P, S, A, U = state
-        s = self.spec
-        advance(P, S, gravity, self.medium_key, rid0, n_from, n_to, self.r * self.r, s.noise,
-                s.ell, s.tau, A, U)
-

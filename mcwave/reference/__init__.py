@@ -4,7 +4,9 @@ compare the kernels against (tests/test_twins.py), and the baseline `mcwave benc
 The convention: a twin has the name (without a leading underscore) and exactly the call
 signature of the numba function it mirrors, with the same in-place outputs and return
 values, so that `kernel(*args)` and `twin(*args)` on copies of the same arrays can be
-compared. Scratch arguments are accepted and may go unused. The twins are written from
+compared. Every model's `advance` has the signature advance(state, gravity, medium, rid0,
+n_from, n_to): its state tuple (Model.new_state) and its `Medium`, the NamedTuple of the
+model's parameters. Scratch arguments are accepted and may go unused. The twins are written from
 docs/physics.md on whole arrays (np.roll for the periodic neighbours) and draw their random
 numbers with the numpy twin of the counter-based generator, so they see the same medium:
 

@@ -17,10 +17,13 @@ def draw_q(Q, key, n, rid0, lo, hi):
     Q[...] = lo + (hi - lo) * uniform_block(key, n, L, rid0, B)
 
 
-def advance(W, gravity, key, rid0, n_from, n_to, q_lo, q_hi, Q, buf):
-    """Advance W (K, L, B) in place from layer n_from to n_to, q+ ~ U[q_lo, q_hi] per grain
-    (fixed q_lo if q_hi <= q_lo); channel k gains gravity[k] per grain and layer. Q (L, B)
-    ends holding the last layer's q+, as the kernel's; buf is unused."""
+def advance(state, gravity, m, rid0, n_from, n_to):
+    """Advance W (K, L, B) of state = (W, Q, buf) in place from layer n_from to n_to, with
+    m = models.qmodel.Medium(key, q_lo, q_hi): q+ ~ U[q_lo, q_hi] per grain (fixed q_lo if
+    q_hi <= q_lo); channel k gains gravity[k] per grain and layer. Q (L, B) ends holding the
+    last layer's q+, as the kernel's; buf is unused."""
+    W, Q, _ = state
+    key, q_lo, q_hi = m
     g = np.asarray(gravity, dtype=np.float64)[:, None, None]
     random = q_hi > q_lo
     if not random:

@@ -37,10 +37,13 @@ def draw_p(P, key, n, rid0, lo, hi):
     P[...] = lo + (hi - lo) * uniform_block(key, n, L, rid0, B)
 
 
-def advance(F, X, gravity, key, rid0, n_from, n_to, p_lo, p_hi, P, buf):
-    """Advance F, X (K, L, B) in place from layer n_from to n_to, p ~ U[p_lo, p_hi] per grain
-    (fixed p_lo if p_hi <= p_lo); channel k gains gravity[k] per grain and layer. P (L, B)
-    ends holding the last layer's p, as the kernel's; buf is unused."""
+def advance(state, gravity, m, rid0, n_from, n_to):
+    """Advance F, X (K, L, B) of state = (F, X, P, buf) in place from layer n_from to n_to,
+    with m = models.threeleg.Medium(key, p_lo, p_hi): p ~ U[p_lo, p_hi] per grain (fixed p_lo
+    if p_hi <= p_lo); channel k gains gravity[k] per grain and layer. P (L, B) ends holding
+    the last layer's p, as the kernel's; buf is unused."""
+    F, X, P, _ = state
+    key, p_lo, p_hi = m
     g = np.asarray(gravity, dtype=np.float64)[:, None, None]
     random = p_hi > p_lo
     if not random:
@@ -54,11 +57,12 @@ def advance(F, X, gravity, key, rid0, n_from, n_to, p_lo, p_hi, P, buf):
         X[...] = _from_left(R) - _from_right(Lg)
 
 
-def tensile_levels(F, X, key, rid0, n, p_lo, p_hi, i0, i1, cuts):
+def tensile_levels(F, X, m, rid0, n, i0, i1, cuts):
     """Per realisation, fractions of the diagonal legs emitted by sites [i0, i1) of layer n
     that are tensile, shape (1 + len(cuts), B): row 0 with R or Lg below -NEGATIVE_RTOL times
     the region's mean |Ft|, row j below -cuts[j-1] (section 3.5)."""
     B = F.shape[1]
+    key, p_lo, p_hi = m
     if p_hi > p_lo:
         u = rng.uniform01_np(key, n, np.arange(i0, i1)[:, None], rid0 + np.arange(B)[None, :])
         p = p_lo + (p_hi - p_lo) * u

@@ -23,11 +23,14 @@ def draw_noise(A, key, layer, rid0, eps, first=0):
     A[...] = 1.0 + eps * (2.0 * u - 1.0)
 
 
-def advance(P, S, gravity, key, rid0, n_from, n_to, r2, eps, ell, tau, A, U):
-    """Advance P, S (K, L, B) in place from layer n_from to n_to (r2 = r^2). The noise is
-    constant on cells of ell sites and redrawn at the layers 0, tau, 2 tau, ... (noise layer
-    n // tau; tau = 0: frozen, noise layer 0); A (L // ell, B) ends holding the last layer's
-    1 + v, as the kernel's (untouched without noise); U is unused."""
+def advance(state, gravity, m, rid0, n_from, n_to):
+    """Advance P, S (K, L, B) of state = (P, S, A, U) in place from layer n_from to n_to, with
+    m = models.wave.Medium(key, r2 = r^2, eps, ell, tau). The noise is constant on cells of ell
+    sites and redrawn at the layers 0, tau, 2 tau, ... (noise layer n // tau; tau = 0: frozen,
+    noise layer 0); A (L // ell, B) ends holding the last layer's 1 + v, as the kernel's
+    (untouched without noise); U is unused."""
+    P, S, A, _ = state
+    key, r2, eps, ell, tau = m
     g = np.asarray(gravity, dtype=np.float64)[:, None, None]
     noisy = eps > 0.0
     for n in range(n_from, n_to):
