@@ -6,7 +6,6 @@ returns a frozen `Scene` or raises `SceneError` naming the offending key. The fu
 key reference is in the README ("Scene files").
 """
 import dataclasses
-import math
 import os
 import stat
 import tomllib
@@ -15,10 +14,9 @@ from importlib import resources
 
 import numpy as np
 
-from .errors import SceneError, shorten
-from .schema import Table
+from .errors import SceneError
+from .schema import Dist, Table, dist  # noqa: F401  (Dist: the scene's distributions)
 
-PILE_CLOSURES = ("bcc", "osl", "fpa")
 MAX_SEED = 2**63 - 1
 DEFAULT_GROUPS = 128           # jackknife groups (and units of checkpointed state); >= the ranks
 MAX_GROUPS = 1 << 16
@@ -30,92 +28,6 @@ MAX_SCENE_BYTES = 1 << 20      # a scene file is a page of TOML; anything larger
 # stores underflows (a point load spreads over at most the width: |point| / width counts).
 TINY_LOAD = 2.0**-242
 MAX_OVERLOAD = 1e60            # the overload's variance and fourth moment stay finite
-GRID_RANGE = (1e-6, 1e6)       # dx, c0, c: spacings and speeds, so dz and every length is normal
-
-
-@dataclass(frozen=True)
-class Dist:
-    """A scalar distribution: 'fixed' (a = b = value), 'uniform' on [a, b], or
-    'exponential' with mean a."""
-
-    kind: str
-    a: float
-    b: float = 0.0
-
-    @property
-    def random(self):
-        return self.kind == "exponential" or (self.kind == "uniform" and self.b > self.a)
-
-    @property
-    def mean(self):
-        return self.a if self.kind in ("fixed", "exponential") else 0.5 * (self.a + self.b)
-
-    @property
-    def variance(self):
-        if self.kind == "uniform":
-            return (self.b - self.a) ** 2 / 12.0
-        return self.a**2 if self.kind == "exponential" else 0.0
-
-
-@dataclass(frozen=True)
-class ThreeLeg:
-    """Random three-leg lattice (docs/physics.md section 3): p of the emitting grain ~ `p`."""
-
-    tan_psi: float
-    p: Dist
-
-
-@dataclass(frozen=True)
-class QModel:
-    """Scalar q-model (docs/physics.md section 2): q+ of the emitting grain ~ `q`."""
-
-    q: Dist
-
-
-@dataclass(frozen=True)
-class Wave:
-    """Stochastic wave equation (docs/physics.md section 4) on a leapfrog grid.
-
-    `noise` is the half-width eps of v ~ U[-eps, eps], constant over cells of `ell`
-    sites and `tau` layers (tau = 0 means frozen, never redrawn)."""
-
-    c0: float
-    courant: float
-    dx: float
-    noise: float
-    ell: int
-    tau: int
-
-    @property
-    def frozen(self):
-        return self.tau == 0
-
-
-@dataclass(frozen=True)
-class Pile:
-    """A 2D sandpile (wedge) under its own weight (docs/physics.md section 7), marched in depth.
-
-    Free surfaces x = +-c z, c = cot(phi); closure sxx = c0sq szz + mu sign(x) sxz
-    (bcc: mu = 0; fpa: c0sq = 1, mu = -2 tan(phi)). `noise` is the half-width eps of
-    c0^2 -> c0sq (1 + v), v ~ U[-eps, eps] on cells of `ell` sites and `tau` layers
-    (tau = 0: frozen). Layers are dz = courant dx / max(l+, |l-|) apart (bare closure)."""
-
-    closure: str
-    phi: float          # repose angle, radians
-    c: float            # cot(phi)
-    c0sq: float
-    mu: float
-    slip_plane: bool
-    courant: float
-    dx: float
-    limiter: str
-    noise: float
-    ell: int
-    tau: int
-
-    @property
-    def frozen(self):
-        return self.tau == 0
 
 
 @dataclass(frozen=True)
@@ -240,7 +152,7 @@ class Run:
 @dataclass(frozen=True)
 class Scene:
     title: str
-    model: ThreeLeg | QModel | Wave | Pile
+    model: object       # the model's spec, a frozen dataclass (models.<kind>.parse_spec)
     lattice: Lattice
     load: Load
     observables: Observables
@@ -252,7 +164,7 @@ class Scene:
 
     @property
     def kind(self):
-        return next(k for k, (spec, _) in MODEL_SPECS.items() if type(self.model) is spec)
+        return self.model.kind
 
     def replace(self, **changes):
         return dataclasses.replace(self, **changes)
@@ -334,171 +246,14 @@ def _build(top, text, source):
     return scene
 
 
-def _dist(t, lo, hi, kinds=("fixed", "uniform")):
-    """A distribution table {dist = 'uniform', lo, hi} | {dist = 'fixed', value} |
-    {dist = 'exponential', mean}, with support inside [lo, hi]."""
-    kind = t.string("dist", choices=kinds)
-    if kind == "fixed":
-        v = t.number("value", lo=lo, hi=hi)
-        d = Dist("fixed", v, v)
-    elif kind == "uniform":
-        a = t.number("lo", lo=lo, hi=hi)
-        b = t.number("hi", lo=lo, hi=hi)
-        if b < a:
-            raise SceneError(f"{t.key('hi')}: must be >= {t.key('lo')} ({a:g}), got {b:g}")
-        d = Dist("uniform", a, b)
-    else:
-        d = Dist("exponential", t.number("mean", lo=0.0, lo_open=True, hi=hi))
-    t.finish()
-    return d
-
-
-def _threeleg(t):
-    return ThreeLeg(tan_psi=t.number("tan_psi", 1.0, lo=0.0, lo_open=True, hi=1e6),
-                    p=_dist(t.sub("p", {"dist": "fixed", "value": 0.5}), 0.0, 1.0))
-
-
-def _qmodel(t):
-    return QModel(q=_dist(t.sub("q", {"dist": "uniform", "lo": 0.0, "hi": 1.0}), 0.0, 1.0))
-
-
 def _model(t):
-    kind = t.string("kind", choices=MODEL_KINDS)
-    m = MODEL_SPECS[kind][1](t)
+    """The [model] table, parsed by the model's own module (models.MODELS names them)."""
+    from .models import MODELS, model_class
+
+    kind = t.string("kind", choices=tuple(MODELS))
+    m = model_class(kind).parse_spec(t)
     t.finish()
     return m
-
-
-def _wave(t):
-    c0 = t.number("c0", 1.0, lo=GRID_RANGE[0], hi=GRID_RANGE[1])
-    r = t.number("courant", 0.5, lo=GRID_RANGE[0], hi=1.0)
-    dx = t.number("dx", 1.0, lo=GRID_RANGE[0], hi=GRID_RANGE[1])
-    eps, ell, tau = _noise(t.sub("noise", {}))
-    if r * r * (1.0 + eps) > 1.0 + 1e-12:
-        raise SceneError(f"model.courant: CFL violated: courant^2 * (1 + noise.amplitude) = "
-                         f"{r * r * (1 + eps):.6g} > 1 (leapfrog is unstable)")
-    return Wave(c0=c0, courant=r, dx=dx, noise=eps, ell=ell, tau=tau)
-
-
-def _noise(n):
-    """The noise table {amplitude = eps, ell = sites, tau = layers | "frozen"}: (eps, ell, tau),
-    tau = 0 for frozen noise."""
-    eps = n.number("amplitude", 0.0, lo=0.0)
-    if eps >= 1.0:
-        raise SceneError(f"{n.key('amplitude')}: must be < 1 so that 1 + v > 0 everywhere "
-                         f"(the equation loses hyperbolicity where 1 + v <= 0), got {eps:g}")
-    ell = n.integer("ell", 1, lo=1)
-    tau_raw = n.raw("tau", 1)
-    if tau_raw == "frozen":
-        tau = 0
-    elif isinstance(tau_raw, int) and not isinstance(tau_raw, bool) and tau_raw >= 1:
-        tau = tau_raw
-    else:
-        raise SceneError(f"{n.key('tau')}: expected a positive integer (layers) or \"frozen\", "
-                         f"got {shorten(repr(tau_raw))}")
-    n.finish()
-    return eps, ell, tau
-
-
-def _pile(t):
-    """model.kind = "pile": geometry, closure, grid and noise of a 2D sandpile."""
-    from .theory.pile import LIMITERS, characteristic_slopes, fpa_params, slip_plane_c0sq
-
-    if t.has("phi") == t.has("c"):
-        raise SceneError(f"{t.key('phi')}: give the repose angle phi (degrees) or c = cot(phi), "
-                         f"exactly one of them")
-    if t.has("phi"):
-        deg = t.number("phi", lo=0.0, lo_open=True, hi=90.0)
-        if deg >= 90.0:
-            raise SceneError(f"{t.key('phi')}: must be < 90 degrees, got {deg:g}")
-        phi = math.radians(deg)
-        c = 1.0 / math.tan(phi)
-    else:
-        c = t.number("c", lo=GRID_RANGE[0], hi=GRID_RANGE[1])
-        phi = math.atan(1.0 / c)
-    closure = t.string("closure", choices=PILE_CLOSURES)
-    given = [k for k in ("c0", "c0sq", "slip_plane") if t.has(k)]
-    slip_plane = False
-    if closure == "fpa":
-        for k in given + (["mu"] if t.has("mu") else []):
-            raise SceneError(f"{t.key(k)}: closure \"fpa\" fixes c0^2 = 1 and mu = -2 tan(phi); "
-                             f"remove {k}")
-        c0sq, mu = fpa_params(phi)
-        c0_key = "closure"
-    else:
-        if closure == "osl":
-            mu = t.number("mu", lo=-1e6, hi=1e6)
-        elif t.has("mu"):
-            raise SceneError(f"{t.key('mu')}: only for closure = \"osl\" (bcc has mu = 0)")
-        else:
-            mu = 0.0
-        if len(given) != 1:
-            raise SceneError(f"{t.key('c0')}: give exactly one of c0, c0sq or slip_plane = true "
-                             f"(got {', '.join(given) or 'none'})")
-        c0_key = given[0]
-        if c0_key == "c0":
-            c0sq = t.number("c0", lo=GRID_RANGE[0], hi=GRID_RANGE[1]) ** 2
-        elif c0_key == "c0sq":
-            c0sq = t.number("c0sq", lo=GRID_RANGE[0] ** 2, hi=GRID_RANGE[1] ** 2)
-        else:
-            slip_plane = t.boolean("slip_plane")
-            if not slip_plane:
-                raise SceneError(f"{t.key('slip_plane')}: false leaves c0^2 unset; give c0 or c0sq "
-                                 f"instead, or slip_plane = true")
-            if mu * math.tan(phi) >= 1.0:
-                raise SceneError(f"{t.key('mu')}: no slip-plane closure for mu tan(phi) = "
-                                 f"{mu * math.tan(phi):.6g} >= 1 (c0^2 would be <= 0)")
-            c0sq = slip_plane_c0sq(phi, mu)
-    courant = t.number("courant", 0.9, lo=GRID_RANGE[0], hi=1.0)
-    dx = t.number("dx", 1.0, lo=GRID_RANGE[0], hi=GRID_RANGE[1])
-    limiter = t.string("limiter", "mc", choices=LIMITERS)
-    eps, ell, tau = _noise(t.sub("noise", {}))
-    _check_slopes(t, closure, c0_key, c0sq, mu, phi)
-    lp, lm = characteristic_slopes(math.sqrt(c0sq), mu)
-    if not c > lp * (1.0 + 1e-12):
-        raise SceneError(f"{t.key(c0_key)}: the wedge is ill-posed: the characteristic through the apex "
-                         f"(slope l+ = {lp:.6g}) leaves the pile (c = cot(phi) = {c:.6g} must exceed it)")
-    lp_e, lm_e = characteristic_slopes(math.sqrt(c0sq * (1.0 + eps)), mu)
-    if not c > lp_e * (1.0 + 1e-12):
-        raise SceneError(f"model.noise.amplitude: where c0^2 (1 + eps) the fastest ray (slope "
-                         f"{lp_e:.6g}) would leave the pile through its free surface (c = {c:.6g}); "
-                         f"use a smaller amplitude, got {eps:g}")
-    speed, speed_e = max(lp, -lm), max(lp_e, -lm_e)
-    if courant * speed_e / speed > 1.0 + 1e-12:
-        raise SceneError(f"model.courant: CFL violated: courant * (fastest noisy ray / bare ray) = "
-                         f"{courant * speed_e / speed:.6g} > 1; use courant <= {speed / speed_e:.6g}")
-    if not GRID_RANGE[0] <= c <= GRID_RANGE[1]:       # phi given: c = cot(phi) checked like model.c
-        raise SceneError(f"{t.key('phi')}: {t.raw('phi')!r} degrees gives c = cot(phi) = {c:.3g}, "
-                         f"outside [{GRID_RANGE[0]:g}, {GRID_RANGE[1]:g}] (the range of model.c)")
-    return Pile(closure, phi, c, c0sq, mu, slip_plane, courant, dx, limiter, eps, ell, tau)
-
-
-# l+ = (mu + sqrt(mu^2 + 4 c0^2)) / 2 (theory/pile.py characteristic_slopes_c0sq) cancels
-# for mu < 0: l+ ~ c0^2/|mu| comes out with a relative error ~ 2^-53 mu^2 / c0^2, and is 0 (then
-# l- = -c0^2/l+ divides by zero) once mu^2 > 2^53 c0^2. Refused where that error would pass 1e-8.
-MAX_MU_OVER_C0 = math.sqrt(1e-8 * 2.0**53)     # about 9.5e3
-
-
-# model.kind -> (its spec, the parser of its [model] table); models.MODELS holds the Model classes
-MODEL_SPECS = {"threeleg": (ThreeLeg, _threeleg), "qmodel": (QModel, _qmodel), "wave": (Wave, _wave),
-               "pile": (Pile, _pile)}
-MODEL_KINDS = tuple(MODEL_SPECS)
-
-
-def _check_slopes(t, closure, c0_key, c0sq, mu, phi):
-    """Refuse closures whose apex ray slope l+ cannot be computed to 8 digits."""
-    if mu >= 0 or -mu <= MAX_MU_OVER_C0 * math.sqrt(c0sq):
-        return
-    if closure == "fpa":    # mu / c0 = -2 tan(phi)
-        limit = math.degrees(math.atan(0.5 * MAX_MU_OVER_C0))
-        key = t.key("phi") if t.has("phi") else t.key("c")
-        raise SceneError(f"{key}: the fpa closure at phi = {math.degrees(phi):.10g} degrees has |mu| / c0 = "
-                         f"2 tan(phi) = {-mu:.6g}, above {MAX_MU_OVER_C0:.3g}: its apex ray slope l+ would "
-                         f"lose its digits (need phi < {limit:.6g} degrees)")
-    key = t.key("mu") if closure == "osl" and not t.has("slip_plane") else t.key(c0_key)
-    raise SceneError(f"{key}: |mu| / c0 = {-mu / math.sqrt(c0sq):.6g} is above {MAX_MU_OVER_C0:.3g}: the apex ray "
-                     f"slope l+ = (mu + sqrt(mu^2 + 4 c0^2)) / 2 would lose its digits; use a smaller |mu| "
-                     f"or a larger c0")
 
 
 def _lattice(t):
@@ -521,7 +276,7 @@ def _load(t):
     overload = None
     if t.has("overload"):
         o = t.sub("overload")
-        overload = _dist(o, -MAX_OVERLOAD, MAX_OVERLOAD, kinds=("fixed", "uniform", "exponential"))
+        overload = dist(o, -MAX_OVERLOAD, MAX_OVERLOAD, kinds=("fixed", "uniform", "exponential"))
         scale = max(abs(overload.a), abs(overload.b))
         if 0.0 < scale < TINY_LOAD:
             raise SceneError(f"{o.path}: its values (at most {scale:g}) are so small that the stresses and "

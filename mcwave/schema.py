@@ -2,10 +2,13 @@
 
 Every getter takes the table, the key and the dotted path of the table, and raises
 `SceneError("path.key: ...")`. `Table` remembers which keys were read so that
-`finish()` can reject the unknown ones.
+`finish()` can reject the unknown ones. The value types and sub-table readers that the
+scene and the models' own [model] parsers share (distributions, the noise table, the
+range of grid spacings) are here too.
 """
 import math
 import re
+from dataclasses import dataclass
 
 from .errors import SceneError, is_control, printable, shorten
 
@@ -148,3 +151,71 @@ def _check_range(key, value, lo, hi):
         raise SceneError(f"{key}: must be >= {lo:g}, got {_number(value)}")
     if hi is not None and value > hi:
         raise SceneError(f"{key}: must be <= {hi:g}, got {_number(value)}")
+
+
+# ------------------------------------------------------------------ shared scene values
+
+GRID_RANGE = (1e-6, 1e6)       # dx, c0, c: spacings and speeds, so dz and every length is normal
+
+
+@dataclass(frozen=True)
+class Dist:
+    """A scalar distribution: 'fixed' (a = b = value), 'uniform' on [a, b], or
+    'exponential' with mean a."""
+
+    kind: str
+    a: float
+    b: float = 0.0
+
+    @property
+    def random(self):
+        return self.kind == "exponential" or (self.kind == "uniform" and self.b > self.a)
+
+    @property
+    def mean(self):
+        return self.a if self.kind in ("fixed", "exponential") else 0.5 * (self.a + self.b)
+
+    @property
+    def variance(self):
+        if self.kind == "uniform":
+            return (self.b - self.a) ** 2 / 12.0
+        return self.a**2 if self.kind == "exponential" else 0.0
+
+
+def dist(t, lo, hi, kinds=("fixed", "uniform")):
+    """A distribution table {dist = 'uniform', lo, hi} | {dist = 'fixed', value} |
+    {dist = 'exponential', mean}, with support inside [lo, hi]."""
+    kind = t.string("dist", choices=kinds)
+    if kind == "fixed":
+        v = t.number("value", lo=lo, hi=hi)
+        d = Dist("fixed", v, v)
+    elif kind == "uniform":
+        a = t.number("lo", lo=lo, hi=hi)
+        b = t.number("hi", lo=lo, hi=hi)
+        if b < a:
+            raise SceneError(f"{t.key('hi')}: must be >= {t.key('lo')} ({a:g}), got {b:g}")
+        d = Dist("uniform", a, b)
+    else:
+        d = Dist("exponential", t.number("mean", lo=0.0, lo_open=True, hi=hi))
+    t.finish()
+    return d
+
+
+def noise(n):
+    """The noise table {amplitude = eps, ell = sites, tau = layers | "frozen"}: (eps, ell, tau),
+    tau = 0 for frozen noise."""
+    eps = n.number("amplitude", 0.0, lo=0.0)
+    if eps >= 1.0:
+        raise SceneError(f"{n.key('amplitude')}: must be < 1 so that 1 + v > 0 everywhere "
+                         f"(the equation loses hyperbolicity where 1 + v <= 0), got {eps:g}")
+    ell = n.integer("ell", 1, lo=1)
+    tau_raw = n.raw("tau", 1)
+    if tau_raw == "frozen":
+        tau = 0
+    elif isinstance(tau_raw, int) and not isinstance(tau_raw, bool) and tau_raw >= 1:
+        tau = tau_raw
+    else:
+        raise SceneError(f"{n.key('tau')}: expected a positive integer (layers) or \"frozen\", "
+                         f"got {shorten(repr(tau_raw))}")
+    n.finish()
+    return eps, ell, tau

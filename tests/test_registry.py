@@ -99,3 +99,25 @@ def test_models_refuse_observables_they_do_not_offer(tmp_path):
 def test_register_refuses_what_is_not_an_observable():
     with pytest.raises(ValueError):
         register(object)
+
+
+@pytest.mark.parametrize("kind", ["threeleg", "qmodel", "wave", "pile"])
+def test_a_model_is_one_module(kind):
+    """models.MODELS names the class; its module owns the spec, the [model] parser and the
+    kernel's Medium, and every shipped scene of that kind parses into the spec of the kind."""
+    import pathlib
+    import sys
+
+    from mcwave.models import MODELS, model_class, model_for
+
+    cls = model_class(kind)
+    assert cls.kind == kind and MODELS[kind].startswith(kind + ".")
+    module = sys.modules[cls.__module__]
+    jobs = pathlib.Path(__file__).parent.parent / "jobs"
+    scenes = [p for p in sorted(jobs.rglob("*.toml")) if f'kind = "{kind}"' in p.read_text()]
+    assert scenes
+    for path in scenes:
+        scene = parse_scene(path.read_text(), source=str(path))
+        assert scene.kind == kind and type(scene.model).__module__ == module.__name__
+        model = model_for(scene)
+        assert type(model.medium) is module.Medium and model.medium.key == model.medium_key

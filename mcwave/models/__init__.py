@@ -1,8 +1,10 @@
 """The models mcwave simulates, one module each, behind the interface of `base.Model`.
 
-MODELS maps each scene `model.kind` to its Model class (imported when first needed: the
-kernels compile on import); the scene side of a model, its spec and the parser of its
-[model] table, is scene.MODEL_SPECS.
+MODELS maps each scene `model.kind` to its Model class, imported when first needed (numba
+and the kernels' dispatchers load with it). A model's module holds all of it: the spec (a
+frozen dataclass with a `kind`) and `parse_spec`, the parser of its [model] table that
+scene.parse_scene calls, the kernels with their `Medium`, and the Model subclass. Adding a
+model is one module and its line here.
 """
 import importlib
 

@@ -23,6 +23,7 @@ class Model:
     kind = "?"
     kernel = None             # staticmethod: the numba kernel advance(state, gravity, medium, rid0, n_from, n_to)
     medium = None             # the kernel's parameters, a NamedTuple (set by the subclass)
+    parse_spec = None         # staticmethod: the [model] table (a schema.Table) -> the model's frozen spec
     only_observables = None   # None: every registered observable whose `kinds` allow this model
     n_fields = 1
     has_rays = True

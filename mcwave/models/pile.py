@@ -36,14 +36,16 @@ a fixed x it depends on the depth modulo tau.
 """
 import dataclasses
 import math
-from typing import NamedTuple
+from dataclasses import dataclass
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 from numba import njit
 
 from .. import rng
 from ..errors import SceneError
-from ..theory.pile import LIMITERS, characteristic_slopes_c0sq
+from ..schema import GRID_RANGE, noise
+from ..theory.pile import LIMITERS, characteristic_slopes, characteristic_slopes_c0sq, fpa_params, slip_plane_c0sq
 from .base import Model, negative_levels
 from .wave import draw_noise
 
@@ -53,6 +55,131 @@ MARGIN = 4                  # cells computed beyond the pile's reach at each ste
 CELL_COUNTER0 = 2**32       # site counter of the first noise cell right of the axis (cell q of a
                             # row with q0 cells left of the axis has counter CELL_COUNTER0 + q - q0,
                             # so the medium at a given x does not depend on the width)
+
+
+PILE_CLOSURES = ("bcc", "osl", "fpa")
+
+
+@dataclass(frozen=True)
+class PileSpec:
+    """A 2D sandpile (wedge) under its own weight (docs/physics.md section 7), marched in depth.
+
+    Free surfaces x = +-c z, c = cot(phi); closure sxx = c0sq szz + mu sign(x) sxz
+    (bcc: mu = 0; fpa: c0sq = 1, mu = -2 tan(phi)). `noise` is the half-width eps of
+    c0^2 -> c0sq (1 + v), v ~ U[-eps, eps] on cells of `ell` sites and `tau` layers
+    (tau = 0: frozen). Layers are dz = courant dx / max(l+, |l-|) apart (bare closure)."""
+
+    kind: ClassVar[str] = "pile"
+    closure: str
+    phi: float          # repose angle, radians
+    c: float            # cot(phi)
+    c0sq: float
+    mu: float
+    slip_plane: bool
+    courant: float
+    dx: float
+    limiter: str
+    noise: float
+    ell: int
+    tau: int
+
+    @property
+    def frozen(self):
+        return self.tau == 0
+
+
+def parse_spec(t):
+    """The [model] table of kind = "pile": geometry, closure, grid and noise of a 2D sandpile."""
+    if t.has("phi") == t.has("c"):
+        raise SceneError(f"{t.key('phi')}: give the repose angle phi (degrees) or c = cot(phi), "
+                         f"exactly one of them")
+    if t.has("phi"):
+        deg = t.number("phi", lo=0.0, lo_open=True, hi=90.0)
+        if deg >= 90.0:
+            raise SceneError(f"{t.key('phi')}: must be < 90 degrees, got {deg:g}")
+        phi = math.radians(deg)
+        c = 1.0 / math.tan(phi)
+    else:
+        c = t.number("c", lo=GRID_RANGE[0], hi=GRID_RANGE[1])
+        phi = math.atan(1.0 / c)
+    closure = t.string("closure", choices=PILE_CLOSURES)
+    given = [k for k in ("c0", "c0sq", "slip_plane") if t.has(k)]
+    slip_plane = False
+    if closure == "fpa":
+        for k in given + (["mu"] if t.has("mu") else []):
+            raise SceneError(f"{t.key(k)}: closure \"fpa\" fixes c0^2 = 1 and mu = -2 tan(phi); "
+                             f"remove {k}")
+        c0sq, mu = fpa_params(phi)
+        c0_key = "closure"
+    else:
+        if closure == "osl":
+            mu = t.number("mu", lo=-1e6, hi=1e6)
+        elif t.has("mu"):
+            raise SceneError(f"{t.key('mu')}: only for closure = \"osl\" (bcc has mu = 0)")
+        else:
+            mu = 0.0
+        if len(given) != 1:
+            raise SceneError(f"{t.key('c0')}: give exactly one of c0, c0sq or slip_plane = true "
+                             f"(got {', '.join(given) or 'none'})")
+        c0_key = given[0]
+        if c0_key == "c0":
+            c0sq = t.number("c0", lo=GRID_RANGE[0], hi=GRID_RANGE[1]) ** 2
+        elif c0_key == "c0sq":
+            c0sq = t.number("c0sq", lo=GRID_RANGE[0] ** 2, hi=GRID_RANGE[1] ** 2)
+        else:
+            slip_plane = t.boolean("slip_plane")
+            if not slip_plane:
+                raise SceneError(f"{t.key('slip_plane')}: false leaves c0^2 unset; give c0 or c0sq "
+                                 f"instead, or slip_plane = true")
+            if mu * math.tan(phi) >= 1.0:
+                raise SceneError(f"{t.key('mu')}: no slip-plane closure for mu tan(phi) = "
+                                 f"{mu * math.tan(phi):.6g} >= 1 (c0^2 would be <= 0)")
+            c0sq = slip_plane_c0sq(phi, mu)
+    courant = t.number("courant", 0.9, lo=GRID_RANGE[0], hi=1.0)
+    dx = t.number("dx", 1.0, lo=GRID_RANGE[0], hi=GRID_RANGE[1])
+    limiter = t.string("limiter", "mc", choices=LIMITERS)
+    eps, ell, tau = noise(t.sub("noise", {}))
+    _check_slopes(t, closure, c0_key, c0sq, mu, phi)
+    lp, lm = characteristic_slopes(math.sqrt(c0sq), mu)
+    if not c > lp * (1.0 + 1e-12):
+        raise SceneError(f"{t.key(c0_key)}: the wedge is ill-posed: the characteristic through the apex "
+                         f"(slope l+ = {lp:.6g}) leaves the pile (c = cot(phi) = {c:.6g} must exceed it)")
+    lp_e, lm_e = characteristic_slopes(math.sqrt(c0sq * (1.0 + eps)), mu)
+    if not c > lp_e * (1.0 + 1e-12):
+        raise SceneError(f"model.noise.amplitude: where c0^2 (1 + eps) the fastest ray (slope "
+                         f"{lp_e:.6g}) would leave the pile through its free surface (c = {c:.6g}); "
+                         f"use a smaller amplitude, got {eps:g}")
+    speed, speed_e = max(lp, -lm), max(lp_e, -lm_e)
+    if courant * speed_e / speed > 1.0 + 1e-12:
+        raise SceneError(f"model.courant: CFL violated: courant * (fastest noisy ray / bare ray) = "
+                         f"{courant * speed_e / speed:.6g} > 1; use courant <= {speed / speed_e:.6g}")
+    if not GRID_RANGE[0] <= c <= GRID_RANGE[1]:       # phi given: c = cot(phi) checked like model.c
+        raise SceneError(f"{t.key('phi')}: {t.raw('phi')!r} degrees gives c = cot(phi) = {c:.3g}, "
+                         f"outside [{GRID_RANGE[0]:g}, {GRID_RANGE[1]:g}] (the range of model.c)")
+    return PileSpec(closure, phi, c, c0sq, mu, slip_plane, courant, dx, limiter, eps, ell, tau)
+
+
+# l+ = (mu + sqrt(mu^2 + 4 c0^2)) / 2 (theory/pile.py characteristic_slopes_c0sq) cancels
+# for mu < 0: l+ ~ c0^2/|mu| comes out with a relative error ~ 2^-53 mu^2 / c0^2, and is 0 (then
+# l- = -c0^2/l+ divides by zero) once mu^2 > 2^53 c0^2. Refused where that error would pass 1e-8.
+MAX_MU_OVER_C0 = math.sqrt(1e-8 * 2.0**53)     # about 9.5e3
+
+
+
+def _check_slopes(t, closure, c0_key, c0sq, mu, phi):
+    """Refuse closures whose apex ray slope l+ cannot be computed to 8 digits."""
+    if mu >= 0 or -mu <= MAX_MU_OVER_C0 * math.sqrt(c0sq):
+        return
+    if closure == "fpa":    # mu / c0 = -2 tan(phi)
+        limit = math.degrees(math.atan(0.5 * MAX_MU_OVER_C0))
+        key = t.key("phi") if t.has("phi") else t.key("c")
+        raise SceneError(f"{key}: the fpa closure at phi = {math.degrees(phi):.10g} degrees has |mu| / c0 = "
+                         f"2 tan(phi) = {-mu:.6g}, above {MAX_MU_OVER_C0:.3g}: its apex ray slope l+ would "
+                         f"lose its digits (need phi < {limit:.6g} degrees)")
+    key = t.key("mu") if closure == "osl" and not t.has("slip_plane") else t.key(c0_key)
+    raise SceneError(f"{key}: |mu| / c0 = {-mu / math.sqrt(c0sq):.6g} is above {MAX_MU_OVER_C0:.3g}: the apex ray "
+                     f"slope l+ = (mu + sqrt(mu^2 + 4 c0^2)) / 2 would lose its digits; use a smaller |mu| "
+                     f"or a larger c0")
 
 
 class Medium(NamedTuple):
@@ -256,6 +383,7 @@ class PileModel(Model):
 
     kind = "pile"
     kernel = staticmethod(advance)
+    parse_spec = staticmethod(parse_spec)
     only_observables = ("profile", "negative")
     n_fields = 2
     has_rays = True

@@ -8,14 +8,28 @@ lives on one of them. There are no rays: the averaged response is the unbiased
 binomial walk of variance n when <q+> = 1/2 (E4).
 """
 import dataclasses
-from typing import NamedTuple
+from dataclasses import dataclass
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 from numba import njit
 
 from .. import rng
-from ..scene import Dist
+from ..schema import Dist, dist
 from .base import Model, skewed_arrays
+
+
+@dataclass(frozen=True)
+class QModelSpec:
+    """Scalar q-model (docs/physics.md section 2): q+ of the emitting grain ~ `q`."""
+
+    kind: ClassVar[str] = "qmodel"
+    q: Dist
+
+
+def parse_spec(t):
+    """The [model] table of kind = "qmodel"."""
+    return QModelSpec(q=dist(t.sub("q", {"dist": "uniform", "lo": 0.0, "hi": 1.0}), 0.0, 1.0))
 
 
 class Medium(NamedTuple):
@@ -91,6 +105,7 @@ class QModel(Model):
     kind = "qmodel"
     n_fields = 1
     kernel = staticmethod(advance)
+    parse_spec = staticmethod(parse_spec)
     has_rays = False
 
     def __init__(self, scene):

@@ -12,15 +12,31 @@ ray speed is c0 = sqrt(1 - <p>) tan(psi) (E5, E6). A leg is tensile when R < 0 o
 """
 import dataclasses
 import math
-from typing import NamedTuple
+from dataclasses import dataclass
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 from numba import njit
 
 from .. import rng
 from ..errors import SceneError
-from ..scene import Dist
+from ..schema import Dist, dist
 from .base import Model, count_tension, negative_levels, skewed_arrays, tension_floor, weighted_site_sums
+
+
+@dataclass(frozen=True)
+class ThreeLegSpec:
+    """Random three-leg lattice (docs/physics.md section 3): p of the emitting grain ~ `p`."""
+
+    kind: ClassVar[str] = "threeleg"
+    tan_psi: float
+    p: Dist
+
+
+def parse_spec(t):
+    """The [model] table of kind = "threeleg"."""
+    return ThreeLegSpec(tan_psi=t.number("tan_psi", 1.0, lo=0.0, lo_open=True, hi=1e6),
+                        p=dist(t.sub("p", {"dist": "fixed", "value": 0.5}), 0.0, 1.0))
 
 
 class Medium(NamedTuple):
@@ -122,6 +138,7 @@ class ThreeLegModel(Model):
     kind = "threeleg"
     n_fields = 2
     kernel = staticmethod(advance)
+    parse_spec = staticmethod(parse_spec)
     negative_quantities = ("stress", "tensile_legs")
 
     def __init__(self, scene):

@@ -20,14 +20,49 @@ with layer counter n // tau and site counter = cell index; tau = 0: frozen, one 
 The CFL condition r^2 (1 + eps) <= 1 is checked by the scene.
 """
 import dataclasses
-from typing import NamedTuple
+from dataclasses import dataclass
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 from numba import njit
 
 from .. import rng
 from ..errors import SceneError
+from ..schema import GRID_RANGE, noise
 from .base import Model, skewed_arrays, weighted_site_sums
+
+
+@dataclass(frozen=True)
+class WaveSpec:
+    """Stochastic wave equation (docs/physics.md section 4) on a leapfrog grid.
+
+    `noise` is the half-width eps of v ~ U[-eps, eps], constant over cells of `ell`
+    sites and `tau` layers (tau = 0 means frozen, never redrawn)."""
+
+    kind: ClassVar[str] = "wave"
+    c0: float
+    courant: float
+    dx: float
+    noise: float
+    ell: int
+    tau: int
+
+    @property
+    def frozen(self):
+        return self.tau == 0
+
+
+def parse_spec(t):
+    """The [model] table of kind = "wave"."""
+    c0 = t.number("c0", 1.0, lo=GRID_RANGE[0], hi=GRID_RANGE[1])
+    r = t.number("courant", 0.5, lo=GRID_RANGE[0], hi=1.0)
+    dx = t.number("dx", 1.0, lo=GRID_RANGE[0], hi=GRID_RANGE[1])
+    eps, ell, tau = noise(t.sub("noise", {}))
+    if r * r * (1.0 + eps) > 1.0 + 1e-12:
+        raise SceneError(f"model.courant: CFL violated: courant^2 * (1 + noise.amplitude) = "
+                         f"{r * r * (1 + eps):.6g} > 1 (leapfrog is unstable)")
+    return WaveSpec(c0=c0, courant=r, dx=dx, noise=eps, ell=ell, tau=tau)
+
 
 
 class Medium(NamedTuple):
@@ -126,6 +161,7 @@ class WaveModel(Model):
     kind = "wave"
     n_fields = 1
     kernel = staticmethod(advance)
+    parse_spec = staticmethod(parse_spec)
 
     def __init__(self, scene):
         super().__init__(scene)
