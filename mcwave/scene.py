@@ -232,7 +232,7 @@ def parse_scene(text, source="<string>"):
 
 
 def _build(top, text, source):
-    title = top.string("title", "")
+    title = top.string("title", "", multiline=True)
     lattice = _lattice(top.sub("lattice"))
     model = _model(top.sub("model"))
     load = _load(top.sub("load", {}))

@@ -70,15 +70,17 @@ class Table:
         """A sub-table; `default` (usually {}) when absent."""
         return Table(self.raw(name, default), self.key(name))
 
-    def string(self, name, default=_MISSING, choices=None):
+    def string(self, name, default=_MISSING, choices=None, multiline=False):
         """A string without control characters (no NUL, newline, escape, ...: they would end a
-        path early, or rewrite the terminal a summary is printed on; a tab is allowed)."""
+        path early, or rewrite the terminal a summary is printed on; a tab is allowed, and
+        newlines where `multiline`)."""
         value = self.raw(name, default)
         if not isinstance(value, str):
             raise SceneError(f"{self.key(name)}: expected a string, got {_describe(value)}")
         if choices is not None and value not in choices:
             raise SceneError(f"{self.key(name)}: {_describe(value)} is not one of {', '.join(map(repr, choices))}")
-        bad = next((i for i, ch in enumerate(value) if ch != "\t" and is_control(ch)), None)
+        allowed = "\t\n" if multiline else "\t"
+        bad = next((i for i, ch in enumerate(value) if ch not in allowed and is_control(ch)), None)
         if bad is not None:
             raise SceneError(f"{self.key(name)}: must not contain control characters, got "
                              f"'{printable(value[bad])}' at position {bad} of {_describe(value)}")

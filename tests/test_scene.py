@@ -60,3 +60,17 @@ def test_bad_scenes_name_the_key(text, key):
     msg = str(e.value)
     assert key in msg
     assert msg.startswith("bad.toml: ") and "\n" not in msg
+
+
+def test_derived_scenes_keep_any_title_and_key():
+    """tomlw.derive (what cost, check and sweeps derive scenes with) writes back what it read:
+    a multi-line, non-ASCII title, comments dropped, the change applied and nothing else."""
+    from mcwave import tomlw
+
+    text = ('title = """two\nlines, ünïcode"""\n# a comment\n[model]\nkind = "wave"\n'
+            '[lattice]\nwidth = 64\ndepth = 8\n[load]\npoint = 1.0\n[observables]\nresponse = true\n')
+    base = parse_scene(text)
+    derived = parse_scene(tomlw.derive(text, {"ensemble.seed": 6}, header="derived\nby a test"))
+    assert derived.title == base.title == "two\nlines, ünïcode"
+    assert derived.ensemble.seed == 6
+    assert derived.replace(ensemble=base.ensemble, text=base.text) == base
