@@ -18,3 +18,12 @@ from .config import choose_vector_width  # noqa: E402
 __version__ = "0.1.0"
 
 choose_vector_width()   # before any numba import (see mcwave/config.py)
+
+
+def __getattr__(name):
+    """The Python API (mcwave/api.py), imported when first used: load, run, Scene."""
+    if name in ("load", "run", "Scene"):
+        from . import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'mcwave' has no attribute {name!r}")

@@ -157,13 +157,30 @@ def _show(path):
         raise RunError(f"{path}: not a result file ({what})")
     if not os.access(path, os.R_OK):
         raise RunError(f"{path}: cannot read result file (permission denied)")
-    with open_result(path) as f:
-        text = describe_file(f)
+    from .sweep import FORMAT as SWEEP
+    from .sweep import describe_index
+
+    if _format(path) == SWEEP:
+        text = describe_index(path)
+    else:
+        with open_result(path) as f:
+            text = describe_file(f)
     try:
         print(text)
         sys.stdout.flush()
     except BrokenPipeError:
         _discard_stdout()
+
+
+def _format(path):
+    """The `format` attribute of an HDF5 file (None for anything else)."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            return f.attrs.get("format")
+    except (OSError, ValueError):
+        return None
 
 
 def _discard_stdout():
@@ -214,29 +231,72 @@ def _with_cli_target(scene, target):
 
 
 def _run(args, comm):
+    from .scene import default_scene_path
+    from .sweep import load_job
+
+    _check_times(args)
+    paths = args.scenes or [default_scene_path()]
+    return run_jobs([load_job(p) for p in paths], args, comm)
+
+
+def run_jobs(jobs, args, comm):
+    """Run a queue of jobs (each a Scene, or a Sweep of point scenes) with the options of
+    `mcwave run` (args); returns the exit code. The Python API (mcwave.run) comes in here too."""
     from .ensemble import collective
     from .plan import prepare
-    from .runner import claim_outputs
-    from .scene import default_scene_path, load_scene
+    from .sweep import Sweep, write_index
 
     root = comm.Get_rank() == 0
-    for flag, value in (("--max-time", args.max_time), ("--checkpoint-every", args.checkpoint_every)):
-        if value is not None and not (value > 0 and value < float("inf")):
-            raise RunError(f"{flag}: must be a positive number of seconds, got {value:g}")
+    _check_times(args)
     target = parse_target(args.target) if args.target else None
-    paths = args.scenes or [default_scene_path()]
-    scenes = [load_scene(p) for p in paths]
+    sweeps = [j for j in jobs if isinstance(j, Sweep)]
+    queue = [(s, j) if isinstance(j, Sweep) else (j, None) for j in jobs
+             for s in (j.points if isinstance(j, Sweep) else (j,))]
+    scenes, owners = [s for s, _ in queue], [sw for _, sw in queue]
     if target is not None:
         scenes = [_with_cli_target(s, target) for s in scenes]
     # every scene's physics, target and memory checked on every rank before any work
     plans = collective(comm, lambda: [prepare(s) for s in scenes])
-    # every output resolved, checked and locked (root) before anything runs
-    locks = collective(comm, lambda: claim_outputs(scenes, args.force, args.resume) if root else None)
+    # every output (and sweep index) resolved, checked and locked (root) before anything runs
+    locks, index_locks = collective(comm, lambda: _claim(scenes, sweeps, args) if root else (None, None))
+
+    def after(i):          # root: a sweep's index says how far its points are
+        if owners[i] is not None:
+            write_index(owners[i], index_locks[next(k for k, sw in enumerate(sweeps) if sw is owners[i])].path)
     try:
-        return _run_queue(args, comm, plans, locks)
+        for sw, lock in zip(sweeps, index_locks or ()):
+            write_index(sw, lock.path)
+        return _run_queue(args, comm, plans, locks, after if root else None)
     finally:
-        for lock in locks or ():
+        for lock in (locks or []) + (index_locks or []):
             lock.release()
+
+
+def _check_times(args):
+    for flag, value in (("--max-time", args.max_time), ("--checkpoint-every", args.checkpoint_every)):
+        if value is not None and not (value > 0 and value < float("inf")):
+            raise RunError(f"{flag}: must be a positive number of seconds, got {value:g}")
+
+
+def _claim(scenes, sweeps, args):
+    """Root: every output and sweep index claimed (runner.claim_outputs, sweep.claim_index),
+    all or nothing."""
+    from .runner import claim_outputs
+    from .sweep import claim_index
+
+    locks = claim_outputs(scenes, args.force, args.resume)
+    index_locks = []
+    try:
+        for sw in sweeps:
+            index_locks.append(claim_index(sw, scenes, args.force, args.resume))
+    except BaseException:
+        from .outputs import remove_dirs
+
+        for lock in locks + index_locks:
+            lock.release()
+            remove_dirs(lock.made)
+        raise
+    return locks, index_locks
 
 
 def balance_note(ensemble, ranks):
@@ -256,8 +316,9 @@ def balance_note(ensemble, ranks):
             f"multiple of {ranks}, at most the number of blocks)")
 
 
-def _run_queue(args, comm, plans, locks):
-    """Run the scenes of a queue in turn (their plans), each holding its output's lock (root)."""
+def _run_queue(args, comm, plans, locks, after=None):
+    """Run the scenes of a queue in turn (their plans), each holding its output's lock (root);
+    after(i) once scene i has run (root)."""
     import time
 
     from . import signals
@@ -289,6 +350,8 @@ def _run_queue(args, comm, plans, locks):
         finally:
             if lock is not None:
                 lock.release()             # the next job on this output may start now
+        if after is not None:
+            after(i)
         stopped = comm.bcast(root and not result.complete and result.stop is not StopReason.TARGET, root=0)
         if stopped and root and result.stop is StopReason.BEFORE_START:
             rest = "" if i + 1 == len(scenes) else f"; not started: {', '.join(x.source for x in scenes[i + 1:])}"

@@ -179,7 +179,12 @@ def default_scene_path():
 
 
 def load_scene(path):
-    """Read and validate a scene file; raises SceneError naming the problem.
+    """Read and validate a scene file; raises SceneError naming the problem."""
+    return parse_scene(read_scene_text(path), source=str(path))
+
+
+def read_scene_text(path):
+    """The text of a scene file, refused (SceneError) unless it is UTF-8 text of a regular file.
 
     Only a regular file of at most MAX_SCENE_BYTES is read: a FIFO, a device (/dev/zero)
     or a directory is refused before reading (the file is opened non-blocking, so a FIFO
@@ -210,25 +215,33 @@ def load_scene(path):
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise SceneError(f"{path}: scene is not UTF-8 text") from None
-    return parse_scene(text, source=str(path))
+    return text
 
 
 def parse_scene(text, source="<string>"):
     """Validate scene TOML text as a scene (syntax, keys, types, ranges, the loads the
     observables need) and return a Scene. The physics of the model, the target's error bar
     and the memory are plan.prepare's checks."""
+    data = read_toml(text, source)
+    if "sweep" in data:
+        raise SceneError(f"{source}: [sweep]: this is a sweep, a queue of scenes, not one scene; run it "
+                         f"with mcwave run (or read it with mcwave.sweep.load_job)")
     try:
-        data = tomllib.loads(text)
+        return _build(Table(data, ""), text, source)
+    except SceneError as e:
+        raise SceneError(f"{source}: {e}") from None
+
+
+def read_toml(text, source):
+    """The TOML text as a dict, or a SceneError naming `source` and the syntax error."""
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"{source}: TOML syntax error: {e}") from None
     except RecursionError:
         raise SceneError(f"{source}: TOML syntax error: tables or arrays nested too deeply") from None
     except ValueError as e:     # an integer of more digits than Python converts (4300)
         raise SceneError(f"{source}: TOML syntax error: {e}") from None
-    try:
-        return _build(Table(data, ""), text, source)
-    except SceneError as e:
-        raise SceneError(f"{source}: {e}") from None
 
 
 def _build(top, text, source):
@@ -238,7 +251,7 @@ def _build(top, text, source):
     load = _load(top.sub("load", {}))
     observables = _observables(top.sub("observables", {}), lattice)
     ensemble = _ensemble(top.sub("ensemble", {}))
-    output = _output(top.sub("output", {}), source)
+    output = output_path(top.sub("output", {}), source)
     run = _run(top.sub("run", {}), observables)
     top.finish()
     scene = Scene(title, model, lattice, load, observables, ensemble, output, text, source, run)
@@ -340,7 +353,8 @@ def check_target(target, observables):
                          f"one of those requested ({', '.join(observables.names)})")
 
 
-def _output(t, source):
+def output_path(t, source):
+    """The [output] table's path (default results/<scene file's stem>.h5)."""
     default = os.path.splitext(os.path.basename(source))[0] if source != "<string>" else "mcwave"
     path = t.string("path", os.path.join("results", default + ".h5"))
     if not path.strip():

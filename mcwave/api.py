@@ -1,0 +1,215 @@
+"""The Python API: `mcwave.load`, `mcwave.run` and `mcwave.Scene` (README, "Python API").
+
+    import mcwave
+    s = mcwave.Scene.read("jobs/wave_frozen.toml")
+    s["ensemble.realisations"] = 512
+    tree = mcwave.run(s, output__path="results/mine.h5", force=True)   # in-process, MPI if launched so
+    tree["response"]["c_R"]                   # an xarray.DataArray: estimate, attrs, and
+    tree["response"]["c_R_stderr"]            # its standard error
+    mcwave.load("results/sweep.h5")           # a sweep: every point file stacked along `point`
+
+`load` needs the analysis extra (xarray, h5netcdf): pip install 'mcwave[analysis]'.
+"""
+import os
+
+from . import tomlw
+from .errors import RunError, SceneError
+
+ANALYSIS = "pip install 'mcwave[analysis]' (xarray and h5netcdf)"
+
+
+def _xarray():
+    try:
+        import xarray
+    except ImportError:
+        raise RunError(f"mcwave.load needs xarray: {ANALYSIS}") from None
+    return xarray
+
+
+def _format(path):
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            return f.attrs.get("format")
+    except (OSError, ValueError) as e:
+        raise RunError(f"{path}: not a readable HDF5 file ({e})") from None
+
+
+def load(path):
+    """Any file mcwave writes as an `xarray.DataTree` read into memory (the file is closed):
+    one node per group (`tree["response"]` etc.), estimates with `<name>_stderr` beside them,
+    the model's parameters and the provenance as the root's attributes. A sweep's index file
+    gives its point files stacked along the dimension `point`, with the swept parameters,
+    seeds and statuses as coordinates of `point` (points without a result yet are left out)."""
+    from . import sweep
+
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise RunError(f"{path}: no such file")
+    if _format(path) == sweep.FORMAT:
+        return _load_sweep(path)
+    return _open(path)
+
+
+def _open(path):
+    xr = _xarray()
+    tree = xr.open_datatree(path, engine="h5netcdf")
+    try:
+        return tree.load().copy()
+    finally:
+        tree.close()
+
+
+def _load_sweep(path):
+    """The points' trees concatenated along `point`; the index's columns as its coordinates."""
+    from . import sweep
+
+    xr = _xarray()
+    index = _open(path).to_dataset()
+    _, rows = sweep.point_files(path)
+    have = [(i, p) for i, _, status, p in rows if status not in ("pending", "unreadable") and os.path.exists(p)]
+    if not have:
+        raise RunError(f"{path}: no point of this sweep has a result file yet")
+    trees = [_open(p) for _, p in have]
+    points = index.isel(point=[i for i, _ in have])
+    coords = {name: points[name] for name in points.data_vars if "point" in points[name].dims}
+    nodes = {}
+    for node in trees[0].subtree:
+        name = node.path
+        parts = [_node(t, name) for t in trees]
+        if any(p is None for p in parts):
+            continue        # a group some point files lack
+        nodes[name] = xr.concat(parts, dim="point", data_vars="all", coords="different", compat="equals",
+                                join="outer", combine_attrs="drop_conflicts")
+    root = nodes.get("/", xr.Dataset())
+    nodes["/"] = root.assign_coords(point=points["point"].values, **coords).assign_attrs(
+        {**root.attrs, **{k: v for k, v in index.attrs.items() if k != "format_version"},
+         "sweep_index": os.path.abspath(path)})
+    return xr.DataTree.from_dict(nodes)
+
+
+def _node(tree, path):
+    """The dataset of the node at `path` of a tree (its own variables), or None."""
+    try:
+        return tree[path].to_dataset(inherit=False)
+    except KeyError:
+        return None
+
+
+# ------------------------------------------------------------------ scenes
+
+
+class Scene:
+    """A scene to read, change and write: its TOML as nested dicts, indexed by dotted keys
+    (`s["model.noise.amplitude"] = 0.2`), validated by `check()` as `mcwave run` would."""
+
+    def __init__(self, text_or_dict="", source="<string>"):
+        import tomllib
+
+        self._text = None          # the text read, kept (comments and all) while nothing changes
+        if isinstance(text_or_dict, dict):
+            self.data = tomlw._copy(text_or_dict)
+        else:
+            try:
+                self.data = tomllib.loads(text_or_dict)
+            except tomllib.TOMLDecodeError as e:
+                raise SceneError(f"{source}: TOML syntax error: {e}") from None
+            self._text = (text_or_dict, tomlw._copy(self.data))
+        self.source = source
+
+    @classmethod
+    def read(cls, path):
+        from .scene import read_scene_text
+
+        return cls(read_scene_text(path), os.fspath(path))
+
+    def __getitem__(self, dotted):
+        d = self.data
+        for k in dotted.split("."):
+            if not isinstance(d, dict) or k not in d:
+                raise KeyError(dotted)
+            d = d[k]
+        return d
+
+    def __setitem__(self, dotted, value):
+        tomlw.set_key(self.data, dotted, value)
+
+    def __contains__(self, dotted):
+        try:
+            self[dotted]
+        except KeyError:
+            return False
+        return True
+
+    def replace(self, changes=None, **dotted):
+        """A new Scene with dotted-key changes: a dict {"model.noise.amplitude": 0.2}, or
+        keywords with double underscores for the dots (model__noise__amplitude=0.2); None
+        removes a key."""
+        new = Scene(self.data, self.source)
+        for k, v in {**dict(changes or {}), **_dotted(dotted)}.items():
+            new[k] = v
+        return new
+
+    @property
+    def text(self):
+        """The TOML text: as read while unchanged (so a run of it may be resumed from the
+        command line on the same file), else written anew."""
+        if self._text is not None and self._text[1] == self.data:
+            return self._text[0]
+        return tomlw.dumps(self.data)
+
+    def write(self, path, overwrite=False):
+        """Write the scene's TOML to `path` (refusing to replace a file unless `overwrite`)."""
+        path = os.fspath(path)
+        if os.path.exists(path) and not overwrite:
+            raise RunError(f"{path} exists; pass overwrite=True to replace it")
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(self.text)
+        return path
+
+    def check(self):
+        """Validate as `mcwave run` does before any work (scene, physics, target, memory;
+        every point of a sweep): returns the validated job (a scene.Scene or a sweep.Sweep),
+        raises SceneError naming the key otherwise."""
+        from .plan import prepare
+        from .sweep import Sweep, job_from_text
+
+        job = job_from_text(self.text, self.source)
+        for s in job.points if isinstance(job, Sweep) else (job,):
+            prepare(s)
+        return job
+
+    def __repr__(self):
+        return f"mcwave.Scene({self.source!r}, model.kind = {self.data.get('model', {}).get('kind')!r})"
+
+
+def _dotted(kwargs):
+    return {k.replace("__", "."): v for k, v in kwargs.items()}
+
+
+def run(scene, changes=None, *, force=False, resume=False, quiet=True, progress=False, max_time=None,
+        target=None, **dotted):
+    """Run a scene (a path, or a Scene) in this process, as `mcwave run` does, and return
+    its result, `load(output)`. Changes as in Scene.replace. Under an MPI launcher every rank
+    calls it (it is collective); rank 0 gets the result, the others None. A run stopped
+    before its end (max_time, a signal) returns its partial result (root attribute
+    `status`); bad input raises SceneError or RunError with the message `mcwave run` prints."""
+    from mpi4py import MPI
+
+    from . import cli
+    from .sweep import Sweep, job_from_text
+
+    s = scene if isinstance(scene, Scene) else Scene.read(scene)
+    if changes or dotted:
+        s = s.replace(changes, **dotted)
+    argv = ["run"] + ["--force"] * force + ["--resume"] * resume + ["--quiet"] * quiet \
+        + ["--progress"] * progress + (["--max-time", str(max_time)] if max_time is not None else []) \
+        + (["--target", target] if target else [])
+    args = cli._parser().parse_args(argv)
+    comm = MPI.COMM_WORLD
+    job = job_from_text(s.text, s.source)
+    code = cli.run_jobs([job], args, comm)
+    if code not in (0, cli.EXIT_STOPPED) or comm.Get_rank() != 0:
+        return None
+    return load(job.index if isinstance(job, Sweep) else job.output)
