@@ -20,21 +20,42 @@ EXIT_STOPPED = 3   # stopped cleanly before the end (signal, --max-time): resume
 EXIT_BROKEN_PIPE = 141   # stdout closed by its reader: what a shell reports for SIGPIPE
 
 
+def _launcher_root():
+    """Whether this process is rank 0 (or runs without an MPI launcher), judged from the
+    launcher's variables: for what is printed before MPI starts."""
+    rank = next((os.environ[k] for k in ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "PMIX_RANK")
+                 if k in os.environ), "0")
+    return rank.strip() in ("", "0")
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with its errors as one line `mcwave: error: ...` and exit code 2 (no usage
     block), printed by rank 0 only when run under an MPI launcher."""
 
     def error(self, message):
-        rank = next((os.environ[k] for k in ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "PMIX_RANK")
-                     if k in os.environ), "0")
-        if rank.strip() in ("", "0"):
+        if _launcher_root():
             print(f"mcwave: error: {one_line(f'{message} (see {self.prog} --help)')}", file=sys.stderr)
         self.exit(2)
+
+
+class _Version(argparse.Action):
+    """--version: `mcwave X.Y.Z` on stdout (rank 0 only under a launcher), exit code 0."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, help="print the version of mcwave and exit")
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from . import __version__
+
+        if _launcher_root():
+            print(f"mcwave {__version__}")
+        parser.exit(0)
 
 
 def _parser():
     p = _Parser(prog="mcwave", description="Monte Carlo of stress propagation "
                 "in granular media (q-model, three-leg lattice, stochastic wave equation).")
+    p.add_argument("--version", action=_Version)
     sub = p.add_subparsers(dest="command")
     r = sub.add_parser("run", help="run scenes in turn (default: the built-in default scene)")
     r.add_argument("scenes", nargs="*", metavar="SCENE.toml")
@@ -69,7 +90,7 @@ def _tool_parser(name):
 
 def _normalise(argv):
     """`mcwave` alone runs the default scene; `mcwave a.toml` means `mcwave run a.toml`."""
-    if not argv or (argv[0] not in COMMANDS and argv[0] not in ("-h", "--help")):
+    if not argv or (argv[0] not in COMMANDS and argv[0] not in ("-h", "--help", "--version")):
         return ["run"] + list(argv)
     return list(argv)
 

@@ -86,3 +86,10 @@ def test_progress_on_a_terminal_only(tmp_path):
     assert "ETA" not in quiet.stdout
     piped = mcwave(["run", "--force", "a.toml"], cwd=tmp_path, np_=2)
     assert "ETA" not in piped.stderr
+
+
+def test_version(tmp_path):
+    import mcwave as package
+
+    r = mcwave(["--version"], cwd=tmp_path)
+    assert r.returncode == 0 and r.stdout == f"mcwave {package.__version__}\n" and r.stderr == ""
