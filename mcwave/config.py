@@ -8,6 +8,9 @@ vector-width choice; what they decided is stored with every result (provenance()
     MCWAVE_INJECT_FAULT   "raise:B", "exit:B" or "signal:B" (B a block id or "final"): fault
                           injection for the failure tests (fault_hook, plan.inject_fault); unset
                           in real runs
+    MCWAVE_PROGRESS_EVERY seconds between progress lines when stderr is not a terminal (a batch
+                          log; mcwave.progress), a positive finite number; unset or empty: 60.
+                          Display only: not stored with results
 
 `check()` raises SceneError("NAME: ...") for a value mcwave would misread; every Plan calls
 it, so a scene is refused, before any work, exactly as for a bad key. It also installs the
@@ -37,6 +40,8 @@ from .errors import SceneError, shorten
 MEMORY_LIMIT = "MCWAVE_MEMORY_LIMIT"
 VECTOR_BITS = "MCWAVE_VECTOR_BITS"
 INJECT_FAULT = "MCWAVE_INJECT_FAULT"
+PROGRESS_EVERY = "MCWAVE_PROGRESS_EVERY"
+PROGRESS_EVERY_DEFAULT = 60.0
 FAULTS = ("raise", "exit", "signal")
 NUMBA_CPU = ("NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES")
 
@@ -54,19 +59,30 @@ def _refuse(name, value, expected):
     raise SceneError(f"{name}: expected {expected}, got {shorten(repr(value))}")
 
 
-def memory_limit():
-    """MCWAVE_MEMORY_LIMIT in bytes, or None when not set."""
-    value = _value(MEMORY_LIMIT)
+def _positive(name, expected):
+    """The variable as a positive finite float, or None when not set."""
+    value = _value(name)
     if value is None:
         return None
-    expected = "a positive number of bytes (e.g. 8e9 or 8589934592, no unit)"
     try:
-        limit = float(value.strip())
+        number = float(value.strip())
     except ValueError:
-        _refuse(MEMORY_LIMIT, value, expected)
-    if not (math.isfinite(limit) and limit > 0):
-        _refuse(MEMORY_LIMIT, value, expected)
-    return limit
+        _refuse(name, value, expected)
+    if not (math.isfinite(number) and number > 0):
+        _refuse(name, value, expected)
+    return number
+
+
+def memory_limit():
+    """MCWAVE_MEMORY_LIMIT in bytes, or None when not set."""
+    return _positive(MEMORY_LIMIT, "a positive number of bytes (e.g. 8e9 or 8589934592, no unit)")
+
+
+def progress_every():
+    """MCWAVE_PROGRESS_EVERY in seconds: how often a progress line is written where stderr is
+    not a terminal (PROGRESS_EVERY_DEFAULT when not set)."""
+    every = _positive(PROGRESS_EVERY, "a positive number of seconds (e.g. 60, no unit)")
+    return PROGRESS_EVERY_DEFAULT if every is None else every
 
 
 def vector_bits():
@@ -98,6 +114,7 @@ def check():
     global fault_hook
     memory_limit()
     vector_bits()
+    progress_every()
     spec = inject_fault()
     if spec is not None:
         fault_hook = EnvironmentFault(*spec)

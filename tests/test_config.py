@@ -25,7 +25,7 @@ VECTOR_WIDTHS = ("512 (NUMBA_CPU_FEATURES set by mcwave)", "256 (MCWAVE_VECTOR_B
 @pytest.fixture
 def no_hook(monkeypatch):
     """No fault hook and no MCWAVE_* variable; both restored afterwards."""
-    for name in (config.MEMORY_LIMIT, config.VECTOR_BITS, config.INJECT_FAULT):
+    for name in (config.MEMORY_LIMIT, config.VECTOR_BITS, config.INJECT_FAULT, config.PROGRESS_EVERY):
         monkeypatch.delenv(name, raising=False)
     monkeypatch.setattr(config, "fault_hook", None)
 
@@ -42,6 +42,7 @@ def no_hook(monkeypatch):
     ("MCWAVE_MEMORY_LIMIT", "1e3", "ensemble: the run needs about"),   # a valid limit is used
     ("MCWAVE_VECTOR_BITS", "128", "MCWAVE_VECTOR_BITS: expected 256"),
     ("MCWAVE_INJECT_FAULT", "raise:x", "MCWAVE_INJECT_FAULT: expected HOW:WHERE"),
+    ("MCWAVE_PROGRESS_EVERY", "1m", "MCWAVE_PROGRESS_EVERY: expected a positive number of seconds"),
 ])
 def test_bad_environment_variable_gets_one_line(name, value, expect, tmp_path, monkeypatch, capsys, no_hook):
     monkeypatch.chdir(tmp_path)
@@ -59,6 +60,8 @@ def test_bad_environment_variable_gets_one_line(name, value, expect, tmp_path, m
     ("MCWAVE_INJECT_FAULT", "crash:3",
      'MCWAVE_INJECT_FAULT: expected HOW:WHERE with HOW one of raise, exit, signal and WHERE a block id or '
      '"final", got \'crash:3\''),
+    ("MCWAVE_PROGRESS_EVERY", "0", "MCWAVE_PROGRESS_EVERY: expected a positive number of seconds (e.g. 60, no unit), "
+     "got '0'"),
 ])
 def test_check_names_the_variable(name, value, message, monkeypatch, no_hook):
     monkeypatch.setenv(name, value)
@@ -71,15 +74,18 @@ def test_check_names_the_variable(name, value, message, monkeypatch, no_hook):
 def test_valid_and_unset_values(monkeypatch, no_hook):
     config.check()
     assert config.memory_limit() is None and config.vector_bits() is None and config.inject_fault() is None
+    assert config.progress_every() == config.PROGRESS_EVERY_DEFAULT == 60
+    monkeypatch.setenv("MCWAVE_PROGRESS_EVERY", "0.5")
+    assert config.progress_every() == 0.5
     monkeypatch.setenv("MCWAVE_MEMORY_LIMIT", " 8e9 ")
     monkeypatch.setenv("MCWAVE_VECTOR_BITS", "256")
     monkeypatch.setenv("MCWAVE_INJECT_FAULT", "exit:12")
     assert config.memory_limit() == 8e9 and config.vector_bits() == 256
     assert config.inject_fault() == ("exit", "12")
-    for name in ("MCWAVE_MEMORY_LIMIT", "MCWAVE_VECTOR_BITS", "MCWAVE_INJECT_FAULT"):
+    for name in ("MCWAVE_MEMORY_LIMIT", "MCWAVE_VECTOR_BITS", "MCWAVE_INJECT_FAULT", "MCWAVE_PROGRESS_EVERY"):
         monkeypatch.setenv(name, "")       # empty: as unset
     config.check()
-    assert config.memory_limit() is None and config.fault_hook is None
+    assert config.memory_limit() is None and config.fault_hook is None and config.progress_every() == 60
 
 
 # ------------------------------------------------------------------ the fault hook
