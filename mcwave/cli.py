@@ -10,6 +10,7 @@ import argparse
 import os
 import sys
 
+from . import progress
 from .errors import McwaveError, RunError, one_line
 
 TOOLS = {"bench": "throughput of every kernel against plain numpy, and on 2 ranks",
@@ -65,8 +66,7 @@ def _parser():
     r.add_argument("--target", metavar="OBS.NAME=SE",
                    help="stop when that estimate's standard error is below SE (or below P%% of its value)")
     r.add_argument("--quiet", action="store_true", help="no progress line and no summary")
-    r.add_argument("--progress", action="store_true",
-                   help="show the progress line even when stderr is not a terminal")
+    progress.add_option(r)
     r.add_argument("--max-time", type=float, metavar="S", help="stop cleanly after S seconds")
     r.add_argument("--checkpoint-every", type=float, metavar="S",
                    help="write the result file every S seconds while running (default: the scene's "
@@ -284,10 +284,10 @@ def _run_queue(args, comm, plans, locks):
     from . import signals
     from .ensemble import RunOptions, StopReason
     from .runner import run_scene
-    from .summary import run_header, section_rows, stderr_is_terminal, table
+    from .summary import run_header, section_rows, table
 
     root = comm.Get_rank() == 0
-    progress = root and not args.quiet and (args.progress or stderr_is_terminal())
+    display = progress.display_for(root, forced=args.progress, quiet=args.quiet)
     t0 = time.perf_counter()
     scenes = [p.scene for p in plans]
     for i, s in enumerate(scenes):
@@ -298,8 +298,8 @@ def _run_queue(args, comm, plans, locks):
                 why = why if why.startswith("--") else f"stopped by {why}"
                 _say(f"{why}; not started: {', '.join(x.source for x in scenes[i:])}")
             return EXIT_STOPPED
-        opts = RunOptions(progress=progress, max_time=left, checkpoint_every=args.checkpoint_every,
-                          label=os.path.basename(s.source))
+        task = progress.RunProgress(os.path.basename(s.source), display) if display else None
+        opts = RunOptions(progress=task, max_time=left, checkpoint_every=args.checkpoint_every)
         lock = locks[i] if root else None
         note = balance_note(s.ensemble, comm.Get_size())
         if root and note and not args.quiet:

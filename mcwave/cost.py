@@ -28,7 +28,7 @@ import tomllib
 import h5py
 import numpy as np
 
-from . import signals, tomlw
+from . import progress, signals, tomlw
 from .ensemble import RunOptions, collective
 from .errors import RunError
 from .observables.base import jackknife_groups
@@ -49,6 +49,7 @@ def configure(p):
     p.add_argument("--output", help="result file (default results/cost-<scene>.h5)")
     p.add_argument("--force", action="store_true", help="overwrite existing cost files")
     p.add_argument("--eps", type=float, nargs="+", help="target errors for the table (default 3e-2 ... 1e-4)")
+    progress.add_option(p)
 
 
 def scalar_quantities(plan, sections):
@@ -204,25 +205,26 @@ def main(args, comm):
     quick = args.quick
     ens = scene.ensemble
     n_stat = max(ens.realisations // 4, 8 * ens.block) if quick else ens.realisations
-    base = parse_scene(refined_text(scene, 1, n_stat, os.path.join(work, "stat.h5")), source=scene.source)
-    opts = RunOptions(checkpoint_every=1e9, label="cost")
+    texts = [("statistics", refined_text(scene, 1, n_stat, os.path.join(work, "stat.h5")), scene.source)]
+    levels = (LEVELS[:2] if quick else LEVELS) if scene.kind == "wave" else ()
+    n_disc = max(min(n_stat // 2, 64 * ens.block), 16 * ens.block)
+    texts += [(f"grid x{f}", refined_text(scene, f, n_disc, os.path.join(work, f"grid{f}.h5")), f"{scene.source} x{f}")
+              for f in levels]
+    # every run's scene checked on every rank before any work
+    plans = collective(comm, lambda: [prepare(parse_scene(text, source=source)) for _, text, source in texts])
+    stages = progress.stages_for(root, args.progress, "cost", [(lab, progress.work(p))
+                                                               for (lab, _, _), p in zip(texts, plans)])
     t0 = time.perf_counter()
-    plan, result, sections = run_scene(collective(comm, lambda: prepare(base)), comm, opts, force=True)
-    signals.stop_if_caught(comm, "mcwave cost interrupted; no cost file written")
+    runs = []
+    with stages:
+        for i, p in enumerate(plans):
+            runs.append(run_scene(p, comm, RunOptions(checkpoint_every=1e9, progress=stages.begin(i)), force=True))
+            signals.stop_if_caught(comm, "mcwave cost interrupted; no cost file written")
     rep = None
     if root:
-        rep = _statistics(plan, result, sections)
-    if scene.kind == "wave":
-        levels = LEVELS[:2] if quick else LEVELS
-        n_disc = max(min(n_stat // 2, 64 * ens.block), 16 * ens.block)
-        runs = []
-        for f in levels:
-            s = parse_scene(refined_text(scene, f, n_disc, os.path.join(work, f"grid{f}.h5")),
-                            source=f"{scene.source} x{f}")
-            runs.append(run_scene(collective(comm, lambda: prepare(s)), comm, opts, force=True))
-            signals.stop_if_caught(comm, "mcwave cost interrupted; no cost file written")
-        if root:
-            rep["disc"] = _discretisation(runs, levels, rep["quantities"])
+        rep = _statistics(*runs[0])
+        if levels:
+            rep["disc"] = _discretisation(runs[1:], levels, rep["quantities"])
     if root:
         rep["eps"] = eps_list
         rep["table"] = _table(rep, eps_list)

@@ -53,11 +53,10 @@ class StopReason(enum.Enum):
 class RunOptions:
     """How a run is driven (none of this changes the numbers of a complete run)."""
 
-    progress: bool = False          # rank 0 prints progress on stderr
+    progress: object = None         # root reports how far the run is to it (a task of mcwave.progress)
     max_time: float | None = None   # seconds; stop at a block boundary after this
     checkpoint_every: float | None = None  # seconds between checkpoints (root)
     stop_rule: object = None        # root: .points(state) -> prefix lengths, (k, state) -> bool (stopping)
-    label: str = ""
 
 
 @dataclass
@@ -270,7 +269,7 @@ class _Root:
         self.last_checkpoint = time.perf_counter()
         self.stop_reason = None              # (words, StopReason) once stopping
         self.winner = None                   # the state that met the target
-        self.progress = _Progress(self.ens, opts.label, state, self.mine) if opts.progress else None
+        self.progress = _Progress(opts.progress, state, self.mine, opts.stop_rule, clocks[1]) if opts.progress else None
 
     def run(self):
         try:
@@ -297,6 +296,8 @@ class _Root:
         waiting = False
         t_run = self.clocks[2]
         while True:
+            if self.progress:
+                self.progress.update()
             self._handle()
             name = signals.caught()
             if name:
@@ -323,8 +324,6 @@ class _Root:
                 raise RunError(f"rank 0 (block {b}): {_describe(e).splitlines()[0]}") from None
             self.state.add(b, tally)
             b = next(blocks, None)
-            if self.progress:
-                self.progress.update()
 
     def _handle(self):
         for r, msg in _messages(self.comm, _any_source(), REPORT):
@@ -450,41 +449,38 @@ def _peak_rss():
 
 
 class _Progress:
-    """Realisations done, rate and ETA on stderr (rank 0). Root sees its own groups
-    only; every rank owns an equal share of the blocks, so root's fraction stands for
-    the run's."""
+    """How far the run is, reported to a task of mcwave.progress (root) once its display is
+    due (one clock reading per pass of root's loop until then). Root sees its own groups
+    only; every rank owns an equal share of the blocks, so root's fraction stands for the
+    run's. With a target rule, the realisations at which it will likely stop are estimated
+    from its last judgement (progress.needed)."""
 
-    def __init__(self, ens, label, state, mine):
-        self.ens, self.label, self.state, self.mine = ens, label, state, mine
-        self.total = int(ens.group_sizes()[mine].sum()) if len(mine) else 0
-        self.start = self.done()
-        self.t0 = time.perf_counter()
-        self.shown = False
-        self.last = 0.0
+    def __init__(self, task, state, mine, rule, since):
+        self.task, self.state, self.mine, self.rule = task, state, mine, rule
+        self.ens = state.ensemble
+        self.total = int(self.ens.group_sizes()[mine].sum()) if len(mine) else 0
+        task.start(self.done(), self.ens.realisations, since=since, target=rule is not None)
 
     def done(self):
-        return int(self.state.counts[self.mine].sum()) if len(self.mine) else 0
+        if not self.total:
+            return self.ens.realisations
+        blocks = int(self.state.counts[self.mine].sum())
+        return min(int(blocks * self.ens.realisations / self.total), self.ens.realisations)
+
+    def needed(self):
+        from .progress import needed
+
+        history = getattr(self.rule, "history", None)      # a TargetRule's judgements
+        if not history:
+            return None
+        k, err, bound = history[-1]
+        n = self.ens.n_blocks
+        blocks = needed(k, err, bound, self.rule.schedule, n)
+        return None if blocks is None else self.ens.realisations_in(self.ens.prefix_counts(math.ceil(blocks)))
 
     def update(self):
-        now = time.perf_counter()
-        blocks = self.done()
-        if not self.total or (self.shown and now - self.last < 0.25 and blocks < self.total):
-            return                       # at most four lines a second
-        self.last = now
-        share = self.ens.realisations / self.total
-        done = min(int(blocks * share), self.ens.realisations)
-        new = (blocks - self.start) * share
-        dt = now - self.t0
-        rate = new / dt if dt > 0 else 0.0
-        left = self.ens.realisations - done
-        eta = left / rate if rate > 0 else math.inf
-        eta_s = time.strftime("%H:%M:%S", time.gmtime(eta)) if math.isfinite(eta) else "--:--:--"
-        sys.stderr.write(f"\r{self.label} ~{done}/{self.ens.realisations} realisations  "
-                         f"{rate:,.0f}/s  ETA {eta_s} ")
-        sys.stderr.flush()
-        self.shown = True
+        if self.task.due():
+            self.task.update(self.done(), self.needed())
 
     def close(self):
-        if self.shown:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+        self.task.close(self.done())

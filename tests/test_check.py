@@ -226,10 +226,17 @@ def _plots(out, tmp_path):
     return plot_check.make_plots(out, str(tmp_path / "plots"))
 
 
-def test_end_to_end_small_check_and_plots(tmp_path, capsys):
-    code, out = _run_check(tmp_path, "threeleg,correlation,white", 1 / 16)
-    text = capsys.readouterr().out
+def test_end_to_end_small_check_and_plots(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("MCWAVE_PROGRESS_EVERY", "0.01")
+    code, out = _run_check(tmp_path, "threeleg,correlation,white", 1 / 16, ["--progress"])
+    captured = capsys.readouterr()
+    text = captured.out
     assert "mcwave check (quick suite" in text and "threeleg" in text and "side peak" in text
+    # progress into a file: plain lines naming the check and scene, the last one without an ETA
+    lines = captured.err.splitlines()
+    assert "\r" not in captured.err and any(line.startswith("check threeleg: ") for line in lines), captured.err
+    assert all(line.startswith("check ") and "% " in line for line in lines), captured.err
+    assert lines[-1].startswith("check (") and "ETA" not in lines[-1]
     rows = C.read_table(out)
     assert {r["check"] for r in rows} == {"threeleg", "correlation", "white"}
     for r in rows:

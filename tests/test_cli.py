@@ -73,14 +73,16 @@ def test_show_rejects_non_result(tmp_path):
 
 @pytest.mark.skipif(shutil.which("script") is None, reason="needs script(1) for a pseudo-terminal")
 def test_progress_on_a_terminal_only(tmp_path):
-    """Under mpirun each rank's stderr is a pipe, yet the person at the terminal sees
-    realisations done, rate and ETA; piped or with --quiet, nothing."""
+    """Under mpirun each rank's stderr is a pipe, yet the person at the terminal sees one line
+    rewritten in place: percentage, realisations done, ETA, elapsed and rate; piped or with
+    --quiet, nothing."""
     (tmp_path / "a.toml").write_text(GOOD.replace("realisations = 32", "realisations = 4000"))
     cmd = f"{MPIRUN} -n 2 {os.path.join(BIN, 'mcwave')} run --force a.toml"
     tty = subprocess.run(["script", "-qec", cmd, "/dev/null"], cwd=tmp_path, capture_output=True, text=True,
                          timeout=120)
     assert tty.returncode == 0, tty.stdout
     assert "realisations" in tty.stdout and "ETA" in tty.stdout and "/s" in tty.stdout
+    assert "%|" in tty.stdout and "elapsed" in tty.stdout
     quiet = subprocess.run(["script", "-qec", cmd + " --quiet", "/dev/null"], cwd=tmp_path, capture_output=True,
                            text=True, timeout=120)
     assert "ETA" not in quiet.stdout

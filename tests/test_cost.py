@@ -76,18 +76,21 @@ def test_fit_rate():
     assert r == pytest.approx(-0.5) and e < 1e-3
 
 
-def test_cost_end_to_end(tmp_path, monkeypatch):
+def test_cost_end_to_end(tmp_path, monkeypatch, capsys):
     """Error falls like N^-1/2 (measured as the scatter of independent estimates), the
-    paired grids measure their difference better than independent runs could, and the
-    file plots."""
+    paired grids measure their difference better than independent runs could, the file
+    plots, and --progress says which run (statistics, each grid) it is in."""
     from mpi4py import MPI
 
     monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MCWAVE_PROGRESS_EVERY", "0.01")
     (tmp_path / "w.toml").write_text(WAVE)
     p = argparse.ArgumentParser()
     cost.configure(p)
-    args = p.parse_args(["w.toml", "--output", "c.h5"])
+    args = p.parse_args(["w.toml", "--output", "c.h5", "--progress"])
     assert cost.main(args, MPI.COMM_WORLD) == 0
+    err = capsys.readouterr().err
+    assert "cost statistics (1/4)" in err and "cost grid x4 (4/4)" in err and "\r" not in err, err
     with h5py.File("c.h5") as f:
         names = [n.decode() for n in f["statistical/quantities"][()]]
         i = names.index("response.c_R")

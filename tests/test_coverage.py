@@ -51,9 +51,11 @@ def test_small_coverage_run_end_to_end(tmp_path):
     """Four seeds of two scenes: the file holds every seed's estimate and quoted error, and
     the ratio is their scatter over their mean error."""
     r = mcwave(["check", "--coverage", "--seeds", "4", "--only", "qmodel_correlation,wave_white",
-                "--scale", "0.25", "--force", "--output", str(tmp_path / "cov.h5")], cwd=tmp_path, np_=2, timeout=300)
+                "--scale", "0.25", "--force", "--progress", "--output", str(tmp_path / "cov.h5")], cwd=tmp_path,
+               np_=2, timeout=300)
     assert r.returncode in (0, 4), r.stderr
     assert "ratio" in r.stdout and "wave_white" in r.stdout
+    assert r.stderr.splitlines()[-1].startswith("coverage (8/8) 100% "), r.stderr      # --progress: the last line
     with h5py.File(tmp_path / "cov.h5") as f:
         assert f.attrs["seeds"] == 4
         g = f["wave_white"]["response.c_R"]

@@ -42,11 +42,12 @@ delete-a-group jackknife over groups, and to the theory's profiles through fake 
   error; the error of a bin is never below its Poisson floor (as in histogram/P_stderr);
   at least MIN_BINS bins must remain.
 """
+import itertools
 import os
-import sys
 import time
 import traceback
 
+from .. import progress
 from ..errors import McwaveError, RunError
 
 # the public names of the submodules, for scripts and tests: mcwave.check.Row, ...
@@ -136,6 +137,7 @@ def configure(parser):
                              "headline estimate's scatter with its quoted error (--only: coverage scene names)")
     parser.add_argument("--seeds", type=int, default=64, metavar="N",
                         help="seeds per coverage scene (default 64: the ratio to about +-0.09)")
+    progress.add_option(parser)
 
 
 def _selected(args):
@@ -160,7 +162,6 @@ def main(args, comm):
     from ..plan import prepare
     from ..runner import run_scene
     from ..store import check_writable
-    from ..summary import stderr_is_terminal
 
     root = comm.Get_rank() == 0
     if not args.scale > 0:
@@ -188,41 +189,39 @@ def main(args, comm):
     collective(comm, lambda: check_writable(args.output, overwrite=args.force) if root else None)
     t_all = time.perf_counter()
     rows, data, timing = [], {}, {}
-    progress = root and stderr_is_terminal()     # under mpirun too
-    for c, scenes in plans:
-        t0 = time.perf_counter()
-        runs = {}
-        for lab, prepared in scenes:
-            s = prepared.scene
-            ts = time.perf_counter()
-            if progress:
-                sys.stderr.write(f"\rcheck {c.name}: {lab} ...".ljust(60))
-                sys.stderr.flush()
-            plan, result, sections = run_scene(prepared, comm, RunOptions(label=lab), force=True)
-            signals.stop_if_caught(comm, f"check {c.name} interrupted at {lab}; no check file written")
-            runs[lab] = Run(s, plan, result, sections, time.perf_counter() - ts)
+    steps = [(f"{c.name}: {lab}", progress.work(p)) for c, scenes in plans for lab, p in scenes]
+    index = itertools.count()
+    with progress.stages_for(root, args.progress, "check", steps) as stages:
+        for c, scenes in plans:
+            t0 = time.perf_counter()
+            runs = {}
+            for lab, prepared in scenes:
+                s = prepared.scene
+                ts = time.perf_counter()
+                task = stages.begin(next(index))
+                plan, result, sections = run_scene(prepared, comm, RunOptions(progress=task), force=True)
+                signals.stop_if_caught(comm, f"check {c.name} interrupted at {lab}; no check file written")
+                runs[lab] = Run(s, plan, result, sections, time.perf_counter() - ts)
 
-        def analyse():
-            if not root:
-                return None
-            try:
-                return c.analyse(runs, mode)
-            except McwaveError:
-                raise
-            except Exception:
-                traceback.print_exc()
-                raise
-        out = collective(comm, analyse)
-        dt = time.perf_counter() - t0
-        if root:
-            new, d = out
-            for r in new:
-                r.time_s = runs[r.scene].wall_s if r.scene in runs else dt
-            rows += new
-            data[c.name] = d
-            timing[c.name] = {"wall_s": dt, "scenes": {lab: r.wall_s for lab, r in runs.items()}}
-    if progress:
-        sys.stderr.write("\r" + " " * 60 + "\r")
+            def analyse():
+                if not root:
+                    return None
+                try:
+                    return c.analyse(runs, mode)
+                except McwaveError:
+                    raise
+                except Exception:
+                    traceback.print_exc()
+                    raise
+            out = collective(comm, analyse)
+            dt = time.perf_counter() - t0
+            if root:
+                new, d = out
+                for r in new:
+                    r.time_s = runs[r.scene].wall_s if r.scene in runs else dt
+                rows += new
+                data[c.name] = d
+                timing[c.name] = {"wall_s": dt, "scenes": {lab: r.wall_s for lab, r in runs.items()}}
     total = time.perf_counter() - t_all
     code = 0
     if root:

@@ -53,16 +53,16 @@ def coverage_scene(name, seed, scale=1.0):
     return parse_scene(tomlw.derive(d, changes), source=f"coverage/{name}.toml[seed {seed}]")
 
 
-def run_once(scene, comm):
+def run_once(scene, comm, task=None):
     """Headline (name, value, stderr, exact) of every observable of one run, on root
-    (None elsewhere). Nothing is written to disk."""
+    (None elsewhere). Nothing is written to disk. `task`: the progress task root reports to."""
     from .. import signals
     from ..ensemble import RunOptions, collective, run_ensemble
     from ..plan import Plan
     from ..runner import finalize
 
     plan = collective(comm, lambda: Plan(scene))
-    result = run_ensemble(plan, comm, RunOptions())
+    result = run_ensemble(plan, comm, RunOptions(progress=task))
     signals.stop_if_caught(comm, f"coverage interrupted at {scene.source}; no coverage file written")
     if comm.Get_rank() != 0:
         return None
@@ -107,9 +107,11 @@ def summarise(values, errors, exact=math.nan):
     return {**out, "verdict": FAIL if problems else PASS, "reason": "; ".join(problems)}
 
 
-def measure(name, seeds, scale, comm):
-    """{quantity: summary} for one coverage scene over `seeds` seeds (root; None elsewhere)."""
-    runs = [run_once(coverage_scene(name, FIRST_SEED + k, scale), comm) for k in range(seeds)]
+def measure(name, seeds, scale, comm, stages=None, at=0):
+    """{quantity: summary} for one coverage scene over `seeds` seeds (root; None elsewhere);
+    the runs are stages at, at + 1, ... of `stages` (progress.Stages, root)."""
+    runs = [run_once(coverage_scene(name, FIRST_SEED + k, scale), comm, stages.begin(at + k) if stages else None)
+            for k in range(seeds)]
     if comm.Get_rank() != 0:
         return None
     out = {}
@@ -162,7 +164,10 @@ def write(path, results, seeds, times, total, n_ranks):
 
 def main(args, comm):
     """Run the coverage scenes (args.only: a comma-separated subset) over args.seeds seeds."""
+    from .. import progress
+    from ..ensemble import collective
     from ..errors import RunError
+    from ..plan import Plan
 
     names = scene_names()
     if args.only:
@@ -174,12 +179,18 @@ def main(args, comm):
     if args.seeds < 4:
         raise RunError(f"--seeds: at least 4 seeds are needed for a scatter, got {args.seeds}")
     root = comm.Get_rank() == 0
+    costs = collective(comm, lambda: [progress.work(Plan(coverage_scene(name, FIRST_SEED, args.scale)))
+                                      for name in names])
+    stages = progress.stages_for(root, args.progress, "coverage", [(f"{name} seed {k + 1}/{args.seeds}", w)
+                                                                   for name, w in zip(names, costs)
+                                                                   for k in range(args.seeds)])
     results, times = {}, {}
     t0 = time.perf_counter()
-    for name in names:
-        ts = time.perf_counter()
-        results[name] = measure(name, args.seeds, args.scale, comm)
-        times[name] = time.perf_counter() - ts
+    with stages:
+        for j, name in enumerate(names):
+            ts = time.perf_counter()
+            results[name] = measure(name, args.seeds, args.scale, comm, stages, j * args.seeds)
+            times[name] = time.perf_counter() - ts
     total = time.perf_counter() - t0
     code = 0
     if root:
