@@ -10,6 +10,7 @@ import argparse
 import os
 import sys
 
+from . import progress
 from .errors import McwaveError, RunError, one_line
 
 TOOLS = {"bench": "throughput of every kernel against plain numpy, and on 2 ranks",
@@ -20,21 +21,42 @@ EXIT_STOPPED = 3   # stopped cleanly before the end (signal, --max-time): resume
 EXIT_BROKEN_PIPE = 141   # stdout closed by its reader: what a shell reports for SIGPIPE
 
 
+def _launcher_root():
+    """Whether this process is rank 0 (or runs without an MPI launcher), judged from the
+    launcher's variables: for what is printed before MPI starts."""
+    rank = next((os.environ[k] for k in ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "PMIX_RANK")
+                 if k in os.environ), "0")
+    return rank.strip() in ("", "0")
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with its errors as one line `mcwave: error: ...` and exit code 2 (no usage
     block), printed by rank 0 only when run under an MPI launcher."""
 
     def error(self, message):
-        rank = next((os.environ[k] for k in ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "PMIX_RANK")
-                     if k in os.environ), "0")
-        if rank.strip() in ("", "0"):
+        if _launcher_root():
             print(f"mcwave: error: {one_line(f'{message} (see {self.prog} --help)')}", file=sys.stderr)
         self.exit(2)
+
+
+class _Version(argparse.Action):
+    """--version: `mcwave X.Y.Z` on stdout (rank 0 only under a launcher), exit code 0."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, help="print the version of mcwave and exit")
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from . import __version__
+
+        if _launcher_root():
+            print(f"mcwave {__version__}")
+        parser.exit(0)
 
 
 def _parser():
     p = _Parser(prog="mcwave", description="Monte Carlo of stress propagation "
                 "in granular media (q-model, three-leg lattice, stochastic wave equation).")
+    p.add_argument("--version", action=_Version)
     sub = p.add_subparsers(dest="command")
     r = sub.add_parser("run", help="run scenes in turn (default: the built-in default scene)")
     r.add_argument("scenes", nargs="*", metavar="SCENE.toml")
@@ -44,8 +66,7 @@ def _parser():
     r.add_argument("--target", metavar="OBS.NAME=SE",
                    help="stop when that estimate's standard error is below SE (or below P%% of its value)")
     r.add_argument("--quiet", action="store_true", help="no progress line and no summary")
-    r.add_argument("--progress", action="store_true",
-                   help="show the progress line even when stderr is not a terminal")
+    progress.add_option(r)
     r.add_argument("--max-time", type=float, metavar="S", help="stop cleanly after S seconds")
     r.add_argument("--checkpoint-every", type=float, metavar="S",
                    help="write the result file every S seconds while running (default: the scene's "
@@ -69,7 +90,7 @@ def _tool_parser(name):
 
 def _normalise(argv):
     """`mcwave` alone runs the default scene; `mcwave a.toml` means `mcwave run a.toml`."""
-    if not argv or (argv[0] not in COMMANDS and argv[0] not in ("-h", "--help")):
+    if not argv or (argv[0] not in COMMANDS and argv[0] not in ("-h", "--help", "--version")):
         return ["run"] + list(argv)
     return list(argv)
 
@@ -324,10 +345,10 @@ def _run_queue(args, comm, plans, locks, after=None):
     from . import signals
     from .ensemble import RunOptions, StopReason
     from .runner import run_scene
-    from .summary import run_header, section_rows, stderr_is_terminal, table
+    from .summary import run_header, section_rows, table
 
     root = comm.Get_rank() == 0
-    progress = root and not args.quiet and (args.progress or stderr_is_terminal())
+    display = progress.display_for(root, forced=args.progress, quiet=args.quiet)
     t0 = time.perf_counter()
     scenes = [p.scene for p in plans]
     for i, s in enumerate(scenes):
@@ -338,8 +359,8 @@ def _run_queue(args, comm, plans, locks, after=None):
                 why = why if why.startswith("--") else f"stopped by {why}"
                 _say(f"{why}; not started: {', '.join(x.source for x in scenes[i:])}")
             return EXIT_STOPPED
-        opts = RunOptions(progress=progress, max_time=left, checkpoint_every=args.checkpoint_every,
-                          label=os.path.basename(s.source))
+        task = progress.RunProgress(os.path.basename(s.source), display) if display else None
+        opts = RunOptions(progress=task, max_time=left, checkpoint_every=args.checkpoint_every)
         lock = locks[i] if root else None
         note = balance_note(s.ensemble, comm.Get_size())
         if root and note and not args.quiet:
