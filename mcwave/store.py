@@ -2,15 +2,22 @@
 
 Layout (README, "Result files"):
 
-    /                 attrs: format, status, stop_reason, provenance (versions, ranks, seed)
+    /                 attrs: format, status, stop_reason, provenance (versions, ranks, seed),
+                      the scene's parameters (scene_attrs)
     /scene            the scene's TOML text
     /timing           attrs: wall_s, compile_s, run_s, site_updates, site_updates_per_s, ...
-    /ensemble         group_blocks[groups] (blocks merged per group); attrs realisations,
+    /ensemble         group_blocks(group) (blocks merged per group); attrs realisations,
                       block, batch, n_blocks, groups, blocks_done
     /groups/<obs>/<key>/{n, mean, m2 | counts | maximum}   per-group tallies, group first
     /<obs>/<name>     estimates, attrs units, description, n_samples, stderr_method;
     /<obs>/<name>_stderr  their standard errors
-    /summary          the summary table (label, value, stderr, reference, note)
+    /summary/{observable, label, value, stderr, reference, note, reference_exact}(row)
+
+Every dataset is a netCDF-4 variable (write_group): its axes are attached to HDF5
+dimension scales of meaningful names (depth, x, group, row, ...), coordinates where the
+axis has values, so that xarray.open_datatree(path, engine="h5netcdf") reads named
+dimensions and coordinates; scalars are 0-d. mcwave check, check --coverage and cost
+write their files through the same write_group.
 
 Bulky datasets (the group tallies, profiles) are gzip + shuffle compressed; the file's
 size is O(groups x tally), whatever the number of realisations. Every write goes to a
@@ -35,7 +42,7 @@ from .outputs import write_h5 as _write_h5
 from .stats import Counts, Extreme, Moments
 
 FORMAT = "mcwave-result"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3          # 3: netCDF-4 dimensions, 0-d scalars, /summary a group
 COMPRESS_BYTES = 4096     # datasets at least this large are compressed
 
 
@@ -168,38 +175,143 @@ def _write(f, scene, result, sections, status):
     state = result.state
     e.attrs.update({"realisations": ens.realisations, "block": ens.block, "batch": ens.batch,
                     "n_blocks": ens.n_blocks, "groups": ens.groups, "blocks_done": state.blocks_done})
-    d = e.create_dataset("group_blocks", data=state.counts)
-    d.attrs["description"] = "blocks merged into each jackknife group (group g: blocks g, g + groups, ...)"
-    _write_groups(f.create_group("groups"), state)
+    write_group(e, {"group_blocks": Var(state.counts, ("group",), {
+        "units": "1", "description": "blocks merged into each jackknife group (group g: blocks g, g + groups, ...)"})})
+    _write_groups(f.create_group("groups"), state, {s.name: s.tally_dims for s in sections})
     rows = []
     for s in sections:
         g = f.create_group(s.name)
         g.attrs.update({k: v for k, v in s.attrs.items()})
-        for name, q in s.quantities.items():
-            ds = dataset(g, name, q.data)
-            ds.attrs["units"] = q.units
-            ds.attrs["description"] = q.description
-            if q.n_samples is not None:
-                ds.attrs["n_samples"] = q.n_samples
-            if q.stderr is not None:
-                ds.attrs["stderr_method"] = q.method
-                es = dataset(g, name + "_stderr", q.stderr)
-                es.attrs["units"] = q.units
-                es.attrs["description"] = f"standard error of {name} ({q.method})"
+        write_group(g, {k: v for name, q in s.quantities.items() for k, v in quantity_vars(name, q).items()},
+                    coords=s.coords)
         rows += [(s.name, r.label, r.value, r.stderr, r.reference, r.note, r.exact) for r in s.rows]
-    _write_summary(f, rows)
+    write_table(f, "summary", SUMMARY_COLUMNS, rows, "the summary table, one row per line")
+
+
+def quantity_vars(name, q):
+    """The variables of a Quantity: its estimate and, beside it, its standard error."""
+    units = {k: v for k, v in (("units", q.units), ("scene_units", q.scene_units)) if v}
+    attrs = {**units, "description": q.description}
+    if q.n_samples is not None:
+        attrs["n_samples"] = q.n_samples
+    out = {name: Var(q.data, q.dims, attrs)}
+    if q.stderr is not None:
+        attrs.update({"stderr_method": q.method, "ancillary_variables": name + "_stderr"})
+        out[name + "_stderr"] = Var(q.stderr, q.dims,
+                                    {**units, "description": f"standard error of {name} ({q.method})"})
+    return out
+
+
+# ------------------------------------------------------------------ netCDF-4 variables
+
+
+NOT_A_VARIABLE = "This is a netCDF dimension but not a netCDF variable."
+
+
+class Var:
+    """A variable to write: its data, the name of each axis (() for a scalar) and attributes."""
+
+    __slots__ = ("data", "dims", "attrs")
+
+    def __init__(self, data, dims=None, attrs=None):
+        self.data, self.dims, self.attrs = data, dims, attrs or {}
+
+
+def write_group(g, variables, coords=()):
+    """Write {name: Var} into the HDF5 group g as netCDF-4 variables, which h5netcdf and
+    xarray read with named dimensions: a one-dimensional variable named after its own axis
+    is that dimension's coordinate (an HDF5 dimension scale); every other variable's axes
+    are attached to the scale of their name in g or in a group above it, or to a
+    dimension without values made here (so a dimension needs no coordinate). `coords`
+    names more variables that are coordinates (g's `coordinates` attribute, as xarray
+    writes it). An axis whose name is missing or taken by a dimension of another length
+    is named <variable>_dim<i> (a file is never lost to a wrong declaration; the tests
+    look for these names)."""
+    first = sorted(variables, key=lambda k: tuple(variables[k].dims or ()) != (k,))
+    for name in first:
+        v = variables[name]
+        ds = dataset(g, name, v.data)
+        if tuple(v.dims or ()) == (name,) and ds.ndim == 1:
+            ds.make_scale(name)
+        else:
+            for i, dim in enumerate(_axis_names(name, v.dims, ds.ndim)):
+                scale = _dimension(g, dim, ds.shape[i])
+                if scale is None:
+                    scale = _dimension(g, f"{name}_dim{i}", ds.shape[i])
+                ds.dims[i].attach_scale(scale)
+        ds.attrs.update(v.attrs)
+    aux = [c for c in coords if c in variables and tuple(variables[c].dims or ()) != (c,)]
+    if aux:
+        g.attrs["coordinates"] = " ".join(aux)
+
+
+def _axis_names(name, dims, ndim):
+    dims = tuple(dims) if dims is not None else ()
+    return dims if len(dims) == ndim else tuple(f"{name}_dim{i}" for i in range(ndim))
+
+
+def _dimension(g, name, size):
+    """The dimension scale `name` of length `size` that g sees (its own or a group's above
+    it), made in g without values if there is none; None if the name is taken."""
+    node = g
+    while True:
+        obj = node.get(name)
+        if obj is not None:
+            ok = isinstance(obj, h5py.Dataset) and h5py.h5ds.is_scale(obj.id) and obj.shape == (size,)
+            return obj if ok else None
+        if node.name == "/":
+            break
+        node = node.parent
+    ds = g.create_dataset(name, shape=(size,), dtype="f4")
+    ds.make_scale(f"{NOT_A_VARIABLE}{size:10d}")
+    return ds
+
+
+def write_table(g, name, columns, rows, description):
+    """A table as the group g/name of one variable per column over a `row` dimension:
+    columns are (name, kind) with kind "str", "f8" or "?"."""
+    t = g.create_group(name, track_order=True)
+    t.attrs["description"] = description
+    write_group(t, {c: Var(np.array([r[i] for r in rows], dtype=_COLUMN_DTYPES[kind]), ("row",))
+                    for i, (c, kind) in enumerate(columns)})
+    return t
+
+
+def read_table(g):
+    """A table written by write_table as a list of dicts (strings decoded)."""
+    cols = {k: (v.asstr()[()] if h5py.check_string_dtype(v.dtype) else v[()]) for k, v in g.items()
+            if not is_dimension(v)}
+    n = len(next(iter(cols.values()))) if cols else 0
+    return [{k: c[i].item() if isinstance(c[i], np.generic) else c[i] for k, c in cols.items()} for i in range(n)]
+
+
+def is_dimension(ds):
+    """Whether a dataset is a dimension without values (write_group), not a variable."""
+    name = ds.attrs.get("NAME", b"")
+    return NOT_A_VARIABLE in (name.decode("utf-8", "replace") if isinstance(name, bytes) else str(name))
+
+
+_COLUMN_DTYPES = {"str": h5py.string_dtype(), "f8": np.float64, "?": np.bool_}
+SUMMARY_COLUMNS = (("observable", "str"), ("label", "str"), ("value", "f8"), ("stderr", "f8"),
+                   ("reference", "f8"), ("note", "str"), ("reference_exact", "?"))
 
 
 def dataset(g, name, data):
-    """A dataset in group g, compressed (gzip + shuffle, lossless) when it is bulky."""
+    """A dataset in group g, compressed (gzip + shuffle, lossless) when it is bulky; text
+    as UTF-8 strings."""
     data = np.asarray(data)
+    if data.dtype.kind in "UO":
+        data = np.array(data, dtype=h5py.string_dtype())
     if data.nbytes >= COMPRESS_BYTES and data.dtype.kind in "biuf":
         return g.create_dataset(name, data=data, compression="gzip", compression_opts=4, shuffle=True)
     return g.create_dataset(name, data=data)
 
 
-def _write_groups(g, state):
-    """Every group's tally, group index first (zeros where a group has no block yet)."""
+def _write_groups(g, state, dims):
+    """Every group's tally, group index first (zeros where a group has no block yet); the
+    axes after it named by the observables' tally_dims ({obs: {tally name: dims}})."""
+    from .observables.base import tally_name
+
     full = state.ordered()
     if not full:
         return
@@ -209,38 +321,44 @@ def _write_groups(g, state):
         for k, item in tally.items():
             kg = og.create_group(k)
             parts = [state.tallies[i][obs][k] for i in rows]
+            tail = tuple(dims.get(obs, {}).get(tally_name(k), ()))
             if isinstance(item, Moments):
                 fields = {"n": [p.n for p in parts], "mean": [p.mean for p in parts], "m2": [p.m2 for p in parts]}
             elif isinstance(item, Counts):
                 fields = {"counts": [p.counts for p in parts]}
             else:
                 fields = {"maximum": [p.values for p in parts]}
+            out = {}
             for name, values in fields.items():
                 values = np.asarray(values)
                 full_rows = np.zeros((G,) + values.shape[1:], dtype=values.dtype)
                 full_rows[rows] = values
-                dataset(kg, name, full_rows)
+                out[name] = Var(full_rows, ("group",) + (tail if name != "n" else ()),
+                                {"description": TALLY_FIELDS[name]})
+            write_group(kg, out)
 
 
-def _write_summary(f, rows):
-    dt = np.dtype([("observable", h5py.string_dtype()), ("label", h5py.string_dtype()),
-                   ("value", "f8"), ("stderr", "f8"), ("reference", "f8"), ("note", h5py.string_dtype()),
-                   ("reference_exact", "?")])
-    f.create_dataset("summary", data=np.array(rows, dtype=dt))
+TALLY_FIELDS = {"n": "samples in the group's tally", "mean": "mean of the group's samples",
+                "m2": "sum of squared deviations from the group's mean", "counts": "counts of the group",
+                "maximum": "largest value in the group"}
 
 
 # ------------------------------------------------------------------ reading
 
 
-def open_result(path):
-    """Open a result file for reading, checking that it is one."""
+FILE_FORMATS = (FORMAT, "mcwave-check", "mcwave-coverage", "mcwave-cost")   # every file mcwave writes
+
+
+def open_result(path, formats=(FORMAT,)):
+    """Open a result file for reading, checking that it is one (or of one of `formats`)."""
     try:
         f = h5py.File(path, "r")
     except (OSError, ValueError) as e:
         raise RunError(f"{path}: not a readable HDF5 file ({e})") from None
-    if f.attrs.get("format") != FORMAT:
+    if f.attrs.get("format") not in formats:
         f.close()
-        raise RunError(f"{path}: not an mcwave result file")
+        raise RunError(f"{path}: not an mcwave result file" if formats == (FORMAT,) else
+                       f"{path}: not a file mcwave writes (format {', '.join(formats)})")
     return f
 
 

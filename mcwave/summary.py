@@ -51,15 +51,26 @@ def section_rows(sections):
 
 
 def describe_file(f):
-    """The summary `mcwave show` prints for an open result file; RunError naming what is
-    missing or malformed when the file is not a whole mcwave result. Text read from the
-    file is printed with its control characters escaped."""
+    """The text `mcwave show` prints for an open file mcwave wrote (store.FILE_FORMATS):
+    a run's summary, or the report of a check, coverage or cost run; RunError naming what
+    is missing or malformed when the file is not whole. Text read from the file is printed
+    with its control characters escaped."""
+    from .store import FORMAT
+
+    fmt = f.attrs.get("format")
+    what = {FORMAT: "result"}.get(fmt, str(fmt).replace("mcwave-", ""))
     try:
-        return _describe_file(f)
+        if fmt == FORMAT:
+            return _describe_result(f)
+        from .check.coverage import describe as coverage
+        from .check.report import describe as check
+        from .cost import describe as cost
+
+        return {"mcwave-check": check, "mcwave-coverage": coverage, "mcwave-cost": cost}[fmt](f)
     except _Missing as e:
-        raise RunError(f"{f.filename}: not a complete mcwave result file: {e}") from None
+        raise RunError(f"{f.filename}: not a complete mcwave {what} file: {e}") from None
     except (KeyError, TypeError, ValueError, IndexError, AttributeError, OSError) as e:
-        raise RunError(f"{f.filename}: damaged mcwave result file ({type(e).__name__}: {e})") from None
+        raise RunError(f"{f.filename}: damaged mcwave {what} file ({type(e).__name__}: {e})") from None
 
 
 class _Missing(Exception):
@@ -72,7 +83,18 @@ def _need(obj, name, where):
     return obj[name]
 
 
-def _describe_file(f):
+def file_header(f, what):
+    """The first lines of every `mcwave show`: the file, what it is, and where it comes from."""
+    a = f.attrs
+    v = {k: shown(a.get(k, "?")) for k in ("mcwave_version", "numpy_version", "numba_version", "mpi4py_version",
+                                         "h5py_version", "mpi_library", "created", "host")}
+    return [f"{printable(f.filename)}: {what}",
+            f"  mcwave {v['mcwave_version']}, numpy {v['numpy_version']}, numba {v['numba_version']}, "
+            f"mpi4py {v['mpi4py_version']}, h5py {v['h5py_version']}; {v['mpi_library']}",
+            f"  created {v['created']} on {v['host']}"]
+
+
+def _describe_result(f):
     a = f.attrs
     for name in ("model", "status", "stop_reason", "seed", "n_ranks"):
         _need(a, name, "attribute /")
@@ -82,41 +104,78 @@ def _describe_file(f):
     e = f["ensemble"].attrs
     for name in ("blocks_done", "n_blocks", "block"):
         _need(e, name, "attribute /ensemble/")
-    v = {k: _s(a.get(k, "?")) for k in ("mcwave_version", "numpy_version", "numba_version", "mpi4py_version",
-                                         "h5py_version", "mpi_library", "created", "host")}
+    status, reason = shown(a["status"]), shown(a["stop_reason"])
     num = lambda k: float(t.get(k, math.nan))
-    out = [f"{printable(f.filename)}: {_s(a.get('title', '')) or '(untitled)'}",
-           f"  model {_s(a['model'])}, status {_s(a['status'])} ({_s(a['stop_reason'])}), seed {_s(a['seed'])}",
-           f"  {_s(e['blocks_done'])}/{_s(e['n_blocks'])} blocks of {_s(e['block'])} realisations "
-           f"({_s(t.get('realisations', 0))} done) in {_s(e.get('groups', '?'))} "
-           f"jackknife groups, on {_s(a['n_ranks'])} rank(s)",
+    head = file_header(f, shown(a.get("title", "")) or "(untitled)")
+    out = [head[0],
+           f"  model {shown(a['model'])}, status {status}{f' ({reason})' if reason not in ('', status) else ''}, "
+           f"seed {shown(a['seed'])}",
+           f"  {shown(e['blocks_done'])}/{shown(e['n_blocks'])} blocks of {shown(e['block'])} realisations "
+           f"({shown(t.get('realisations', 0))} done) in {shown(e.get('groups', '?'))} "
+           f"jackknife groups, on {shown(a['n_ranks'])} rank(s)",
            f"  wall {num('wall_s'):.2f} s, compile {num('compile_s'):.2f} s, "
-           f"{num('site_updates_per_s'):.3g} site updates/s",
-           f"  mcwave {v['mcwave_version']}, numpy {v['numpy_version']}, numba {v['numba_version']}, "
-           f"mpi4py {v['mpi4py_version']}, h5py {v['h5py_version']}; {v['mpi_library']}",
-           f"  created {v['created']} on {v['host']}", ""]
-    summary = f["summary"][()]
-    rows = [(_s(r["observable"]), _s(r["label"]), float(r["value"]), float(r["stderr"]), float(r["reference"]),
-             _s(r["note"]), bool(r["reference_exact"]) if "reference_exact" in r.dtype.names else False)
-            for r in summary]
+           f"{num('site_updates_per_s'):.3g} site updates/s", *head[1:], ""]
+    rows = [(shown(r["observable"]), shown(r["label"]), float(r["value"]), float(r["stderr"]), float(r["reference"]),
+             shown(r["note"]), bool(r["reference_exact"])) for r in _summary_rows(f["summary"])]
     out.append(table(rows) if rows else "(no estimates)")
-    out.append("")
-    out.append("datasets:")
+    out += ["", "datasets:"]
     for name in f:
-        if name in ("scene", "timing", "ensemble", "groups", "summary") or not hasattr(f[name], "items"):
-            continue
-        for k, ds in f[name].items():
-            if k.endswith("_stderr") or not hasattr(ds, "shape"):
-                continue
-            err = " +- stderr" if f"{k}_stderr" in f[name] else ""
-            out.append(f"  /{printable(name)}/{printable(k)} {ds.shape}{err} [{_s(ds.attrs.get('units', ''))}] "
-                       f"{_s(ds.attrs.get('description', ''))}")
+        if name not in ("scene", "timing", "ensemble", "groups", "summary") and hasattr(f[name], "items"):
+            out += variable_lines(f[name], recurse=False)
     return "\n".join(out)
 
 
-def _s(x):
+def _summary_rows(g):
+    """The rows of /summary: a group of columns (format 3), or the compound table of format 2."""
+    from .store import SUMMARY_COLUMNS, read_table
+
+    if hasattr(g, "items"):
+        for c, _ in SUMMARY_COLUMNS:
+            _need(g, c, "/summary/")
+        return read_table(g)
+    return [{k: r[k] for k in r.dtype.names} | {"reference_exact": bool(r["reference_exact"])
+            if "reference_exact" in r.dtype.names else False} for r in g[()]]
+
+
+def variable_lines(g, recurse=True, indent="  "):
+    """One line per variable under group g (its subgroups too with recurse), as
+    '/path (dim: size, ...) +- stderr [units] description'; standard errors and dimensions
+    without values are not listed on their own."""
+    from .store import is_dimension
+
+    out = []
+    for k, obj in g.items():
+        if hasattr(obj, "items"):
+            out += variable_lines(obj, recurse, indent) if recurse else []
+            continue
+        if (k.endswith("_stderr") and k[:-len("_stderr")] in g) or is_dimension(obj):
+            continue
+        err = " +- stderr" if f"{k}_stderr" in g else ""
+        units = shown(obj.attrs.get("scene_units", obj.attrs.get("units", "")))
+        axes = ", ".join(f"{d}: {n}" for d, n in zip(dims(obj), obj.shape))
+        out.append(f"{indent}{printable(obj.name)} ({axes}){err}{f' [{units}]' if units else ''} "
+                   f"{shown(obj.attrs.get('description', ''))}".rstrip())
+    return out
+
+
+def dims(ds):
+    """The dimension names of a dataset written by store.write_group (its own name for a
+    coordinate)."""
+    names = []
+    for i in range(ds.ndim):
+        scales = ds.dims[i].values()
+        names.append(scales[-1].name.rsplit("/", 1)[-1] if scales else ds.name.rsplit("/", 1)[-1])
+    return names
+
+
+def shown(x):
     """A value read from a file as printable text."""
     return printable(x.decode("utf-8", "replace") if isinstance(x, bytes) else str(x))
+
+
+def shown_rows(rows):
+    """Rows read from a file (dicts) with their text printable (shown)."""
+    return [{k: shown(v) if isinstance(v, (str, bytes)) else v for k, v in r.items()} for r in rows]
 
 
 MPI_LAUNCHERS = ("mpiexec", "mpirun", "orterun", "prterun")

@@ -293,13 +293,17 @@ def test_show_refuses_incomplete_or_special_files(result_file, tmp_path, monkeyp
     no_timing = damaged_copy(result_file, tmp_path / "no_timing.h5", lambda f: f.__delitem__("timing"))
     summary_group = damaged_copy(result_file, tmp_path / "summary.h5",
                                  lambda f: (f.__delitem__("summary"), f.create_group("summary")))
+    summary_number = damaged_copy(result_file, tmp_path / "number.h5",
+                                  lambda f: (f.__delitem__("summary"), f.create_dataset("summary", data=1.0)))
     with h5py.File(tmp_path / "bare.h5", "w") as f:
         f.attrs["format"] = "mcwave-result"
     os.mkfifo(tmp_path / "fifo.h5")
-    before = {p: os.path.getmtime(p) for p in (no_timing, summary_group)}
+    before = {p: os.path.getmtime(p) for p in (no_timing, summary_group, summary_number)}
     for path, expect in ((no_timing, "no_timing.h5: not a complete mcwave result file: /timing is missing"),
                          ("bare.h5", "bare.h5: not a complete mcwave result file: attribute /model is missing"),
-                         (summary_group, "summary.h5: damaged mcwave result file"),
+                         (summary_group, "summary.h5: not a complete mcwave result file: /summary/observable is "
+                                         "missing"),
+                         (summary_number, "number.h5: damaged mcwave result file"),
                          (".", ".: not a result file (a directory)"),
                          ("fifo.h5", "fifo.h5: not a result file (not a regular file)"),
                          ("/dev/zero", "/dev/zero: not a result file (not a regular file)"),
@@ -355,7 +359,7 @@ def test_smallest_point_load_keeps_every_estimate(tmp_path, monkeypatch, capsys)
         assert b["diagnostics/conservation"][()].max() < 1e-13
         np.testing.assert_allclose(b["response/G"][()], a["response/G"][()], rtol=1e-12, atol=1e-300)
         np.testing.assert_allclose(b["response/c_R"][()], a["response/c_R"][()], rtol=1e-12)
-        assert np.isfinite(b["response/c_R_stderr"][()]).all() and b["response/c_R_stderr"][0] > 0
+        assert np.isfinite(b["response/c_R_stderr"][()]).all() and b["response/c_R_stderr"][()] > 0
 
 
 def test_smallest_overload_keeps_the_correlation(tmp_path):

@@ -30,9 +30,9 @@ def test_strong_frozen_noise_gives_homogenised_speed(tmp_path):
     noisy = run(tmp_path, "strong", 'kind = "wave"\ncourant = 0.7\nnoise = {amplitude = 0.9, ell = 1, tau = "frozen"}',
                 ensemble="realisations = 2048\nblock = 64\nseed = 1", **common)
     clean = run(tmp_path, "clean", 'kind = "wave"\ncourant = 0.7', ensemble="realisations = 8\nblock = 8", **common)
-    c, err = noisy["response"].quantities["c_R"].data[0], noisy["response"].quantities["c_R"].stderr[0]
-    ratio, ratio_err = (c / clean["response"].quantities["c_R"].data[0],
-                        err / clean["response"].quantities["c_R"].data[0])
+    c, err = noisy["response"].quantities["c_R"].data[()], noisy["response"].quantities["c_R"].stderr[()]
+    ratio, ratio_err = (c / clean["response"].quantities["c_R"].data[()],
+                        err / clean["response"].quantities["c_R"].data[()])
     assert abs(ratio - theory.cR_homogenised(0.9)) < 4 * ratio_err
     assert abs(ratio - theory.cR_frozen(theory.vbar2_uniform(0.9))) > 20 * ratio_err
     assert conservation(noisy) < 1e-12
@@ -98,7 +98,7 @@ def test_white_noise_growth_is_measured_and_flagged(tmp_path):
               "depths = [20, 300, 600, 900, 1200]\nresponse = true", "realisations = 512\nblock = 32\nseed = 2")
     q = sec["response"].quantities
     assert np.isfinite(q["G"].data).all() and np.isfinite(q["spread"].data).all()
-    rate = q["variance_growth_rate"].data[0]
+    rate = q["variance_growth_rate"].data[()]
     assert 0.75 * 0.1 * eps**2 < rate < 1.25 * 0.1 * eps**2      # "roughly exp(0.1 eps^2 n)"
     assert q["snr"].data[0] > 5 and q["snr"].data[-1] < 3
     assert sec["response"].attrs["mean_buried_in_noise"] is True

@@ -39,7 +39,7 @@ class Total(Observable):
 
     def finalize(self, total, groups):
         n, mean, err = self.moments(total, "total")
-        q = {"total": Quantity(mean, "1", "total stress of the point channel", err, n, "standard error")}
+        q = {"total": Quantity(mean, "1", "total stress of the point channel", err, n, "standard error", ("depth",))}
         return Section(self.name, q, {}, [Row("total stress, deepest", float(mean[-1]), float(err[-1]),
                                               self.scene.load.point, exact=True)])
 

@@ -85,14 +85,14 @@ def test_threeleg_c_R_is_c0_exactly(tmp_path):
     q = sec["response"].quantities
     c0 = math.sqrt(0.6) * 0.7
     assert sec["response"].attrs["c_R_window"] == [0, 100]
-    assert abs(q["c_R"].data[0] - c0) < 3 * q["c_R"].stderr[0]
-    assert 0 < q["c_R"].stderr[0] < 1e-3 * c0
+    assert abs(q["c_R"].data[()] - c0) < 3 * q["c_R"].stderr[()]
+    assert 0 < q["c_R"].stderr[()] < 1e-3 * c0
     assert np.all(np.abs(q["c_R_windows"].data - c0) < 4 * q["c_R_windows"].stderr)
     r = rows(sec["response"])
     row = next(v for k, v in r.items() if k.startswith("c_R ("))
     assert row.exact and row.reference == pytest.approx(c0)
     # the peak speed is a different estimator; its reference is the pure lattice's peaks
-    assert abs(q["peak_speed"].data[0] - q["peak_speed_clean"].data[0]) < 4 * q["peak_speed"].stderr[0]
+    assert abs(q["peak_speed"].data[()] - q["peak_speed_clean"].data[()]) < 4 * q["peak_speed"].stderr[()]
 
 
 def test_white_noise_c_R_is_c0_exactly(tmp_path):
@@ -102,7 +102,7 @@ def test_white_noise_c_R_is_c0_exactly(tmp_path):
                  "depths = [50, 150]\nresponse = true", "realisations = 1024\nblock = 16\nseed = 4")
     q = sec["response"].quantities
     assert sec["response"].attrs["c_R_window"] == [0, 150]
-    assert abs(q["c_R"].data[0] - 1.0) < 3 * q["c_R"].stderr[0]
+    assert abs(q["c_R"].data[()] - 1.0) < 3 * q["c_R"].stderr[()]
 
 
 def frozen_scene(depths, realisations=4096):
@@ -120,7 +120,7 @@ def test_frozen_noise_c_R_is_the_homogenised_speed(tmp_path):
     resp = sec["response"]
     q = resp.quantities
     assert resp.attrs["c_R_window"] == [100, 400]
-    c, se = q["c_R"].data[0], q["c_R"].stderr[0]
+    c, se = q["c_R"].data[()], q["c_R"].stderr[()]
     hom = theory.cR_homogenised(0.3)
     assert abs(c - hom) < 3 * se and se < 5e-4
     # second order misses the exact homogenised value by 3.8e-4 > se/2: shown as out of range
@@ -141,7 +141,7 @@ def test_unresolved_depths_refuse_with_a_note(tmp_path):
     s, sec = run(tmp_path, *frozen_scene([10, 25], realisations=256))
     resp = sec["response"]
     q = resp.quantities
-    assert math.isnan(q["c_R"].data[0]) and math.isnan(q["peak_speed"].data[0])
+    assert math.isnan(q["c_R"].data[()]) and math.isnan(q["peak_speed"].data[()])
     notes = " ".join(r.note for r in resp.rows)
     assert "record a depth >= 64" in notes
     assert "REFUSED" in notes and "record at least two depths >=" in resp.attrs["peak_speed_note"]
@@ -165,14 +165,16 @@ def test_units_when_dz_differs_from_dx_and_c0_is_not_one(tmp_path):
         q = sec["response"].quantities
         dz = courant * 0.5 / 2.0
         np.testing.assert_allclose(q["z"].data, np.array([40, 100]) * dz)
-        assert q["c_R"].data[0] == pytest.approx(2.0, rel=1e-12)
-        assert q["c0"].data[0] == 2.0
+        assert q["c_R"].data[()] == pytest.approx(2.0, rel=1e-12)
+        assert q["c0"].data[()] == 2.0
         if courant == 1.0:
             np.testing.assert_allclose(q["peak_right"].data, 2.0 * q["z"].data, rtol=1e-12)
             np.testing.assert_allclose(q["peak_left"].data, -2.0 * q["z"].data, rtol=1e-12)
         with open_result(s.output) as f:
-            assert f["response/x"].attrs["units"] == "length" and f["response/z"].attrs["units"] == "length"
-            assert f["response/c_R"].attrs["units"] == "1" and f["response/peak_right"].attrs["units"] == "length"
+            for name in ("x", "z", "peak_right"):     # in the scene's unit of length, that of model.dx
+                assert f[f"response/{name}"].attrs["units"] == "1", name
+                assert f[f"response/{name}"].attrs["scene_units"] == "length", name
+            assert f["response/c_R"].attrs["units"] == "1" and "scene_units" not in f["response/c_R"].attrs
             assert f.attrs["model_dx"] == 0.5 and f.attrs["model_dz"] == dz and f.attrs["model_c0"] == 2.0
             assert f.attrs["model_courant"] == courant and f.attrs["model_noise_amplitude"] == 0.0
             np.testing.assert_allclose(np.diff(f["response/x"][()]), 0.5)
@@ -185,7 +187,7 @@ def test_threeleg_positions_in_units_of_tan_psi(tmp_path):
     q = sec["response"].quantities
     # p = 0: exact rays one site per layer, x = i tan(psi), z = n
     np.testing.assert_allclose(q["peak_right"].data, 0.5 * np.array([30, 60]), atol=1e-12)
-    assert q["c_R"].data[0] == pytest.approx(0.5, rel=1e-12)
+    assert q["c_R"].data[()] == pytest.approx(0.5, rel=1e-12)
     with open_result(s.output) as f:
         assert f.attrs["model_tan_psi"] == 0.5 and f.attrs["model_p_dist"] == "fixed"
         assert f.attrs["model_dx"] == 0.5 and f.attrs["model_dz"] == 1.0

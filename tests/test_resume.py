@@ -268,7 +268,7 @@ def test_target_accuracy_stops_reproducibly(tmp_path):
     assert_files_identical(*files)
     with h5py.File(files[0]) as f:
         assert f.attrs["status"] == "target_reached"
-        err = f["response/c_R_stderr"][0]
+        err = f["response/c_R_stderr"][()]
         done = f["ensemble"].attrs["blocks_done"]
         assert err < 1.5e-4 and 8 < done < 200
         assert f["timing"].attrs["target_reached_after_s"] > 0
@@ -279,7 +279,7 @@ def test_target_accuracy_stops_reproducibly(tmp_path):
     r = mcwave(["run", "--quiet", "--target", "response.c_R=6e-5", "scene.toml"], cwd=d, np_=2)
     assert r.returncode == 0, r.stderr
     with h5py.File(d / "out.h5") as f:
-        assert f["ensemble"].attrs["blocks_done"] > done and f["response/c_R_stderr"][0] < 6e-5
+        assert f["ensemble"].attrs["blocks_done"] > done and f["response/c_R_stderr"][()] < 6e-5
 
 
 @pytest.mark.parametrize("how,block", [("raise", 21), ("exit", 30)])

@@ -7,7 +7,7 @@ from conftest import run_in_process, scene_text
 
 from mcwave.scene import parse_scene
 from mcwave.stats import merge_all
-from mcwave.store import open_result, read_groups
+from mcwave.store import is_dimension, open_result, read_groups
 
 
 def test_layout_and_provenance(tmp_path):
@@ -28,12 +28,14 @@ def test_layout_and_provenance(tmp_path):
         np.testing.assert_allclose(t["site_updates_per_s"], t["site_updates"] / t["run_s"])
         for group in ("response", "negative", "histogram"):
             for name, ds in f[group].items():
+                if is_dimension(ds):            # a dimension without values (slot, edge, window)
+                    continue
                 assert isinstance(ds.attrs["units"], str) and ds.attrs["units"], (group, name)
                 assert isinstance(ds.attrs["description"], str) and ds.attrs["description"], (group, name)
                 if not name.endswith("_stderr") and f"{name}_stderr" in f[group]:
                     # the baseline without disorder is one deterministic realisation
                     assert ds.attrs["n_samples"] == (1 if name.endswith("_clean") else 64), name
-        assert f["summary"].shape[0] > 0
+        assert f["summary/label"].shape[0] > 0
         groups = read_groups(f, s.ensemble)
     assert groups.counts.tolist() == result.state.counts.tolist() == [1, 1, 1, 1]
     a, b = merge_all(result.ordered()), merge_all(groups.ordered())

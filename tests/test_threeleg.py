@@ -140,10 +140,10 @@ def test_E6_ray_speed_equals_bare_c0(tmp_path):
     c_pure = ray_speed(np.array(DEPTHS, float), half)
     c0 = np.sqrt(0.5) * tan_psi
     assert abs(c_pure / c0 - 1) < 2e-3
-    c, err = q["c_R"].data[0], q["c_R"].stderr[0]
+    c, err = q["c_R"].data[()], q["c_R"].stderr[()]
     assert 0 < err < 1e-3 * c0
     assert abs(c - c0) < 3 * err
-    ps, ps_err = q["peak_speed"].data[0], q["peak_speed"].stderr[0]
+    ps, ps_err = q["peak_speed"].data[()], q["peak_speed"].stderr[()]
     assert abs(ps - c_pure) < 3 * ps_err
-    assert q["peak_speed_clean"].data[0] == pytest.approx(c_pure, rel=1e-9)
-    assert q["c0"].data[0] == pytest.approx(c0)
+    assert q["peak_speed_clean"].data[()] == pytest.approx(c_pure, rel=1e-9)
+    assert q["c0"].data[()] == pytest.approx(c0)

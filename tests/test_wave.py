@@ -100,8 +100,8 @@ def test_E9_white_noise_mean_obeys_noiseless_scheme(tmp_path):
     ok = err > 1e-9
     z = (G[ok] - G0[ok]) / err[ok]
     assert np.abs(z).max() < 5 and 0.7 < (z**2).mean() < 1.3
-    c, cerr = noisy[0].quantities["c_R"].data[0], noisy[0].quantities["c_R"].stderr[0]
-    c0 = clean[0].quantities["c_R"].data[0]
+    c, cerr = noisy[0].quantities["c_R"].data[()], noisy[0].quantities["c_R"].stderr[()]
+    c0 = clean[0].quantities["c_R"].data[()]
     assert abs(c - c0) < 4 * cerr
 
 

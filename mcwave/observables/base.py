@@ -3,11 +3,17 @@ delete-a-group jackknife over the run's groups used for nonlinear estimators (c_
 widths, beta)."""
 import numpy as np
 
+from ..results import Section
 from ..stats import Counts, Moments, jackknife, merge_all
 
 
 def key(name, di):
     return f"{name}@{di}"
+
+
+def tally_name(k):
+    """The tally name of a key(name, di)."""
+    return k.rsplit("@", 1)[0]
 
 
 class Observable:
@@ -23,14 +29,17 @@ class Observable:
         baseline     whether the run also computes it without disorder (plan.baseline)
         kinds        the model kinds it is for (None: any model that offers it, Model.offers)
         headline()   its scalar estimates for cost and coverage
+        tally_dims   the names of the axes of its tallies, by tally name (the result
+                     file's dimensions of /groups; a tally of scalars needs none)
 
-    and implements the tally hooks below."""
+    and implements the tally hooks below; finalize builds its Section with section()."""
 
     name = "?"
     estimates = ()     # names of the quantities with error bars (targets may aim at them)
     baseline = False   # compared with the same scheme and load without disorder
     kinds = None       # model kinds it is restricted to (None: any)
     reads = ()         # the load channels it reads
+    tally_dims = {}    # tally name -> names of the axes of its Moments/Counts/Extreme
 
     @classmethod
     def option(cls, t):
@@ -76,6 +85,16 @@ class Observable:
         return []
 
     # helpers for subclasses
+    def depth_quantity(self):
+        """The `depth` coordinate of a Section: the recorded depths (layer index n)."""
+        from ..results import Quantity
+
+        return Quantity(np.asarray(self.depths), "1", "recorded depths (layer index n)", dims=("depth",))
+
+    def section(self, quantities, attrs, rows, coords=()):
+        """This observable's Section (results.Section), with its tally_dims."""
+        return Section(self.name, quantities, attrs, rows, coords, self.tally_dims)
+
     def moments(self, total, name):
         """Per-depth Moments of `name`, stacked: (n, mean (nd, ...), stderr (nd, ...))."""
         ms = [total[key(name, di)] for di in range(len(self.depths))]
@@ -136,4 +155,4 @@ def _jackknife_array(groups, estimator, full):
     return full, jackknife(full, np.stack(loo), None if None in sizes else sizes)
 
 
-__all__ = ["Observable", "Moments", "Counts", "key", "jackknife_groups"]
+__all__ = ["Observable", "Moments", "Counts", "key", "tally_name", "jackknife_groups"]

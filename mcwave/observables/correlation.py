@@ -11,7 +11,7 @@ import numpy as np
 
 from .. import peaks
 from ..errors import SceneError
-from ..results import Quantity, Row, Section
+from ..results import Quantity, Row
 from .base import Moments, Observable, jackknife_groups, key
 
 
@@ -35,6 +35,7 @@ class Correlation(Observable):
             raise SceneError("observables.correlation: needs a random overload (set load.overload)")
 
     estimates = ("C", "central_height", "side_position", "side_height")
+    tally_dims = {"C": ("D",)}
 
     def new_tally(self):
         return {key("C", di): Moments.empty(self.model.L) for di in range(len(self.depths))}
@@ -79,20 +80,22 @@ class Correlation(Observable):
                 ratio = np.where(err[di, sl] > 0, mean[di, sl] / err[di, sl], np.nan)
             side_z.append(ratio[np.isfinite(ratio)].max() if np.isfinite(ratio).any() else np.nan)
         o = self.scene.load.overload
+        d, jk = ("depth",), "jackknife over groups"
         q = {
-            "D": Quantity((np.arange(m.L) - m.centre) * m.dx, "length", "separation D"),
-            "depth": Quantity(np.asarray(self.depths), "layers", "recorded depths"),
-            "C": Quantity(mean, "stress^2", "C(D) of the response to the zero-mean part of the overload",
-                          err, n, "standard error over realisations"),
-            "central_height": Quantity(table[:, 2], "stress^2", "C(0)", table_err[:, 2], n,
-                                       "jackknife over groups"),
-            "side_position": Quantity(table[:, 0], "length", "position of the highest peak at D > 0 "
-                                      "outside the central region", table_err[:, 0], n, "jackknife over groups"),
-            "side_height": Quantity(table[:, 1], "stress^2", "C at the side-peak position",
-                                    table_err[:, 1], n, "jackknife over groups"),
+            "D": Quantity((np.arange(m.L) - m.centre) * m.dx, "1", "separation D", dims=("D",),
+                          scene_units="length"),
+            "depth": self.depth_quantity(),
+            "C": Quantity(mean, "1", "C(D) of the response to the zero-mean part of the overload",
+                          err, n, "standard error over realisations", ("depth", "D"), "stress^2"),
+            "central_height": Quantity(table[:, 2], "1", "C(0)", table_err[:, 2], n, jk, d, "stress^2"),
+            "side_position": Quantity(table[:, 0], "1", "position of the highest peak at D > 0 "
+                                      "outside the central region", table_err[:, 0], n, jk, d, "length"),
+            "side_height": Quantity(table[:, 1], "1", "C at the side-peak position",
+                                    table_err[:, 1], n, jk, d, "stress^2"),
             "side_max_z": Quantity(np.array(side_z), "1", "largest C/stderr in the side region "
-                                   "(a side peak stands out when this is large)"),
-            "side_bare": Quantity(2 * m.c0 * z, "length", "2 c0 z: side-peak position without disorder"),
+                                   "(a side peak stands out when this is large)", dims=d),
+            "side_bare": Quantity(2 * m.c0 * z, "1", "2 c0 z: side-peak position without disorder", dims=d,
+                                  scene_units="length"),
         }
         rows = [Row(f"C(0) n={self.depths[-1]}", table[-1, 2], table_err[-1, 2],
                     note=f"overload variance {o.variance:g}")]
@@ -103,7 +106,7 @@ class Correlation(Observable):
                         note="no side peak expected" if not m.has_rays else ""))
         attrs = {"channel": "fluct", "part": "zero-mean part of the overload (mean load not run)",
                  "overload_variance": o.variance}
-        return Section(self.name, q, attrs, rows)
+        return self.section(q, attrs, rows)
 
     def headline(self, section):
         side = [("side_position", -1, math.nan)] if self.model.has_rays else []

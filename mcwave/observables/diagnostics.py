@@ -8,7 +8,7 @@ the load."""
 import numpy as np
 from numba import njit
 
-from ..results import Quantity, Row, Section
+from ..results import Quantity, Row
 from ..stats import Extreme
 from .base import Observable, key
 
@@ -31,6 +31,7 @@ def site_sums(s):
 class Diagnostics(Observable):
     name = "diagnostics"
     estimates = ()
+    tally_dims = {"conservation": ("channel",)}
 
     def __init__(self, plan):
         super().__init__(plan)
@@ -54,10 +55,15 @@ class Diagnostics(Observable):
 
     def finalize(self, total, blocks):
         worst = np.stack([total[key("conservation", di)].values for di in range(len(self.depths))])
-        q = {"depth": Quantity(np.asarray(self.depths), "layers", "recorded depths"),
+        q = {**self.axes(),
              "conservation": Quantity(worst, "1", "worst relative error of sum_i s = load + n w0 L over "
                                       "realisations (rows: depths, columns: channels " +
-                                      ", ".join(self.channels) + ")")}
+                                      ", ".join(self.channels) + ")", dims=("depth", "channel"))}
         rows = [Row("conservation (E7): worst relative error", float(worst.max()),
                     note="round-off is ~1e-15 x sqrt(width)")]
-        return Section(self.name, q, {"channels": list(self.channels)}, rows)
+        return self.section(q, {"channels": list(self.channels)}, rows)
+
+    def axes(self):
+        """The coordinates of the diagnostics: depth and load channel."""
+        return {"depth": self.depth_quantity(),
+                "channel": Quantity(np.array(self.channels, dtype=object), "", "load channel", dims=("channel",))}

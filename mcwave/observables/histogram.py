@@ -17,7 +17,7 @@ import numpy as np
 
 from .. import tails
 from ..errors import SceneError
-from ..results import Quantity, Row, Section
+from ..results import Quantity, Row
 from ..schema import Table
 from .base import Counts, Moments, Observable, jackknife_groups, key
 
@@ -73,6 +73,7 @@ class Histogram(Observable):
         self.mean_stress = np.array([self.model.mean_body_stress(n) for n in self.depths])
 
     estimates = ("P", "below", "above", "v2", "beta")
+    tally_dims = {"P": ("slot",), "counts": ("slot",), "v2": ("scalar",)}
 
     def tally_bytes(self):
         return 24 * len(self.depths) * (self.h.bins + 3)
@@ -122,35 +123,38 @@ class Histogram(Observable):
         v2_exact = self.model.exact_v2(self.depths)
         starts = self.tail_fits(total)      # every jackknife replicate starts from the full fit
         beta, beta_err = jackknife_groups(blocks, lambda t: self.betas(t, starts))
+        d, se = ("depth",), "standard error over realisations"
         q = {
-            "depth": Quantity(np.asarray(self.depths), "layers", "recorded depths"),
-            "edges": Quantity(self.edges, "w/<w>", "bin edges of v = w/<w>"),
-            "mean_stress": Quantity(self.mean_stress, "stress", "exact mean stress per site <w> used to scale v"),
-            "P": Quantity(mean[:, 1:-1], "1/(w/<w>)", "probability density of v = w/<w> per depth",
-                          err[:, 1:-1], n, "standard error over realisations"),
-            "below": Quantity(mean[:, 0], "fraction", "fraction of sites with v below the range",
-                              err[:, 0], n, "standard error over realisations"),
-            "above": Quantity(mean[:, -1], "fraction", "fraction of sites with v above the range",
-                              err[:, -1], n, "standard error over realisations"),
-            "counts": Quantity(counts, "sites", "raw counts: underflow, bins..., overflow"),
+            "depth": self.depth_quantity(),
+            "bin": Quantity(0.5 * (self.edges[1:] + self.edges[:-1]), "1", "centre of each bin of v = w/<w>",
+                            dims=("bin",)),
+            "edges": Quantity(self.edges, "1", "bin edges of v = w/<w>", dims=("edge",)),
+            "mean_stress": Quantity(self.mean_stress, "1", "exact mean stress per site <w> used to scale v",
+                                    dims=d, scene_units="stress"),
+            "P": Quantity(mean[:, 1:-1], "1", "probability density of v = w/<w> per depth",
+                          err[:, 1:-1], n, se, ("depth", "bin")),
+            "below": Quantity(mean[:, 0], "1", "fraction of sites with v below the range", err[:, 0], n, se, d),
+            "above": Quantity(mean[:, -1], "1", "fraction of sites with v above the range", err[:, -1], n, se, d),
+            "counts": Quantity(counts, "1", "raw counts of sites: slot 0 underflow, slots 1 .. bins the bins, "
+                               "the last slot overflow", dims=("depth", "slot")),
             "v2": Quantity(v2[:, 0], "1", "<v^2>, the mean of (w/<w>)^2 over sites and realisations", v2_err[:, 0], n,
-                           "standard error over realisations"),
+                           se, d),
             "beta": Quantity(beta, "1", "tail exponent of log(P(v) / v^prefactor) ~ -a v^beta fitted on the tail range",
-                             beta_err, n, "jackknife over groups"),
+                             beta_err, n, "jackknife over groups", d),
         }
         pre = f" of P/v^{self.h.prefactor:g}" if self.h.prefactor else ""
         rows = [Row(f"tail exponent beta n={self.depths[-1]}", beta[-1], beta_err[-1],
                     note=f"fit{pre} on v in [{self.h.tail_lo:g}, {self.h.tail_hi:g}]")]
         if v2_exact is not None:
             q["v2_exact"] = Quantity(np.asarray(v2_exact), "1", "<v^2> of the exact two-point recursion "
-                                     "(theory.qmodel_two_point)")
+                                     "(theory.qmodel_two_point)", dims=d)
         rows.append(Row(f"<v^2> n={self.depths[-1]}", v2[-1, 0], v2_err[-1, 0],
                         math.nan if v2_exact is None else float(v2_exact[-1]),
                         "reference: exact two-point recursion" if v2_exact is not None else "",
                         v2_exact is not None))
         attrs = {"channel": "body", "tail_range": [self.h.tail_lo, self.h.tail_hi], "tail_prefactor": self.h.prefactor,
                  "min_tail_count": tails.MIN_TAIL_COUNT}
-        return Section(self.name, q, attrs, rows)
+        return self.section(q, attrs, rows)
 
     def headline(self, section):
         exact = section.quantities.get("v2_exact")

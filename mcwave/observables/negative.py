@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from ..errors import SceneError
-from ..results import Quantity, Row, Section
+from ..results import Quantity, Row
 from .base import Moments, Observable, key
 
 LEVELS = (0.01, 0.10)            # fractions of the mean stress
@@ -44,6 +44,10 @@ class Negative(Observable):
         super().__init__(plan)
         self.channels = tuple(c for c in ("point", "body") if c in plan.channel_names)
         self.quantities = self.model.negative_quantities
+
+    @property
+    def tally_dims(self):
+        return {f"{c}.{q}": ("level",) for c in self.channels for q in self.quantities}
 
     @property
     def estimates(self):
@@ -81,7 +85,7 @@ class Negative(Observable):
                 tally[key(f"{c}.{q}", di)].add(fractions[q])
 
     def finalize(self, total, blocks):
-        q = {"depth": Quantity(np.asarray(self.depths), "layers", "recorded depths")}
+        q, d = {"depth": self.depth_quantity()}, ("depth",)
         base = self.plan.baseline()["negative"]
         rows = []
         what = self.model.baseline_name()
@@ -97,12 +101,14 @@ class Negative(Observable):
                         ("stress" if name == "stress" else "leg force")
                     ds = f"{c}_{name}{suffix}"
                     q[ds] = Quantity(mean[:, j], "1", f"fraction of {noun}{cut} ({where})", err[:, j], n,
-                                     "standard error over realisations")
+                                     "standard error over realisations", d)
                     q[ds + "_clean"] = Quantity(bmean[:, j], "1", f"the same fraction for {what} "
                                                 f"({nb} realisation(s), the run's first ids)", berr[:, j], nb,
-                                                "standard error over realisations (0: one deterministic realisation)")
+                                                "standard error over realisations (0: one deterministic realisation)",
+                                                d)
                     q[ds + "_excess"] = Quantity(mean[:, j] - bmean[:, j], "1", f"excess over {what}",
-                                                 np.hypot(err[:, j], berr[:, j]), n, "standard errors in quadrature")
+                                                 np.hypot(err[:, j], berr[:, j]), n, "standard errors in quadrature",
+                                                 d)
                 label = f"{noun} ({c}) n={self.depths[-1]}"
                 rows.append(Row(label, mean[-1, 0], err[-1, 0], bmean[-1, 0], f"reference: {what}"))
                 rows.append(Row(f"  excess over {what}", mean[-1, 0] - bmean[-1, 0],
@@ -110,7 +116,7 @@ class Negative(Observable):
                 rows.append(Row(f"  below -{LEVELS[1]:.0%} of the mean", mean[-1, 2], err[-1, 2], bmean[-1, 2],
                                 f"reference: {what}"))
         attrs = {"negative_rtol": 1e-12, "levels": list(LEVELS)}
-        return Section(self.name, q, attrs, rows)
+        return self.section(q, attrs, rows)
 
     def headline(self, section):
         return [(f"{c}_{q}{s}", -1, math.nan) for c in self.channels for q in self.quantities for s in ("", "_10pc")]

@@ -20,7 +20,7 @@ from numba import njit
 
 from ..errors import SceneError
 from ..models.base import NEGATIVE_RTOL, negative_fraction
-from ..results import Quantity, Row, Section
+from ..results import Quantity, Row
 from ..stats import Extreme
 from ..theory.pile import osl_cell_averages, osl_profile
 from .base import Moments, Observable, jackknife_groups, key
@@ -71,6 +71,7 @@ class Profile(Observable):
         if scene.load.gravity == 0.0:
             raise SceneError("observables.profile: needs the pile's weight (set load.gravity = rho > 0)")
     PER_REALISATION = ("negative_fraction", "centre", "load", "surface_loss")
+    tally_dims = {**dict.fromkeys(PER_SITE, ("x",)), **dict.fromkeys(PER_REALISATION, ("scalar",))}
 
     def __init__(self, plan):
         super().__init__(plan)
@@ -192,53 +193,50 @@ class Profile(Observable):
         table, table_err = jackknife_groups(blocks, self.dip_table)
         dip_ref, peak_ref = self.exact_dip()
         centre_ref = self.exact_centre()
+        d, dx, se, jk = ("depth",), ("depth", "x"), "standard error over realisations", "jackknife over groups"
         q = {
-            "depth": Quantity(np.asarray(self.depths), "layers", "recorded depths (layer index n)"),
-            "z": Quantity(self.z, "length", "recorded depths below the apex, z = n dz"),
-            "x": Quantity(x, "length", "cell centres"),
+            "depth": self.depth_quantity(),
+            "z": Quantity(self.z, "1", "recorded depths below the apex, z = n dz", dims=d, scene_units="length"),
+            "x": Quantity(x, "1", "cell centres", dims=("x",), scene_units="length"),
             "xi": Quantity(xi, "1", "x/(c z) of each cell at each depth (the free surfaces are "
-                           "at +-1)"),
-            "szz": Quantity(szz, "stress", "mean vertical normal stress szz per cell (rows: "
-                            "depths)", szz_err, n, "standard error over realisations"),
-            "sxz": Quantity(sxz, "stress", "mean shear stress sxz per cell", sxz_err, n,
-                            "standard error over realisations"),
-            "szz_std": Quantity(szz_std, "stress", "fluctuations: standard deviation of szz "
-                                "over realisations"),
-            "sxz_std": Quantity(sxz_std, "stress", "fluctuations: standard deviation of sxz "
-                                "over realisations"),
-            "szz_exact": Quantity(ezz, "stress", f"closed form ({s.closure}, bare c0^2, mu) "
-                                  f"averaged over each cell"),
-            "sxz_exact": Quantity(exz, "stress", "closed-form sxz averaged over each cell"),
-            "l1_szz": Quantity(l1_zz, "1", "sum |<szz> - closed form| dx / (rho c z^2)"),
-            "l1_sxz": Quantity(l1_xz, "1", "sum |<sxz> - closed form| dx / (rho c z^2)"),
-            "centre": Quantity(per["centre"][1][:, 0], "stress", "szz(0, z): extrapolated to "
-                               "the axis from two cells each side", per["centre"][2][:, 0], n,
-                               "standard error over realisations"),
-            "centre_exact": Quantity(centre_ref, "stress", "closed-form szz(0, z)"),
-            "load": Quantity(per["load"][1][:, 0], "force per length", "base load sum_i szz_i "
-                             "dx", per["load"][2][:, 0], n, "standard error over realisations"),
-            "load_exact": Quantity(weight, "force per length", "rho c z^2, the weight of the "
-                                   "pile above depth z"),
-            "surface_loss": Quantity(per["surface_loss"][1][:, 0], "force per length",
+                           "at +-1)", dims=dx),
+            "szz": Quantity(szz, "1", "mean vertical normal stress szz per cell (rows: "
+                            "depths)", szz_err, n, se, dx, "stress"),
+            "sxz": Quantity(sxz, "1", "mean shear stress sxz per cell", sxz_err, n, se, dx, "stress"),
+            "szz_std": Quantity(szz_std, "1", "fluctuations: standard deviation of szz "
+                                "over realisations", dims=dx, scene_units="stress"),
+            "sxz_std": Quantity(sxz_std, "1", "fluctuations: standard deviation of sxz "
+                                "over realisations", dims=dx, scene_units="stress"),
+            "szz_exact": Quantity(ezz, "1", f"closed form ({s.closure}, bare c0^2, mu) "
+                                  f"averaged over each cell", dims=dx, scene_units="stress"),
+            "sxz_exact": Quantity(exz, "1", "closed-form sxz averaged over each cell", dims=dx, scene_units="stress"),
+            "l1_szz": Quantity(l1_zz, "1", "sum |<szz> - closed form| dx / (rho c z^2)", dims=d),
+            "l1_sxz": Quantity(l1_xz, "1", "sum |<sxz> - closed form| dx / (rho c z^2)", dims=d),
+            "centre": Quantity(per["centre"][1][:, 0], "1", "szz(0, z): extrapolated to "
+                               "the axis from two cells each side", per["centre"][2][:, 0], n, se, d, "stress"),
+            "centre_exact": Quantity(centre_ref, "1", "closed-form szz(0, z)", dims=d, scene_units="stress"),
+            "load": Quantity(per["load"][1][:, 0], "1", "base load sum_i szz_i "
+                             "dx", per["load"][2][:, 0], n, se, d, "force/length"),
+            "load_exact": Quantity(weight, "1", "rho c z^2, the weight of the "
+                                   "pile above depth z", dims=d, scene_units="force/length"),
+            "surface_loss": Quantity(per["surface_loss"][1][:, 0], "1",
                                      "weight removed at the free surfaces by the scheme (load + "
                                      "surface_loss = rho c z^2)", per["surface_loss"][2][:, 0],
-                                     n, "standard error over realisations"),
+                                     n, se, d, "force/length"),
             "dip": Quantity(table[:, 0], "1", "dip depth 1 - szz(0)/max_x <szz> (0: the "
-                            "maximum is on the axis)", table_err[:, 0], n, "jackknife over groups"),
-            "dip_exact": Quantity(np.full(nd, dip_ref), "1", "closed-form dip depth"),
+                            "maximum is on the axis)", table_err[:, 0], n, jk, d),
+            "dip_exact": Quantity(np.full(nd, dip_ref), "1", "closed-form dip depth", dims=d),
             "peak_xi": Quantity(table[:, 1], "1", "x/(c z) of the maximum of <szz> on x > 0 "
                                 "(a cell centre: the jackknife error is 0 when every "
                                 "leave-one-out mean peaks in the same cell)",
-                                table_err[:, 1], n, "jackknife over groups"),
+                                table_err[:, 1], n, jk, d),
             "peak_xi_exact": Quantity(np.full(nd, peak_ref), "1", "closed form: l+/c for mu < 0, "
-                                      "0 for mu > 0, NaN for the flat top (mu = 0)"),
-            "negative_frequency": Quantity(neg, "fraction", "frequency of negative szz in each "
-                                           "cell over realisations", neg_err, n,
-                                           "standard error over realisations"),
-            "negative_fraction": Quantity(per["negative_fraction"][1][:, 0], "fraction",
+                                      "0 for mu > 0, NaN for the flat top (mu = 0)", dims=d),
+            "negative_frequency": Quantity(neg, "1", "frequency of negative szz in each "
+                                           "cell over realisations", neg_err, n, se, dx),
+            "negative_fraction": Quantity(per["negative_fraction"][1][:, 0], "1",
                                           "fraction of the pile's base cells (|x| < c z) with "
-                                          "negative szz", per["negative_fraction"][2][:, 0], n,
-                                          "standard error over realisations"),
+                                          "negative szz", per["negative_fraction"][2][:, 0], n, se, d),
         }
         rows = []
         H = self.depths[-1]
@@ -264,17 +262,19 @@ class Profile(Observable):
                  "negative_rtol": NEGATIVE_RTOL}
         if s.noise > 0:
             czz, cxz = self.clean()
-            q["szz_clean"] = Quantity(czz, "stress", "the same scheme and grid without noise")
-            q["sxz_clean"] = Quantity(cxz, "stress", "sxz of the same scheme without noise")
+            q["szz_clean"] = Quantity(czz, "1", "the same scheme and grid without noise", dims=dx,
+                                      scene_units="stress")
+            q["sxz_clean"] = Quantity(cxz, "1", "sxz of the same scheme without noise", dims=dx,
+                                      scene_units="stress")
             diff = np.abs(szz - czz).sum(axis=1) * m.dx / weight
             with np.errstate(divide="ignore", invalid="ignore"):
                 zscore = np.where(szz_err > 0, np.abs(szz - czz) / szz_err, np.nan)
             zmax = np.array([np.nanmax(r) if np.isfinite(r).any() else np.nan for r in zscore])
-            q["l1_szz_clean"] = Quantity(diff, "1", "sum |<szz> - szz_clean| dx / (rho c z^2)")
+            q["l1_szz_clean"] = Quantity(diff, "1", "sum |<szz> - szz_clean| dx / (rho c z^2)", dims=d)
             q["clean_max_z"] = Quantity(zmax, "1", "largest |<szz> - szz_clean| / stderr over "
-                                        "the cells")
+                                        "the cells", dims=d)
             centre_clean = centre_value(czz, m.centre)
-            q["centre_clean"] = Quantity(centre_clean, "stress", "szz(0) without noise")
+            q["centre_clean"] = Quantity(centre_clean, "1", "szz(0) without noise", dims=d, scene_units="stress")
             rows.append(Row(f"szz(0)/(rho z) without noise n={H}", centre_clean[-1] / rz,
                             note="same scheme and grid, noise off"))
             rows.append(Row(f"L1 |<szz> - no-noise|/(rho c z^2) n={H}", diff[-1],
@@ -288,7 +288,7 @@ class Profile(Observable):
             rows.append(Row(f"negative szz frequency on the axis n={H}", float(neg[-1, axis].mean()),
                             float(np.sqrt((neg_err[-1, axis] ** 2).mean())),
                             note="the two cells at x = +-dx/2"))
-        return Section(self.name, q, attrs, rows)
+        return self.section(q, attrs, rows, coords=("z", "xi"))
 
 
     def headline(self, section):
@@ -298,6 +298,8 @@ class Profile(Observable):
 
 class PileDiagnostics(Diagnostics):
     """E7 for a pile: sum_i szz_i dx + surface_loss = rho c z^2 per realisation, to round-off."""
+
+    tally_dims = {"conservation": ("channel",), "surface_loss": ("channel",)}
 
     def new_tally(self):
         t = {}
@@ -329,14 +331,15 @@ class PileDiagnostics(Diagnostics):
         worst = np.stack([total[key("conservation", di)].values for di in range(nd)])
         lost = np.stack([total[key("surface_loss", di)].values for di in range(nd)])
         cols = ", ".join(self.channels)
-        q = {"depth": Quantity(np.asarray(self.depths), "layers", "recorded depths"),
+        dc = ("depth", "channel")
+        q = {**self.axes(),
              "conservation": Quantity(worst, "1", "worst relative error of sum_i szz_i dx + "
                                       "surface_loss = rho c z^2 over realisations (rows: depths, "
-                                      f"columns: channels {cols})"),
+                                      f"columns: channels {cols})", dims=dc),
              "surface_loss": Quantity(lost, "1", "largest weight removed at the free surfaces, "
-                                      "relative to rho c z^2, over realisations")}
+                                      "relative to rho c z^2, over realisations", dims=dc)}
         rows = [Row("conservation (E7): worst relative error", float(worst.max()),
                     note="load + surface loss = rho c z^2; round-off ~1e-15"),
                 Row("surface loss / (rho c z^2): worst", float(lost.max()),
                     note="O(dx): the scheme's smearing past the free surfaces")]
-        return Section(self.name, q, {"channels": list(self.channels)}, rows)
+        return self.section(q, {"channels": list(self.channels)}, rows)

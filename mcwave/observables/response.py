@@ -36,7 +36,7 @@ import numpy as np
 
 from .. import peaks
 from ..errors import SceneError
-from ..results import Quantity, Row, Section
+from ..results import Quantity, Row
 from .base import Moments, Observable, jackknife_groups, key
 
 SNR_BURIED = 3.0
@@ -58,6 +58,7 @@ class Response(Observable):
     name = "response"
     reads = ("point",)
     baseline = True
+    tally_dims = {"G": ("x",), "J": ("scalar",)}
 
     @classmethod
     def check(cls, scene):
@@ -172,11 +173,12 @@ class Response(Observable):
         x = (np.arange(m.L) - m.centre) * m.dx
         z = np.asarray(self.depths, dtype=np.float64) * m.dz
         q = {
-            "x": Quantity(x, "length", "horizontal position of each site"),
-            "depth": Quantity(np.asarray(self.depths), "layers", "recorded depths (layer index n)"),
-            "z": Quantity(z, "length", "recorded depths, z = n dz"),
-            "G": Quantity(mean, "1/length", "averaged response <G(x, z)> per unit point load, per "
-                          "site (rows: recorded depths)", err, n, "standard error over realisations"),
+            "x": Quantity(x, "1", "horizontal position of each site", dims=("x",), scene_units="length"),
+            "depth": self.depth_quantity(),
+            "z": Quantity(z, "1", "recorded depths, z = n dz", dims=("depth",), scene_units="length"),
+            "G": Quantity(mean, "1", "averaged response <G(x, z)> per unit point load, per "
+                          "site (rows: recorded depths)", err, n, "standard error over realisations",
+                          ("depth", "x"), "1/length"),
         }
         spread = np.sqrt(np.nansum(err**2, axis=1) * n)
         with np.errstate(divide="ignore", invalid="ignore"):   # no noise: infinite SNR
@@ -184,10 +186,10 @@ class Response(Observable):
         rate = growth_rate(self.depths, spread)
         buried = bool(not snr[-1] >= SNR_BURIED)
         q["spread"] = Quantity(spread, "1", "rms size of single responses' deviation from the mean, "
-                               "sqrt(sum_i var G_i), per depth")
-        q["snr"] = Quantity(snr, "1", "signal to noise of the mean response, ||<G>|| / ||stderr||")
-        q["variance_growth_rate"] = Quantity(np.array([rate]), "1/layer",
-                                             "slope of log(spread^2) against depth (parametric growth)")
+                               "sqrt(sum_i var G_i), per depth", dims=("depth",))
+        q["snr"] = Quantity(snr, "1", "signal to noise of the mean response, ||<G>|| / ||stderr||", dims=("depth",))
+        q["variance_growth_rate"] = Quantity(np.float64(rate), "1", "slope of log(spread^2) against depth "
+                                             "in layers (parametric growth per layer)")
         rows = [Row(f"SNR of <G> n={self.depths[-1]}", snr[-1],
                     note="BURIED IN NOISE: the mean is not resolved" if buried else "")]
         if np.isfinite(rate) and rate > 1e-3:
@@ -201,15 +203,16 @@ class Response(Observable):
             self._finalize_rays(total, blocks, q, rows, attrs, base, buried, exact)
         else:
             self._finalize_central(blocks, q, rows, n, base, exact)
-        return Section(self.name, q, attrs, rows)
+        return self.section(q, attrs, rows, coords=("z", "window_start", "window_end"))
 
     def _finalize_central(self, blocks, q, rows, n, base, exact):
         table, table_err = jackknife_groups(blocks, self.peak_table)
         ref = self.peak_table(base)
         q["peak_centre"] = _col(table, table_err, 0, n, "centroid of the response")
         q["width"] = _col(table, table_err, 1, n, "rms width of the response")
-        q["width_clean"] = Quantity(ref[:, 1], "length", "rms width of the same scheme's response without "
-                                    "disorder" + (" (the exact mean, E4)" if exact else ""))
+        q["width_clean"] = Quantity(ref[:, 1], "1", "rms width of the same scheme's response without "
+                                    "disorder" + (" (the exact mean, E4)" if exact else ""), dims=("depth",),
+                                    scene_units="length")
         what = self.model.baseline_name() + (", exact" if exact else "")
         rows.append(Row(f"response width^2 at n={self.depths[-1]}", table[-1, 1] ** 2,
                         2 * table[-1, 1] * table_err[-1, 1],
@@ -247,19 +250,20 @@ class Response(Observable):
         if buried:       # every window's c_R too
             val["windows"], err["windows"] = (np.full_like(val["windows"], np.nan),) * 2
             attrs["c_R_windows_note"] = c_refused
-        q["c_R"] = Quantity(val["c_R"], "1", f"renormalised ray speed (horizontal length per unit depth) "
-                            f"from the growth of the second moment of <G> ({c_note})", err["c_R"], n,
+        q["c_R"] = Quantity(val["c_R"][0], "1", f"renormalised ray speed (horizontal length per unit depth) "
+                            f"from the growth of the second moment of <G> ({c_note})", err["c_R"][0], n,
                             "jackknife over groups")
         q["c_R_windows"] = Quantity(val["windows"], "1", "c_R from second moments on each window "
                                     "(window_start, window_end] of recorded depths", err["windows"], n,
-                                    "jackknife over groups")
-        q["window_start"] = Quantity(np.array([w[0] for w in self.windows]), "layers", "depth a of each window "
-                                     "(a, b]: the layers a .. b-1 are averaged")
-        q["window_end"] = Quantity(np.array([w[1] for w in self.windows]), "layers", "depth b of each window (a, b]")
-        q["c0"] = Quantity(np.array([m.c0]), "1", "bare ray speed of the model (horizontal length per unit depth)")
+                                    "jackknife over groups", ("window",))
+        q["window_start"] = Quantity(np.array([w[0] for w in self.windows]), "1", "depth a of each window "
+                                     "(a, b]: the layers a .. b-1 are averaged", dims=("window",))
+        q["window_end"] = Quantity(np.array([w[1] for w in self.windows]), "1", "depth b of each window (a, b]",
+                                   dims=("window",))
+        q["c0"] = Quantity(np.float64(m.c0), "1", "bare ray speed of the model (horizontal length per unit depth)")
         q["resolved"] = Quantity(resolved, "1", f"peaks resolved at this depth: separation >= {RESOLVED_WIDTHS:g} "
                                  "widths, predicted from the baseline (no disorder) widened by the disorder's "
-                                 "broadening")
+                                 "broadening", dims=("depth",))
         for j, (name, what) in enumerate((("peak_right", "position of the right peak"),
                                           ("peak_left", "position of the left peak"),
                                           ("width_right", "Gaussian width of the right peak"),
@@ -268,16 +272,18 @@ class Response(Observable):
         peak_note = self._peak_note(use, resolved, failed, buried)
         refused = peak_note.startswith("REFUSED")
         ps, ps_err = (val["peak_speed"], err["peak_speed"]) if not refused else (np.array([np.nan]),) * 2
-        q["peak_speed"] = Quantity(ps, "1", "ray speed from the peaks: slope of the half peak separation "
-                                   "against depth over the resolved depths", ps_err, n, "jackknife over groups")
+        q["peak_speed"] = Quantity(ps[0], "1", "ray speed from the peaks: slope of the half peak separation "
+                                   "against depth over the resolved depths", ps_err[0], n, "jackknife over groups")
         attrs["peak_speed_depths"] = [int(self.depths[i]) for i in use]
         attrs["peak_speed_note"] = peak_note
         ref_speed = peaks.ray_speed(np.asarray(self.depths, float)[use] * m.dz, 0.5 * (ref[use, 0] - ref[use, 1]))
-        q["G_clean"] = Quantity(self._profiles(base), "1/length", "the same scheme and load without disorder "
-                                "(the baseline" + (", equal to the exact mean)" if exact else ")"))
-        q["peak_speed_clean"] = Quantity(np.array([ref_speed]), "1", "peak speed of the baseline, same depths")
-        q["width_clean"] = Quantity(np.where(resolved, 0.5 * (ref[:, 2] + ref[:, 3]), np.nan), "length",
-                                    "mean Gaussian width of the baseline's peaks (NaN where not resolved)")
+        q["G_clean"] = Quantity(self._profiles(base), "1", "the same scheme and load without disorder "
+                                "(the baseline" + (", equal to the exact mean)" if exact else ")"),
+                                dims=("depth", "x"), scene_units="1/length")
+        q["peak_speed_clean"] = Quantity(np.float64(ref_speed), "1", "peak speed of the baseline, same depths")
+        q["width_clean"] = Quantity(np.where(resolved, 0.5 * (ref[:, 2] + ref[:, 3]), np.nan), "1",
+                                    "mean Gaussian width of the baseline's peaks (NaN where not resolved)",
+                                    dims=("depth",), scene_units="length")
         what = m.baseline_name() + (", exact" if exact else "")
         ok = bool(head) and not c_refused
         rows.append(Row(f"c_R ({c_note})" if ok else "c_R (second moments)", val["c_R"][0], err["c_R"][0],
@@ -318,7 +324,7 @@ class Response(Observable):
         if not self.model.has_rays:
             return [("width", -1, float(q["width_clean"].data[-1]) if exact else math.nan)]
         out = [("c_R", 0, self.model.c0 if exact else math.nan),
-               ("peak_speed", 0, float(q["peak_speed_clean"].data[0]) if exact else math.nan)]
+               ("peak_speed", 0, float(q["peak_speed_clean"].data) if exact else math.nan)]
         used = section.attrs["peak_speed_depths"]
         if used:                        # the deepest depth whose peaks were fitted
             i = list(self.depths).index(used[-1])
@@ -356,5 +362,5 @@ class Response(Observable):
 
 
 def _col(table, err, j, n, description):
-    return Quantity(table[:, j], "length", description + " at each recorded depth",
-                    err[:, j], n, "jackknife over groups")
+    return Quantity(table[:, j], "1", description + " at each recorded depth",
+                    err[:, j], n, "jackknife over groups", ("depth",), "length")
