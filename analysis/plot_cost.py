@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 def statistical(f, ax):
     g = f["statistical"]
     t = g["core_seconds"][()]
-    names = [n.decode() if isinstance(n, bytes) else n for n in g["quantities"][()]]
+    names = list(g["quantity"].asstr()[()])
     values = g["value"][()]
     for i, name in enumerate(names):
         rel = g["stderr"][i] / abs(values[i]) if values[i] != 0 else g["stderr"][i]
@@ -36,7 +36,7 @@ def statistical(f, ax):
 def grid(f):
     """One panel per quantity: each grid's estimate against h, with the continuum value."""
     d = f["discretisation"]
-    h = 1.0 / d["levels"][()]
+    h = 1.0 / d["level"][()]
     names = [n for n, q in d.items() if isinstance(q, h5py.Group)]
     fig, axes = plt.subplots(1, len(names), figsize=(5 * len(names), 4), squeeze=False)
     for ax, name in zip(axes[0], names):

@@ -50,7 +50,7 @@ def _parser():
     r.add_argument("--checkpoint-every", type=float, metavar="S",
                    help="write the result file every S seconds while running (default: the scene's "
                         "run.checkpoint_every, 60 s)")
-    s = sub.add_parser("show", help="print a readable summary of a result file")
+    s = sub.add_parser("show", help="print a readable summary of a file mcwave wrote (run, check, coverage, cost)")
     s.add_argument("file")
     for name, text in TOOLS.items():
         sub.add_parser(name, help=text, add_help=False)
@@ -140,12 +140,13 @@ def _say(message):
 
 
 def _show(path):
-    """Print the summary of a result file. Only a readable regular file is opened (a
-    directory, FIFO or device is refused unopened); a reader that closes the pipe early
-    (`mcwave show FILE | head`) ends it quietly."""
+    """Print the summary of a file mcwave wrote (a run's result, a check, coverage or cost
+    file). Only a readable regular file is opened (a directory, FIFO or device is refused
+    unopened); a reader that closes the pipe early (`mcwave show FILE | head`) ends it
+    quietly."""
     import stat
 
-    from .store import open_result
+    from .store import FILE_FORMATS, open_result
     from .summary import describe_file
 
     try:
@@ -157,7 +158,7 @@ def _show(path):
         raise RunError(f"{path}: not a result file ({what})")
     if not os.access(path, os.R_OK):
         raise RunError(f"{path}: cannot read result file (permission denied)")
-    with open_result(path) as f:
+    with open_result(path, FILE_FORMATS) as f:
         text = describe_file(f)
     try:
         print(text)

@@ -25,7 +25,6 @@ import os
 import time
 import tomllib
 
-import h5py
 import numpy as np
 
 from . import signals, tomlw
@@ -35,7 +34,7 @@ from .observables.base import jackknife_groups
 from .plan import prepare
 from .runner import run_scene
 from .scene import load_scene, parse_scene
-from .store import check_writable, provenance, write_h5
+from .store import Var, check_writable, provenance, read_table, write_group, write_h5, write_table
 
 LEVELS = (1, 2, 4)
 MAX_COST_GROUPS = 1024   # cost runs one block per jackknife group, up to this many groups
@@ -228,7 +227,7 @@ def main(args, comm):
         rep["table"] = _table(rep, eps_list)
         rep["wall_s"] = time.perf_counter() - t0
         _write(out, scene, rep, comm.Get_size())
-        print(report_text(scene, rep))
+        print(report_text(scene.source, scene.kind, rep))
         print(f"\n-> {out}")
     return 0
 
@@ -240,7 +239,7 @@ def _statistics(plan, result, sections):
     n, errs, m = statistical_curves(plan, result, sections, qs)
     rates = [fit_rate(n, errs[i], m) for i in range(len(qs))]
     vals = [pick(sections, q) for q in qs]
-    return {"quantities": qs, "n": n, "errs": errs, "rates": rates, "values": vals,
+    return {"quantities": qs, "labels": [label(q) for q in qs], "n": n, "errs": errs, "rates": rates, "values": vals,
             "core_s_per_realisation": core_s, "realisations": t["realisations"], "n_ranks": result.n_ranks}
 
 
@@ -293,14 +292,14 @@ def _table(rep, eps_list):
     return rows
 
 
-def report_text(scene, rep):
-    lines = [f"what accuracy costs: {scene.source} ({scene.kind}), {rep['realisations']} realisations "
+def report_text(source, kind, rep):
+    """The report of `mcwave cost` (and of `mcwave show` on its file, from read_report)."""
+    lines = [f"what accuracy costs: {source} ({kind}), {rep['realisations']} realisations "
              f"on {rep['n_ranks']} rank(s), {rep['core_s_per_realisation']:.3g} core-s per realisation",
              "", "statistical error against realisations (scatter of independent estimates from sets of blocks)"]
     lines.append(f"  {'quantity':34s} {'value':>12s} {'stderr':>10s} {'rate (N^r)':>14s}")
-    for i, q in enumerate(rep["quantities"]):
-        (v, e), (r, re) = rep["values"][i], rep["rates"][i]
-        lines.append(f"  {label(q):34s} {v:12.6g} {e:10.3g} {r:8.3f} +- {re:.2f}")
+    for name, (v, e), (r, re) in zip(rep["labels"], rep["values"], rep["rates"]):
+        lines.append(f"  {name:34s} {v:12.6g} {e:10.3g} {r:8.3f} +- {re:.2f}")
     disc = rep.get("disc")
     if disc:
         lines += ["", f"discretisation error (grid x{disc['levels']}, same medium, paired jackknife)"]
@@ -324,37 +323,85 @@ def report_text(scene, rep):
     return "\n".join(lines)
 
 
+FORMAT, FORMAT_VERSION = "mcwave-cost", 2    # 2: netCDF-4 dimensions (store.write_group), quantity, level
+TABLE_COLUMNS = (("quantity", "str"), ("eps", "f8"), ("grid", "f8"), ("realisations", "f8"),
+                 ("core_seconds", "f8"), ("note", "str"))
+
+
 def _write(path, scene, rep, n_ranks):
     write_h5(path, lambda f: _fill(f, scene, rep, n_ranks), key="--output")
 
 
 def _fill(f, scene, rep, n_ranks):
-    f.attrs.update({"format": "mcwave-cost", "scene_source": scene.source, "model": scene.kind,
-                    "core_s_per_realisation": rep["core_s_per_realisation"], "wall_s": rep["wall_s"]})
+    f.attrs.update({"format": FORMAT, "format_version": FORMAT_VERSION, "scene_source": scene.source,
+                    "model": scene.kind, "core_s_per_realisation": rep["core_s_per_realisation"],
+                    "realisations": rep["realisations"], "wall_s": rep["wall_s"]})
     f.attrs.update(provenance(n_ranks))
     f.create_dataset("scene", data=scene.text)
-    g = f.create_group("statistical")
-    g.create_dataset("realisations", data=rep["n"])
-    g.create_dataset("core_seconds", data=rep["n"] * rep["core_s_per_realisation"])
-    names = [label(q) for q in rep["quantities"]]
-    g.create_dataset("quantities", data=np.array(names, dtype=h5py.string_dtype()))
-    g.create_dataset("stderr", data=rep["errs"])
-    g.create_dataset("rate", data=np.array([r for r, _ in rep["rates"]]))
-    g.create_dataset("rate_stderr", data=np.array([e for _, e in rep["rates"]]))
-    g.create_dataset("value", data=np.array([v for v, _ in rep["values"]]))
+    q, n, one = ("quantity",), ("realisations",), {"units": "1"}
+    write_group(f.create_group("statistical"), {
+        "quantity": Var(np.array(rep["labels"], dtype=object), q, {"description": "observable.name[depth]"}),
+        "realisations": Var(rep["n"], n, {**one, "description": "realisations behind each error"}),
+        "core_seconds": Var(rep["n"] * rep["core_s_per_realisation"], n,
+                            {"units": "s", "description": "core-seconds those realisations cost"}),
+        "stderr": Var(rep["errs"], q + n, {"description": "scatter of independent estimates from that many "
+                                                          "realisations (last: the run's own jackknife error)"}),
+        "rate": Var(np.array([r for r, _ in rep["rates"]]), q, {**one, "description": "fitted error ~ N^rate"}),
+        "rate_stderr": Var(np.array([e for _, e in rep["rates"]]), q, {**one, "description": "standard error of rate"}),
+        "value": Var(np.array([v for v, _ in rep["values"]]), q, {"description": "the estimate on every realisation"}),
+    }, coords=("core_seconds",))
     disc = rep.get("disc")
     if disc:
-        d = f.create_group("discretisation")
-        d.create_dataset("levels", data=np.array(disc["levels"]))
-        d.create_dataset("core_s_per_realisation", data=np.array(disc["core_s_per_realisation"]))
+        d = f.create_group("discretisation", track_order=True)
+        write_group(d, {"level": Var(np.array(disc["levels"]), ("level",),
+                                     {**one, "description": "grid refinement f: dx/f"}),
+                        "core_s_per_realisation": Var(np.array(disc["core_s_per_realisation"]), ("level",),
+                                                      {"units": "s", "description": "core-seconds per realisation"})})
         for name, x in disc["quantities"].items():
             qg = d.create_group(name)
-            for k in ("values", "stderr", "diffs", "diff_stderr"):
-                qg.create_dataset(k, data=np.array(x[k]))
+            out = {k: Var(np.array(x[k]), ("level",), {"description": what}) for k, what in
+                   (("values", "the estimate on each grid"), ("stderr", "its standard error"))}
+            out.update({k: Var(np.array(x[k]), ("step",), {"description": what}) for k, what in
+                        (("diffs", "Q(f) - Q(2f), paired over the groups the grids share"),
+                         ("diff_stderr", "standard error of diffs"))})
             if x["richardson"]:
                 p, qi, errs, measured = x["richardson"]
                 qg.attrs.update({"order": p, "order_measured": measured, "continuum": qi})
-                qg.create_dataset("grid_error", data=np.array(errs))
-    dt = np.dtype([("quantity", h5py.string_dtype()), ("eps", "f8"), ("grid", "f8"),
-                   ("realisations", "f8"), ("core_seconds", "f8"), ("note", h5py.string_dtype())])
-    f.create_dataset("table", data=np.array(rep["table"], dtype=dt))
+                out["grid_error"] = Var(np.array(errs), ("level",), {"description": "Q(f) - continuum"})
+            write_group(qg, out)
+    write_table(f, "table", TABLE_COLUMNS, rep["table"], "relative error eps: grid, realisations and core-seconds")
+
+
+def read_report(f):
+    """The report dict of a cost file (what report_text prints), with its scene's source and kind."""
+    g = f["statistical"]
+    rep = {"labels": list(g["quantity"].asstr()[()]), "n": g["realisations"][()],
+           "values": list(zip(g["value"][()], g["stderr"][()][:, -1])),
+           "rates": list(zip(g["rate"][()], g["rate_stderr"][()])),
+           "core_s_per_realisation": float(f.attrs["core_s_per_realisation"]),
+           "realisations": int(f.attrs["realisations"]), "n_ranks": int(f.attrs["n_ranks"]),
+           "table": [tuple(r[c] for c, _ in TABLE_COLUMNS) for r in read_table(f["table"])]}
+    if "discretisation" in f:
+        d = f["discretisation"]
+        rep["disc"] = {"levels": [int(v) for v in d["level"][()]],
+                       "core_s_per_realisation": list(d["core_s_per_realisation"][()]), "quantities": {}}
+        for name, qg in d.items():
+            if not hasattr(qg, "items"):
+                continue
+            x = {k: list(qg[k][()]) for k in ("values", "stderr", "diffs", "diff_stderr")}
+            a = qg.attrs
+            x["richardson"] = ((float(a["order"]), float(a["continuum"]), list(qg["grid_error"][()]),
+                                bool(a["order_measured"])) if "order" in a else None)
+            rep["disc"]["quantities"][name] = x
+    return rep
+
+
+def describe(f):
+    """What `mcwave show` prints for a cost file: the report as `mcwave cost` printed it."""
+    from .summary import file_header, printable, shown, variable_lines
+
+    a = f.attrs
+    text = report_text(shown(a["scene_source"]), shown(a["model"]), read_report(f))
+    return "\n".join(file_header(f, f"mcwave cost file (format_version {shown(a.get('format_version', 1))})")
+                     + [""] + [printable(line) for line in text.split("\n")] + ["", "datasets:"]
+                     + [line for n in ("statistical", "discretisation") if n in f for line in variable_lines(f[n])])

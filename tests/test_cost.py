@@ -89,14 +89,14 @@ def test_cost_end_to_end(tmp_path, monkeypatch):
     args = p.parse_args(["w.toml", "--output", "c.h5"])
     assert cost.main(args, MPI.COMM_WORLD) == 0
     with h5py.File("c.h5") as f:
-        names = [n.decode() for n in f["statistical/quantities"][()]]
+        names = list(f["statistical/quantity"].asstr()[()])
         i = names.index("response.c_R")
         rate, rate_err = f["statistical/rate"][i], f["statistical/rate_stderr"][i]
         assert abs(rate + 0.5) < 3 * rate_err
         q = f["discretisation/response.c_R"]
         # the grids share the medium, so their difference is more precise than independent runs
         assert q["diff_stderr"][0] < 0.9 * np.hypot(q["stderr"][0], q["stderr"][1])
-        assert f["table"].shape[0] > 0
+        assert f["table/quantity"].shape[0] > 0
     r = subprocess.run([sys.executable, os.path.join(os.path.dirname(__file__), "..", "analysis", "plot_cost.py"),
                         "c.h5", "--out", str(tmp_path / "png")], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr

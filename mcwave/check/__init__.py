@@ -74,8 +74,12 @@ from .core import (  # noqa: F401
     z_score,
 )
 from .lattice import (  # noqa: F401
+    CORRELATION_DIMS,
     MIN_BIN_COUNT,
     MIN_BINS,
+    NEGATIVE_DIMS,
+    QMODEL_DIMS,
+    THREELEG_DIMS,
     _analyse_correlation,
     _analyse_negative,
     _analyse_qmodel,
@@ -90,6 +94,10 @@ from .lattice import (  # noqa: F401
 )
 from .report import read_table, report, write_check  # noqa: F401
 from .wave import (
+    CR_BLOCK_DIMS,
+    CR_FROZEN_DIMS,
+    PEAKS_DIMS,
+    WHITE_DIMS,
     _analyse_cR_block,
     _analyse_cR_frozen,
     _analyse_peaks,
@@ -104,17 +112,20 @@ EXIT_DISAGREES = 4   # a check row disagrees with its theory
 
 SUITE = [
     Check("cR_frozen", "c_R/c0 against eps, frozen noise (second moments; homogenised and second order)",
-          _scenes_cR_frozen, _analyse_cR_frozen),
+          _scenes_cR_frozen, _analyse_cR_frozen, CR_FROZEN_DIMS, ("eps",)),
     Check("cR_block", "c_R/c0 against eps, block noise (second moments; second order on the grid)",
-          _scenes_cR_block, _analyse_cR_block),
-    Check("white", "white-in-time noise: c_R = c0 (E9)", _scenes_white, _analyse_white),
-    Check("threeleg", "three-leg lattice, random p: c_R = c0(<p>) (E5, E6)", _scenes_threeleg, _analyse_threeleg),
+          _scenes_cR_block, _analyse_cR_block, CR_BLOCK_DIMS, ("eps", "tau")),
+    Check("white", "white-in-time noise: c_R = c0 (E9)", _scenes_white, _analyse_white, WHITE_DIMS),
+    Check("threeleg", "three-leg lattice, random p: c_R = c0(<p>) (E5, E6)", _scenes_threeleg, _analyse_threeleg,
+          THREELEG_DIMS),
     Check("peaks", "ray peaks and their broadening against the same scheme without noise",
-          _scenes_peaks, _analyse_peaks),
+          _scenes_peaks, _analyse_peaks, PEAKS_DIMS),
     Check("correlation", "correlation side peak; none in the q-model (E11, E12)",
-          _scenes_correlation, _analyse_correlation),
-    Check("qmodel", "q-model P(v), <v^2>, beta, response (E1, E3, E4)", _scenes_qmodel, _analyse_qmodel),
-    Check("negative", "negative-force frequency against disorder (no theory)", _scenes_negative, _analyse_negative),
+          _scenes_correlation, _analyse_correlation, CORRELATION_DIMS),
+    Check("qmodel", "q-model P(v), <v^2>, beta, response (E1, E3, E4)", _scenes_qmodel, _analyse_qmodel,
+          QMODEL_DIMS),
+    Check("negative", "negative-force frequency against disorder (no theory)", _scenes_negative, _analyse_negative,
+          NEGATIVE_DIMS, ("p_M",)),
 ]
 
 

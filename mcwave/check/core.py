@@ -17,7 +17,7 @@ from ..theory.rays import TRUNCATION_FRACTION  # noqa: F401  (a truncated theory
 Z_AGREE = 3.0
 AGREES, DISAGREES, OUTSIDE, MEASURED = "agrees", "disagrees", "outside range", "measured"
 FORMAT = "mcwave-check"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2        # 2: netCDF-4 dimensions (store.write_group), /table a group of columns
 FULL_FACTOR = 16          # full suite: realisations x FULL_FACTOR
 
 
@@ -219,13 +219,22 @@ class Run:
 
 @dataclass
 class Check:
-    """A named check: its scenes for a mode, and the analysis of their runs (root)."""
+    """A named check: its scenes for a mode, and the analysis of their runs (root); `dims`
+    names the axes of the arrays its analysis returns (the check file's dimensions, the
+    same at every level of its data), `coords` those arrays that are coordinates of
+    another axis (eps of a sweep's points)."""
 
     name: str
     title: str
     scenes: object           # callable(mode) -> [(label, template, changes)]
-    analyse: object          # callable(runs {label: Run}, mode) -> (rows, {name: array})
-    data: dict = field(default_factory=dict)
+    analyse: object          # callable(runs {label: Run}, mode) -> (rows, {name: array | {name: array}})
+    dims: dict = field(default_factory=dict)
+    coords: tuple = ()
+
+
+def dims_table(spec):
+    """Check.dims from {dims: "name name ..."}: every named array has those dims."""
+    return {name: tuple(dims) for dims, names in spec.items() for name in names.split()}
 
 
 

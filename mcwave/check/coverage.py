@@ -139,25 +139,45 @@ def report(results, seeds, times, total):
     return "\n".join(lines)
 
 
-def write(path, results, seeds, times, total, n_ranks):
+FORMAT, FORMAT_VERSION = "mcwave-coverage", 2    # 2: netCDF-4 dimensions (store.write_group)
+STATS = ("ratio", "ratio_se", "mean", "mean_se", "exact", "bias_z", "verdict", "reason")
 
-    from ..store import provenance, write_h5
+
+def write(path, results, seeds, times, total, n_ranks):
+    """The coverage file: per scene a group with the `seed` coordinate, and per quantity
+    a group of its estimate and quoted error over the seeds, its statistics as attributes."""
+    from ..store import Var, provenance, write_group, write_h5
 
     def fill(f):
-        f.attrs.update({"format": "mcwave-coverage", "seeds": seeds, "first_seed": FIRST_SEED,
-                        "ratio_range": list(RATIO_RANGE), "z_bias": Z_BIAS, "wall_s": total})
+        f.attrs.update({"format": FORMAT, "format_version": FORMAT_VERSION, "seeds": seeds,
+                        "first_seed": FIRST_SEED, "ratio_range": list(RATIO_RANGE), "z_bias": Z_BIAS,
+                        "wall_s": total})
         f.attrs.update(provenance(n_ranks))
         for scene, qs in results.items():
-            g = f.create_group(scene)
+            g = f.create_group(scene, track_order=True)
             g.attrs["wall_s"] = times[scene]
+            write_group(g, {"seed": Var(FIRST_SEED + np.arange(seeds), ("seed",),
+                                        {"description": "ensemble.seed of each run"})})
             for label, r in qs.items():
                 d = g.create_group(label.replace("/", "_"))
-                d.create_dataset("values", data=np.asarray(r["values"]))
-                d.create_dataset("stderr", data=np.asarray(r["errors"]))
-                d.attrs.update({k: r[k] for k in ("ratio", "ratio_se", "mean", "mean_se", "exact", "bias_z",
-                                                  "verdict", "reason")})
+                write_group(d, {"values": Var(np.asarray(r["values"]), ("seed",), {"description": "the estimate"}),
+                                "stderr": Var(np.asarray(r["errors"]), ("seed",),
+                                              {"description": "the standard error the run quotes"})})
+                d.attrs.update({k: r[k] for k in STATS})
     write_h5(path, fill, key="--output")
     return path
+
+
+def describe(f):
+    """What `mcwave show` prints for a coverage file: the table as the coverage run printed it."""
+    from ..summary import file_header, shown, shown_rows
+
+    a = f.attrs
+    results = {shown(scene): {shown(label): shown_rows([dict(d.attrs)])[0] for label, d in g.items()
+                              if hasattr(d, "items")} for scene, g in f.items()}
+    times = {shown(scene): float(g.attrs["wall_s"]) for scene, g in f.items()}
+    return "\n".join(file_header(f, f"mcwave coverage file (format_version {shown(a.get('format_version', 1))})")
+                     + ["", report(results, int(a["seeds"]), times, float(a["wall_s"]))])
 
 
 def main(args, comm):

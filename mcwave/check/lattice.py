@@ -16,11 +16,24 @@ from .core import (
     _fake,
     _obs,
     _section,
+    dims_table,
     jackknife,
     look_elsewhere_z,
     ray_speeds,
     resolved_depths,
 )
+from .wave import WINDOWS
+
+THREELEG_DIMS = dims_table({("depth",): "depth", ("x",): "x G G_se G_pure", ("window",): "window_c window_c_se",
+                            **WINDOWS})
+CORRELATION_DIMS = dims_table({("D",): "D", ("depth", "D"): "C C_se C_pred",
+                               ("depth",): "depth side side_se side_pred side_bare"})
+QMODEL_DIMS = dims_table({("depth",): "depth v2 v2_se v2_exact beta beta_se", ("edge",): "edges",
+                          ("depth", "bin"): "P P_se",
+                          ("bin",): "P_richardson P_richardson_se P_residual P_limit_binned P_limit bins_used",
+                          ("curve_depth",): "curve_depth curve_v2"})
+NEGATIVE_DIMS = dims_table({("point",): "p_M point_legs point_legs_se body_legs body_legs_se body_stress "
+                                        "body_stress_se"})
 
 # ---- three-leg lattice, E5/E6
 
@@ -47,8 +60,8 @@ def _analyse_threeleg(runs, mode):
     use, note = resolved_depths(run)
     q = _section(run.sections, "response").quantities
     depths = ", ".join(str(plan.depths[i]) for i in use)
-    rows.append(Row("threeleg", f"peak speed (depths {depths}), {tag}", float(q["peak_speed"].data[0]),
-                    float(q["peak_speed"].stderr[0]), float(resp.peak_speed(_fake("G", pure), use)),
+    rows.append(Row("threeleg", f"peak speed (depths {depths}), {tag}", float(q["peak_speed"].data[()]),
+                    float(q["peak_speed"].stderr[()]), float(resp.peak_speed(_fake("G", pure), use)),
                     "E6: pure lattice at <p>, same estimator", valid=ok and not note, reason=why or note,
                     scene="threeleg_cR"))
     i2 = (np.arange(m.L) - m.centre).astype(float) ** 2

@@ -4,7 +4,7 @@ import math
 import numpy as np
 
 from ..errors import RunError
-from ..summary import aligned, fmt
+from ..summary import aligned, fmt, shown_rows
 from .core import AGREES, DISAGREES, FORMAT, FORMAT_VERSION, MEASURED, OUTSIDE, TRUNCATION_FRACTION, Z_AGREE
 
 
@@ -52,39 +52,44 @@ def report(rows, timing, total, mode, n_ranks):
     return "\n".join(out)
 
 
-def _write_tree(g, d):
+TABLE_COLUMNS = (("check", "str"), ("quantity", "str"), ("theory", "str"), ("prediction", "f8"),
+                 ("se_theory", "f8"), ("measured", "f8"), ("stderr", "f8"), ("z", "f8"), ("verdict", "str"),
+                 ("reason", "str"), ("role", "str"), ("time_s", "f8"), ("scene", "str"))
+
+
+def _write_tree(g, d, check):
+    """A check's data: text as attributes, arrays as variables with the check's dims."""
+    from ..store import Var, write_group
+
+    arrays = {}
     for k, v in d.items():
         if isinstance(v, dict):
-            _write_tree(g.create_group(k), v)
+            _write_tree(g.create_group(k), v, check)
         elif isinstance(v, str):
             g.attrs[k] = v
         else:
             a = np.asarray(v)
-            if a.dtype == object:
-                a = np.asarray(v, dtype=float)
-            g.create_dataset(k, data=a)
+            arrays[k] = Var(np.asarray(v, dtype=float) if a.dtype == object else a, check.dims.get(k))
+    write_group(g, arrays, coords=check.coords)
 
 
 def write_check(path, rows, data, timing, total, mode, plans, n_ranks):
     """The check file: /table (one row per line of the report), /checks/<name>/... (the
     arrays the plots need), /scenes/<label> (scene text and result file), timing."""
-    import h5py
+    from ..store import provenance, write_h5, write_table
 
-    from ..store import provenance, write_h5
-
-    s = h5py.string_dtype()
-    dt = np.dtype([("check", s), ("quantity", s), ("theory", s), ("prediction", "f8"), ("se_theory", "f8"),
-                   ("measured", "f8"), ("stderr", "f8"), ("z", "f8"), ("verdict", s), ("reason", s),
-                   ("role", s), ("time_s", "f8"), ("scene", s)])
-    table = np.array([(r.check, r.quantity, r.theory, r.prediction, r.se_theory, r.measured, r.se, r.zscore,
-                       r.verdict, r.reason, r.role, r.time_s, r.scene) for r in rows], dtype=dt)
+    table = [(r.check, r.quantity, r.theory, r.prediction, r.se_theory, r.measured, r.se, r.zscore, r.verdict,
+              r.reason, r.role, r.time_s, r.scene) for r in rows]
+    checks = {c.name: c for c, _ in plans}
 
     def fill(f):
         f.attrs.update({"format": FORMAT, "format_version": FORMAT_VERSION, "mode": mode, "total_s": total,
                         "z_agree": Z_AGREE})
         f.attrs.update(provenance(n_ranks))
-        f.create_dataset("table", data=table)
-        _write_tree(f.create_group("checks"), data)
+        write_table(f, "table", TABLE_COLUMNS, table, "the check table, one row per line of the report")
+        cg = f.create_group("checks")
+        for name, d in data.items():
+            _write_tree(cg.create_group(name), d, checks[name])
         sg = f.create_group("scenes")
         for c, scenes in plans:
             for lab, plan in scenes:
@@ -92,7 +97,7 @@ def write_check(path, rows, data, timing, total, mode, plans, n_ranks):
                 ds = sg.create_dataset(lab, data=sc.text)
                 ds.attrs.update({"check": c.name, "result": sc.output,
                                  "wall_s": timing.get(c.name, {}).get("scenes", {}).get(lab, math.nan)})
-        tg = f.create_group("timing")
+        tg = f.create_group("timing", track_order=True)
         for k, v in timing.items():
             tg.attrs[k] = v["wall_s"]
 
@@ -104,9 +109,24 @@ def read_table(path):
     """The rows of a check file as a list of dicts (for scripts and tests)."""
     import h5py
 
+    from ..store import read_table
+
     with h5py.File(path, "r") as f:
         if f.attrs.get("format") != FORMAT:
             raise RunError(f"{path}: not an mcwave check file")
-        t = f["table"][()]
-    dec = lambda x: x.decode() if isinstance(x, bytes) else x  # noqa: E731
-    return [{k: dec(row[k]) for k in t.dtype.names} for row in t]
+        return read_table(f["table"])
+
+
+def describe(f):
+    """What `mcwave show` prints for a check file: the report as the check printed it."""
+    from types import SimpleNamespace
+
+    from ..store import read_table
+    from ..summary import file_header, shown, variable_lines
+
+    a = f.attrs
+    rows = [SimpleNamespace(**r, se=r["stderr"], zscore=r["z"]) for r in shown_rows(read_table(f["table"]))]
+    timing = {k: {"wall_s": float(v)} for k, v in f["timing"].attrs.items()}
+    text = report(rows, timing, float(a["total_s"]), shown(a["mode"]), int(a["n_ranks"]))
+    return "\n".join(file_header(f, f"mcwave check file (format_version {shown(a.get('format_version', 1))})")
+                     + ["", text, "", "arrays:"] + variable_lines(f["checks"]))

@@ -14,12 +14,25 @@ from .core import (
     _fake,
     _obs,
     _section,
+    dims_table,
     jackknife,
     ray_speeds,
     resolved_depths,
     slope,
     widths,
 )
+
+WINDOWS = {("window", "bound"): "windows"}       # (a, b] of each window of the response
+CR_FROZEN_DIMS = dims_table({("point",): "eps shift shift_se hom second negative negative_se",
+                             ("point", "window"): "window_c window_c_se", **WINDOWS,
+                             ("curve_eps",): "curve_eps curve_hom curve_second"})
+CR_BLOCK_DIMS = dims_table({("point",): "eps tau shift shift_se second si cells continuum_lattice",
+                            ("curve_eps",): "curve_eps", ("curve_tau",): "curve_tau",
+                            ("curve_tau", "curve_eps"): "curve_second curve_si curve_cells"})
+WHITE_DIMS = dims_table({("depth",): "depth snr", ("window",): "window_c window_c_se", **WINDOWS})
+# peaks: depth, dw2, ... at the resolved depths only; G at every recorded depth
+PEAKS_DIMS = dims_table({("depth",): "depth dw2 dw2_se dw2_bourret dw2_hom dw2_formula width width_se width_clean",
+                         ("recorded_depth", "x"): "G G_se G_bourret G_clean", ("x",): "x"})
 
 
 def _cR_rows(check, label, run, what):
@@ -173,14 +186,14 @@ def _analyse_white(runs, mode):
     rows, m = _cR_rows("white", "white", run, "white noise")
     ok, why = _common_validity(run)
     sec = _section(run.sections, "response").quantities
-    ps, ps_err = float(sec["peak_speed"].data[0]), float(sec["peak_speed"].stderr[0])
-    ps0 = float(sec["peak_speed_clean"].data[0])
+    ps, ps_err = float(sec["peak_speed"].data[()]), float(sec["peak_speed"].stderr[()])
+    ps0 = float(sec["peak_speed_clean"].data[()])
     use, note = resolved_depths(run)
     depths = ", ".join(str(run.plan.depths[i]) for i in use)
     rows.append(Row("white", f"peak speed (depths {depths}) / the same scheme's without noise", ps / ps0, ps_err / ps0,
                     1.0, "E9: <G> is the noiseless scheme's", valid=ok and not note, reason=why or note,
                     scene="white"))
-    data = {"growth_rate": float(sec["variance_growth_rate"].data[0]), "snr": sec["snr"].data,
+    data = {"growth_rate": float(sec["variance_growth_rate"].data[()]), "snr": sec["snr"].data,
             "depth": np.asarray(run.plan.depths), "window_c": m["window_c"], "window_c_se": m["window_c_se"],
             "windows": m["windows"], "c_ratio": ps / ps0, "c_ratio_se": ps_err / ps0}
     return rows, data
@@ -221,7 +234,7 @@ def _analyse_peaks(runs, mode):
         if refused:      # the response refused its peak speed: so do the peak rows
             ok, why = False, why or refused
         depths = np.asarray(run.plan.depths, float)
-        c0 = float(sec.quantities["peak_speed_clean"].data[0])
+        c0 = float(sec.quantities["peak_speed_clean"].data[()])
         w0sq = sec.quantities["width_clean"].data ** 2
 
         def est(t):
