@@ -71,7 +71,7 @@ def _parser():
     r.add_argument("--checkpoint-every", type=float, metavar="S",
                    help="write the result file every S seconds while running (default: the scene's "
                         "run.checkpoint_every, 60 s)")
-    s = sub.add_parser("show", help="print a readable summary of a result file")
+    s = sub.add_parser("show", help="print a readable summary of a file mcwave wrote (run, check, coverage, cost)")
     s.add_argument("file")
     for name, text in TOOLS.items():
         sub.add_parser(name, help=text, add_help=False)
@@ -161,12 +161,13 @@ def _say(message):
 
 
 def _show(path):
-    """Print the summary of a result file. Only a readable regular file is opened (a
-    directory, FIFO or device is refused unopened); a reader that closes the pipe early
-    (`mcwave show FILE | head`) ends it quietly."""
+    """Print the summary of a file mcwave wrote (a run's result, a check, coverage or cost
+    file). Only a readable regular file is opened (a directory, FIFO or device is refused
+    unopened); a reader that closes the pipe early (`mcwave show FILE | head`) ends it
+    quietly."""
     import stat
 
-    from .store import open_result
+    from .store import FILE_FORMATS, open_result
     from .summary import describe_file
 
     try:
@@ -184,7 +185,7 @@ def _show(path):
     if _format(path) == SWEEP:
         text = describe_index(path)
     else:
-        with open_result(path) as f:
+        with open_result(path, FILE_FORMATS) as f:
             text = describe_file(f)
     try:
         print(text)
