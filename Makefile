@@ -75,7 +75,7 @@ coverage: $(STAMP)
 SCENE ?= jobs/default.toml
 cost: $(STAMP)
 	$(BIN)/mpirun -n $(NP) $(BIN)/mcwave cost --force $(SCENE)
-	$(BIN)/python analysis/plot_cost.py results/cost-$(basename $(notdir $(SCENE))).h5
+	$(BIN)/mcwave plot results/cost-$(basename $(notdir $(SCENE))).h5
 
 clean:
 	rm -rf $(VENV) $(MIN_VENV) results build *.egg-info .pytest_cache .hypothesis

@@ -73,19 +73,27 @@ def _load_sweep(path):
         raise RunError(f"{path}: no point of this sweep has a result file yet")
     trees = [_open(p) for _, p in have]
     points = index.isel(point=[i for i, _ in have])
-    coords = {name: points[name] for name in points.data_vars if "point" in points[name].dims}
-    nodes = {}
+    # every node gets the point coordinates (a tree's children inherit only indexed ones)
+    coords = {name: ("point", points[name].values, points[name].attrs)
+              for name in points.data_vars if points[name].dims == ("point",)}
+    coords["point"] = ("point", points["point"].values)
+    nodes, left_out = {}, []
     for node in trees[0].subtree:
         name = node.path
         parts = [_node(t, name) for t in trees]
         if any(p is None for p in parts):
-            continue        # a group some point files lack
-        nodes[name] = xr.concat(parts, dim="point", data_vars="all", coords="different", compat="equals",
+            left_out.append(f"{name} (not in every point file)")
+            continue
+        try:
+            stacked = xr.concat(parts, dim="point", data_vars="all", coords="different", compat="equals",
                                 join="outer", combine_attrs="drop_conflicts")
-    root = nodes.get("/", xr.Dataset())
-    nodes["/"] = root.assign_coords(point=points["point"].values, **coords).assign_attrs(
-        {**root.attrs, **{k: v for k, v in index.attrs.items() if k != "format_version"},
-         "sweep_index": os.path.abspath(path)})
+        except ValueError as e:        # e.g. a dimension of another length in some point
+            left_out.append(f"{name} ({str(e).splitlines()[0]})")
+            continue
+        nodes[name] = stacked.assign_coords(coords)
+    root = nodes.get("/", xr.Dataset().assign_coords(coords))
+    nodes["/"] = root.assign_attrs({**root.attrs, **{k: v for k, v in index.attrs.items() if k != "format_version"},
+                                    "sweep_index": os.path.abspath(path), "not_stacked": left_out})
     return xr.DataTree.from_dict(nodes)
 
 

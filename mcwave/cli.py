@@ -15,7 +15,8 @@ from .errors import McwaveError, RunError, one_line
 
 TOOLS = {"bench": "throughput of every kernel against plain numpy, and on 2 ranks",
          "check": "simulation against theory, side by side, with verdicts",
-         "cost": "how the error of a scene's estimates falls with computing time"}
+         "cost": "how the error of a scene's estimates falls with computing time",
+         "plot": "figures (PNG) of result, sweep, check and cost files"}
 COMMANDS = ("run", "show") + tuple(TOOLS)
 EXIT_STOPPED = 3   # stopped cleanly before the end (signal, --max-time): resume later
 EXIT_BROKEN_PIPE = 141   # stdout closed by its reader: what a shell reports for SIGPIPE

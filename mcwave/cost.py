@@ -18,7 +18,7 @@
    below eps/sqrt 2) and the realisations needed (standard error below eps/sqrt 2),
    and so the core-seconds an answer to eps costs.
 
-Everything is stored in an HDF5 file that analysis/plot_cost.py draws.
+Everything is stored in an HDF5 file that `mcwave plot` draws.
 """
 import math
 import os

@@ -31,7 +31,7 @@ def test_scene_read_change_write(scene_file, tmp_path):
     job = t.check()
     assert job.model.p.b == 0.6 and job.ensemble.seed == 9
     out = t.write(tmp_path / "t.toml")
-    assert api.Scene.read(out).check() == job.replace(text=open(out).read(), source=str(out))
+    assert api.Scene.read(out).check() == job.replace(text=out_text(out), source=str(out))
     with pytest.raises(RunError, match="exists; pass overwrite=True"):
         t.write(out)
     with pytest.raises(KeyError):
@@ -65,3 +65,8 @@ def test_load_refuses_what_is_not_a_result(tmp_path):
     (tmp_path / "x.h5").write_text("not hdf5")
     with pytest.raises(RunError, match="not a readable HDF5 file"):
         api.load(tmp_path / "x.h5")
+
+
+def out_text(path):
+    with open(path, encoding="utf-8") as f:
+        return f.read()

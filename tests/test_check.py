@@ -2,7 +2,6 @@
 synthetic tallies, and small end-to-end runs (the quick suite itself is marked slow)."""
 import math
 import os
-import sys
 
 import h5py
 import numpy as np
@@ -217,13 +216,10 @@ def _run_check(tmp_path, only, scale, extra=()):
 
 
 def _plots(out, tmp_path):
-    """The PNGs analysis/plot_check.py writes for a check file."""
-    sys.path.insert(0, os.path.join(ROOT, "analysis"))
-    try:
-        import plot_check
-    finally:
-        sys.path.pop(0)
-    return plot_check.make_plots(out, str(tmp_path / "plots"))
+    """The PNGs `mcwave plot` writes for a check file."""
+    from mcwave.plot import save
+
+    return save(out, str(tmp_path / "plots"))
 
 
 def test_end_to_end_small_check_and_plots(tmp_path, capsys, monkeypatch):
@@ -250,7 +246,7 @@ def test_end_to_end_small_check_and_plots(tmp_path, capsys, monkeypatch):
         assert "threeleg" in f["checks"] and "corr_qmodel" in f["checks/correlation"]
         assert os.path.exists(f["scenes/threeleg_cR"].attrs["result"])
     written = _plots(out, tmp_path)
-    assert [os.path.basename(w) for w in written] == ["correlation.png"]
+    assert [os.path.basename(w) for w in written] == ["check-correlation.png"]
     assert os.path.getsize(written[0]) > 1000
     # a second run refuses to overwrite the check file without --force
     with pytest.raises(RunError, match="exists"):
@@ -274,7 +270,7 @@ def test_end_to_end_qmodel(tmp_path):
         se, P = d["P_richardson_se"][()], d["P_richardson"][()]
     assert (se > 0).all() and np.isfinite(P).all()   # every bin has an error, the empty ones too
     written = _plots(out, tmp_path)
-    assert [os.path.basename(w) for w in written] == ["qmodel.png"]
+    assert [os.path.basename(w) for w in written] == ["check-qmodel.png"]
 
 
 def test_unknown_check_is_refused(tmp_path):

@@ -100,7 +100,7 @@ def test_cost_end_to_end(tmp_path, monkeypatch, capsys):
         # the grids share the medium, so their difference is more precise than independent runs
         assert q["diff_stderr"][0] < 0.9 * np.hypot(q["stderr"][0], q["stderr"][1])
         assert f["table/quantity"].shape[0] > 0
-    r = subprocess.run([sys.executable, os.path.join(os.path.dirname(__file__), "..", "analysis", "plot_cost.py"),
-                        "c.h5", "--out", str(tmp_path / "png")], capture_output=True, text=True)
+    r = subprocess.run([os.path.join(os.path.dirname(sys.executable), "mcwave"), "plot", "c.h5", "-o",
+                        str(tmp_path / "png")], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "png" / "c-statistical.png").exists() and (tmp_path / "png" / "c-grid.png").exists()

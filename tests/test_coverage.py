@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from conftest import mcwave
 
+from mcwave import plot
 from mcwave.check import coverage
 
 
@@ -64,6 +65,10 @@ def test_small_coverage_run_end_to_end(tmp_path):
         assert g.attrs["ratio"] == pytest.approx(v.std(ddof=1) / e.mean())
         assert g.attrs["exact"] == 1.0
         assert "response.c_R" in f["wave_white"] and "correlation.central_height" in f["qmodel_correlation"]
+        ratios = [d.attrs["ratio"] for scene in f.values() for d in scene.values() if isinstance(d, h5py.Group)]
+    # mcwave plot draws each estimate's ratio, in the file's order
+    (name, _, data), = plot.figures(str(tmp_path / "cov.h5"))
+    assert name == "coverage" and list(data["ratio"][0]) == ratios
 
 
 @pytest.mark.slow

@@ -1,20 +1,12 @@
-"""Plot what accuracy costs, from a file written by `mcwave cost SCENE`.
-
-    python analysis/plot_cost.py results/cost-NAME.h5 [--out DIR]
-
-Writes DIR/cost-NAME-statistical.png (error against core-seconds, measured points and
-the fitted N^rate law for each quantity) and, for the wave equation,
-DIR/cost-NAME-grid.png (each grid's estimate of c_R with the continuum value from
-Richardson's rule). Needs matplotlib (the `analysis` extra)."""
-import argparse
+"""Figures of an `mcwave cost SCENE` file: the statistical error against core-seconds
+(measured points and the fitted N^rate law for each quantity) and, for the wave equation,
+each grid's estimate of c_R with the continuum value from Richardson's rule."""
 import os
 
 import h5py
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from . import pyplot
 
 
 def statistical(f, ax):
@@ -35,6 +27,7 @@ def statistical(f, ax):
 
 def grid(f):
     """One panel per quantity: each grid's estimate against h, with the continuum value."""
+    plt = pyplot()
     d = f["discretisation"]
     h = 1.0 / d["level"][()]
     names = [n for n, q in d.items() if isinstance(q, h5py.Group)]
@@ -57,32 +50,12 @@ def grid(f):
     return fig
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("file")
-    p.add_argument("--out", default=None, help="directory for the PNGs (default: next to the file)")
-    a = p.parse_args(argv)
-    out = a.out or os.path.dirname(os.path.abspath(a.file))
-    os.makedirs(out, exist_ok=True)
-    stem = os.path.splitext(os.path.basename(a.file))[0]
-    made = []
-    with h5py.File(a.file, "r") as f:
-        if f.attrs.get("format") != "mcwave-cost":
-            raise SystemExit(f"{a.file}: not an mcwave cost file")
+def figures(path):
+    plt = pyplot()
+    with h5py.File(path, "r") as f:
         fig, ax = plt.subplots(figsize=(7, 5))
         statistical(f, ax)
-        made.append(os.path.join(out, f"{stem}-statistical.png"))
-        fig.savefig(made[-1], dpi=120, bbox_inches="tight")
-        plt.close(fig)
+        made = [("statistical", fig, {})]
         if "discretisation" in f:
-            fig = grid(f)
-            made.append(os.path.join(out, f"{stem}-grid.png"))
-            fig.savefig(made[-1], dpi=120, bbox_inches="tight")
-            plt.close(fig)
-    for m in made:
-        print(m)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+            made.append(("grid", grid(f), {}))
+    return made

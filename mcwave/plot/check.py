@@ -1,47 +1,32 @@
-"""Pictures of an `mcwave check` file: measured against predicted, as PNG.
+"""Figures of an `mcwave check` file (measured against predicted) and of an `mcwave check
+--coverage` file (quoted error bars against the scatter over seeds).
 
-    python analysis/plot_check.py results/check.h5 [--outdir DIR]
-
-Writes into DIR (default: beside the check file, <stem>_plots/) one PNG per check that the
-file holds:
-
-    cR_sweep.png     1 - c_R^2/c0^2 over vbar2 against eps, c_R from second moments: frozen
-                     noise (homogenised and second order) and block noise (second order on the grid, per tau, with
-                     the Si formula of docs/physics.md for comparison)
-    broadening.png   w^2 - w0^2 of the ray peaks against depth, with the lattice Bourret
-                     prediction and the 2 Gamma n of docs/physics.md
-    correlation.png  C(D) near the side peak with the predicted C and peak positions; the
-                     q-model's C(D) against the exact one
-    qmodel.png       P(v) at three depths with 4 v exp(-2v) and the Richardson extrapolation
-                     (the bins the check tests, and those it leaves out); <v^2> against
-                     depth, exact curve
-    negative.png     negative-force frequencies against disorder
-Prints the paths it wrote.
+    cR_sweep       1 - c_R^2/c0^2 over vbar2 against eps, c_R from second moments: frozen
+                   noise (homogenised and second order) and block noise (second order on the
+                   grid, per tau, with the Si formula for comparison)
+    broadening     w^2 - w0^2 of the ray peaks against depth, with the lattice Bourret
+                   prediction and 2 Gamma n
+    correlation    C(D) near the side peak with the predicted C and peak positions; the
+                   q-model's C(D) against the exact one
+    qmodel         P(v) at three depths with 4 v exp(-2v) and the Richardson extrapolation
+                   (the bins the check tests, and those it leaves out); <v^2> against
+                   depth, exact curve
+    negative       negative-force frequencies against disorder
+    coverage       per estimate, the scatter over seeds over the mean quoted error, with the
+                   range the coverage test accepts
 """
-import argparse
-import os
-import sys
-
 import h5py
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from . import pyplot
 
-
-def _save(fig, out):
-    """Write a figure as PNG and free it; returns the path."""
-    fig.tight_layout()
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
 
 def _g(group, name, default=None):
     return group[name][()] if name in group else default
 
 
-def plot_cR(g, out):
+def plot_cR(g):
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     if "cR_frozen" in g:
         f = g["cR_frozen"]
@@ -67,7 +52,7 @@ def plot_cR(g, out):
             vb = eps[sel] ** 2 / 3
             line = ax.plot(ce, _g(b, "curve_second")[k][1:] / (ce**2 / 3), "-", label=f"grid second order, tau={t}")
             ax.plot(ce, _g(b, "curve_si")[k][1:] / (ce**2 / 3), ":", color=line[0].get_color(),
-                    label=f"docs/physics.md 6.4 Si formula, tau={t}")
+                    label=f"Si formula, tau={t}")
             if "curve_cells" in b:
                 ax.plot(ce, _g(b, "curve_cells")[k][1:] / (ce**2 / 3), "--", color=line[0].get_color(),
                         label=f"continuum cells formula, tau={t}")
@@ -78,10 +63,11 @@ def plot_cR(g, out):
         ax.set_yscale("log")
         ax.set_title("block noise, cells of 4 sites, redrawn every tau layers")
         ax.legend(fontsize=7)
-    return _save(fig, out)
+    return fig
 
 
-def plot_broadening(g, out):
+def plot_broadening(g):
+    plt = pyplot()
     p = g["peaks"]
     names = [n for n in ("peaks", "broadening") if n in p]
     fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4.2), squeeze=False)
@@ -90,15 +76,16 @@ def plot_broadening(g, out):
         depth = _g(d, "depth")
         ax.errorbar(depth, _g(d, "dw2"), _g(d, "dw2_se"), fmt="o", color="k", label="measured - same scheme, no noise")
         ax.plot(depth, _g(d, "dw2_bourret"), "-s", label="lattice Bourret (engine cells)")
-        ax.plot(np.r_[0, depth], np.r_[0, _g(d, "dw2_formula")], "--", label="docs/physics.md 6.5: 2 Gamma n")
+        ax.plot(np.r_[0, depth], np.r_[0, _g(d, "dw2_formula")], "--", label=r"$2 \Gamma n$")
         ax.set_xlabel("depth n (layers)")
         ax.set_ylabel("w^2 - w0^2 (sites^2)")
         ax.set_title(d.attrs.get("title", n))
         ax.legend(fontsize=8)
-    return _save(fig, out)
+    return fig
 
 
-def plot_correlation(g, out):
+def plot_correlation(g):
+    plt = pyplot()
     c = g["correlation"]
     names = [n for n in ("corr_wave", "corr_threeleg", "corr_qmodel") if n in c]
     fig, axes = plt.subplots(1, len(names), figsize=(5.2 * len(names), 4.2), squeeze=False)
@@ -125,10 +112,11 @@ def plot_correlation(g, out):
         ax.set_xlabel("separation D")
         ax.set_ylabel("C(D)")
         ax.legend(fontsize=7)
-    return _save(fig, out)
+    return fig
 
 
-def plot_qmodel(g, out):
+def plot_qmodel(g):
+    plt = pyplot()
     q = g["qmodel"]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     if "qmodel_uniform" in q:
@@ -163,10 +151,11 @@ def plot_qmodel(g, out):
     axes[1].set_xlabel("depth j")
     axes[1].set_ylabel("<v^2>")
     axes[1].legend(fontsize=8)
-    return _save(fig, out)
+    return fig
 
 
-def plot_negative(g, out):
+def plot_negative(g):
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     if "negative" in g:
         d = g["negative"]
@@ -184,38 +173,44 @@ def plot_negative(g, out):
         axes[1].set_xlabel("noise amplitude eps (frozen, cells of 4)")
         axes[1].set_ylabel("fraction of negative stress in the light cone")
         axes[1].set_title("wave equation (no theory)")
-    return _save(fig, out)
+    return fig
 
 
-def make_plots(path, outdir=None):
-    """All plots the check file has data for; returns the paths written."""
-    outdir = outdir or os.path.splitext(path)[0] + "_plots"
-    os.makedirs(outdir, exist_ok=True)
-    written = []
+def figures(path):
+    """[(name, Figure, data)] of every check the file has data for."""
+    todo = [("cR_sweep", plot_cR, ("cR_frozen", "cR_block")), ("broadening", plot_broadening, ("peaks",)),
+            ("correlation", plot_correlation, ("correlation",)), ("qmodel", plot_qmodel, ("qmodel",)),
+            ("negative", plot_negative, ("negative", "cR_frozen"))]
     with h5py.File(path, "r") as f:
-        if f.attrs.get("format") != "mcwave-check":
-            raise SystemExit(f"{path}: not an mcwave check file")
         g = f["checks"]
-        todo = [("cR_sweep.png", plot_cR, ("cR_frozen", "cR_block")),
-                ("broadening.png", plot_broadening, ("peaks",)),
-                ("correlation.png", plot_correlation, ("correlation",)),
-                ("qmodel.png", plot_qmodel, ("qmodel",)),
-                ("negative.png", plot_negative, ("negative", "cR_frozen"))]
-        for name, fn, need in todo:
-            if any(n in g for n in need):
-                written.append(fn(g, os.path.join(outdir, name)))
-    return written
+        return [(name, fn(g), {}) for name, fn, need in todo if any(n in g for n in need)]
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("check_file")
-    p.add_argument("--outdir", help="folder for the PNGs (default: beside the check file)")
-    args = p.parse_args(argv)
-    for w in make_plots(args.check_file, args.outdir):
-        print(w)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+def coverage_figures(path):
+    """The coverage file: each estimate's scatter over seeds / mean quoted error (1 when the
+    error bars are right), with its standard error and the accepted range."""
+    plt = pyplot()
+    labels, ratio, err, verdict = [], [], [], []
+    with h5py.File(path, "r") as f:
+        lo, hi = (float(r) for r in f.attrs["ratio_range"])
+        for scene, g in f.items():
+            for q, d in g.items():
+                if isinstance(d, h5py.Group):
+                    labels.append(f"{scene}: {q}")
+                    ratio.append(float(d.attrs["ratio"]))
+                    err.append(float(d.attrs["ratio_se"]))
+                    verdict.append(str(d.attrs["verdict"]))
+    y = np.arange(len(labels))
+    fig, ax = plt.subplots(figsize=(8, 0.28 * len(labels) + 1.5))
+    ax.axvspan(lo, hi, color="C2", alpha=0.15, label=f"accepted: [{lo:g}, {hi:g}]")
+    ax.axvline(1.0, color="k", lw=0.6)
+    ok = np.array([v == "PASS" for v in verdict])
+    ax.errorbar(np.array(ratio)[ok], y[ok], xerr=np.array(err)[ok], fmt="o", ms=3, label="pass")
+    if (~ok).any():
+        ax.errorbar(np.array(ratio)[~ok], y[~ok], xerr=np.array(err)[~ok], fmt="x", ms=5, color="C3",
+                    label="fail or untested")
+    ax.set_yticks(y, labels, fontsize=6)
+    ax.set_xlabel("scatter over seeds / mean quoted standard error")
+    ax.set_title("coverage of the quoted error bars", fontsize=9)
+    ax.legend(fontsize=7)
+    return [("coverage", fig, {"ratio": (np.array(ratio), y, np.array(err))})]
