@@ -9,7 +9,7 @@ MIN_BIN    = $(MIN_VENV)/bin
 MIN_STAMP  = $(MIN_VENV)/.installed
 NP     ?= 2
 
-.PHONY: install run test test-min lint test-slow test-all bench check check-full coverage cost clean
+.PHONY: install run test test-min lint test-slow test-all bench check check-full coverage cost figures clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -76,6 +76,13 @@ SCENE ?= jobs/default.toml
 cost: $(STAMP)
 	$(BIN)/mpirun -n $(NP) $(BIN)/mcwave cost --force $(SCENE)
 	$(BIN)/mcwave plot results/cost-$(basename $(notdir $(SCENE))).h5
+
+# The README's figures (docs/figures/): the default job's peaks and a sweep's c_R against eps.
+figures: $(STAMP)
+	$(BIN)/mpirun -n $(NP) $(BIN)/mcwave run --force --quiet jobs/default.toml jobs/sweep_wave_cR.toml
+	$(BIN)/mcwave plot results/default.h5 results/sweep_wave_cR.h5 -o results/figures
+	mkdir -p docs/figures
+	cp results/figures/default-peaks.png results/figures/sweep_wave_cR-sweep.png docs/figures/
 
 clean:
 	rm -rf $(VENV) $(MIN_VENV) results build *.egg-info .pytest_cache .hypothesis

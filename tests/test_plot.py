@@ -83,9 +83,9 @@ def test_a_sweep_against_its_parameter_with_the_theory(tmp_path):
     assert r.returncode == 0, r.stderr
     figs = drawn(str(tmp_path / "sw.h5"))["sweep"]
     for ell in (1, 2):
-        x, y, e = figs[f"response/c_R [model_noise_ell = {ell}]"]
+        x, y, e = figs[f"response/c_R [model.noise.ell = {ell}]"]
         assert list(x) == [0.1, 0.2, 0.3]
-        theory = figs[f"response/c_R theory: homogenised 1/<(1+v)^-1>^1/2 [model_noise_ell = {ell}]"][1]
+        theory = figs[f"response/c_R theory: homogenised 1/<(1+v)^-1>^1/2 [model.noise.ell = {ell}]"][1]
         for k, eps in enumerate(x):
             i = [0.1, 0.2, 0.3].index(eps) * 2 + (ell - 1)
             with h5py.File(tmp_path / sweep.point_path("sw.h5", i, 6), "r") as f:

@@ -40,9 +40,10 @@ def rows(path):
 
 def figures(path):
     from ..errors import RunError
-    from ..sweep import point_files
+    from ..sweep import point_files, variable
 
     attrs, points = point_files(path)
+    dotted = {variable(str(k)): str(k) for k in attrs["keys"]}      # the scene's own key names
     done = [(i, vals, p) for i, vals, status, p in points if status not in ("pending", "unreadable")]
     if not done:
         raise RunError(f"{path}: no point of this sweep has a result file yet")
@@ -70,7 +71,7 @@ def figures(path):
             sel = sorted((v[xname], i) for i, v, _ in done if tuple(v[n] for n in others) == curve)
             x = np.array([s[0] for s in sel], dtype=float)
             vals = np.array([table[i][(obs, q)] for _, i in sel])
-            lab = ", ".join(f"{n} = {c}" for n, c in zip(others, curve)) or "estimate"
+            lab = ", ".join(f"{dotted[n]} = {c}" for n, c in zip(others, curve)) or "estimate"
             line = ax.errorbar(x, vals[:, 0], vals[:, 1], fmt=style, ms=4, lw=0.8, capsize=2, label=lab)
             data[f"{obs}/{q} [{lab}]"] = (x, vals[:, 0], vals[:, 1])
             theory = [k for k in table[sel[0][1]] if k[0] == obs and k[1].startswith(f"{q} theory")]
@@ -84,7 +85,7 @@ def figures(path):
             if np.isfinite(ref).any():
                 ax.plot(x, ref, ":", lw=0.8, color="0.5", label="reference" if curve == curves[0] else None)
                 data[f"{obs}/{q} reference [{lab}]"] = (x, ref)
-        ax.set_xlabel(xname)
+        ax.set_xlabel(dotted[xname])
         ax.set_title(f"{obs}: {q}", fontsize=9)
         ax.legend(fontsize=6)
     for ax in axes.ravel()[len(estimates):]:
