@@ -217,30 +217,36 @@ class Var:
         self.data, self.dims, self.attrs = data, dims, attrs or {}
 
 
-def write_group(g, variables, coords=()):
-    """Write {name: Var} into the HDF5 group g as netCDF-4 variables, which h5netcdf and
-    xarray read with named dimensions: a one-dimensional variable named after its own axis
-    is that dimension's coordinate (an HDF5 dimension scale); every other variable's axes
-    are attached to the scale of their name in g or in a group above it, or to a
+def write_group(g, variables, coords=(), standalone=False):
+    """Write {name: Var} into the new HDF5 group g as netCDF-4 variables, which h5netcdf
+    and xarray read with named dimensions: a one-dimensional variable named after its own
+    axis is that dimension's coordinate (an HDF5 dimension scale); every other variable's
+    axes are attached to the scale of their name in g or in a group above it, or to a
     dimension without values made here (so a dimension needs no coordinate). `coords`
     names more variables that are coordinates (g's `coordinates` attribute, as xarray
-    writes it). An axis whose name is missing or taken by a dimension of another length
-    is named <variable>_dim<i> (a file is never lost to a wrong declaration; the tests
-    look for these names)."""
-    first = sorted(variables, key=lambda k: tuple(variables[k].dims or ()) != (k,))
-    for name in first:
+    writes it). An axis whose name is missing, is a variable's, or is a dimension of
+    another length is named <variable>_dim<i> (a file is never lost to a wrong
+    declaration; the tests look for these names). standalone: g uses no dimension of the
+    groups above it (nothing is looked up: the group tallies, a thousand of them)."""
+    is_coord = {k: tuple(v.dims or ()) == (k,) and np.ndim(v.data) == 1 for k, v in variables.items()}
+    scales = {k: None for k, c in is_coord.items() if not c}    # a variable's name is no dimension's
+    for name in sorted(variables, key=lambda k: not is_coord[k]):
         v = variables[name]
         ds = dataset(g, name, v.data)
-        if tuple(v.dims or ()) == (name,) and ds.ndim == 1:
+        if is_coord[name]:
             ds.make_scale(name)
+            scales[name] = ds
         else:
             for i, dim in enumerate(_axis_names(name, v.dims, ds.ndim)):
-                scale = _dimension(g, dim, ds.shape[i])
-                if scale is None:
-                    scale = _dimension(g, f"{name}_dim{i}", ds.shape[i])
+                if dim not in scales:
+                    scales[dim] = _dimension(g, dim, ds.shape[i], look=not standalone)
+                scale = scales[dim]
+                if scale is None or scale.shape != (ds.shape[i],):
+                    scale = _dimension(g, f"{name}_dim{i}", ds.shape[i], look=False)
                 ds.dims[i].attach_scale(scale)
-        ds.attrs.update(v.attrs)
-    aux = [c for c in coords if c in variables and tuple(variables[c].dims or ()) != (c,)]
+        if v.attrs:
+            ds.attrs.update(v.attrs)
+    aux = [c for c in coords if c in variables and not is_coord[c]]
     if aux:
         g.attrs["coordinates"] = " ".join(aux)
 
@@ -250,21 +256,22 @@ def _axis_names(name, dims, ndim):
     return dims if len(dims) == ndim else tuple(f"{name}_dim{i}" for i in range(ndim))
 
 
-def _dimension(g, name, size):
-    """The dimension scale `name` of length `size` that g sees (its own or a group's above
-    it), made in g without values if there is none; None if the name is taken."""
-    node = g
-    while True:
-        obj = node.get(name)
-        if obj is not None:
-            ok = isinstance(obj, h5py.Dataset) and h5py.h5ds.is_scale(obj.id) and obj.shape == (size,)
-            return obj if ok else None
-        if node.name == "/":
+def _dimension(g, name, size, look=True):
+    """The dimension scale `name` that g sees (its own or a group's above it; not looked
+    for without `look`), or one of length `size` made in g without values (and without
+    storage) if there is none; None if the name is taken by something else."""
+    path = g.name
+    while look:
+        full = f"{path.rstrip('/')}/{name}"
+        if full in g.file:
+            obj = g.file[full]
+            return obj if isinstance(obj, h5py.Dataset) and h5py.h5ds.is_scale(obj.id) else None
+        if path == "/":
             break
-        node = node.parent
-    ds = g.create_dataset(name, shape=(size,), dtype="f4")
-    ds.make_scale(f"{NOT_A_VARIABLE}{size:10d}")
-    return ds
+        path = path.rsplit("/", 1)[0] or "/"
+    dsid = h5py.h5d.create(g.id, name.encode(), h5py.h5t.IEEE_F32LE, h5py.h5s.create_simple((size,)))
+    h5py.h5ds.set_scale(dsid, f"{NOT_A_VARIABLE}{size:10d}".encode())
+    return h5py.Dataset(dsid)
 
 
 def write_table(g, name, columns, rows, description):
@@ -312,6 +319,8 @@ def _write_groups(g, state, dims):
     axes after it named by the observables' tally_dims ({obs: {tally name: dims}})."""
     from .observables.base import tally_name
 
+    g.attrs["description"] = ("per jackknife group, <observable>/<tally>@<depth index>/: n (samples), mean "
+                              "and m2 (sum of squared deviations from the mean), or counts, or maximum")
     full = state.ordered()
     if not full:
         return
@@ -333,14 +342,8 @@ def _write_groups(g, state, dims):
                 values = np.asarray(values)
                 full_rows = np.zeros((G,) + values.shape[1:], dtype=values.dtype)
                 full_rows[rows] = values
-                out[name] = Var(full_rows, ("group",) + (tail if name != "n" else ()),
-                                {"description": TALLY_FIELDS[name]})
-            write_group(kg, out)
-
-
-TALLY_FIELDS = {"n": "samples in the group's tally", "mean": "mean of the group's samples",
-                "m2": "sum of squared deviations from the group's mean", "counts": "counts of the group",
-                "maximum": "largest value in the group"}
+                out[name] = Var(full_rows, ("group",) + (tail if name != "n" else ()))
+            write_group(kg, out, standalone=True)
 
 
 # ------------------------------------------------------------------ reading

@@ -229,3 +229,20 @@ def test_a_format_2_file_is_shown_and_refused_for_resume(files, tmp_path, capsys
     assert "c_R (second moments" in out and "negative stress (point)" in out
     with pytest.raises(RunError, match="has format_version 2, unknown to this mcwave \\(which writes 3\\)"):
         check_resumable(old, scene)
+
+
+def test_write_group_names_every_axis_even_when_declared_wrong(tmp_path):
+    """A wrong declaration costs a generic name, never the file: an axis of another length
+    than its dimension, one named after a variable, dims of the wrong length."""
+    from mcwave.store import Var, write_group
+
+    path = str(tmp_path / "w.h5")
+    with h5py.File(path, "w") as f:
+        write_group(f.create_group("g"), {
+            "a": Var(np.ones((2, 3)), ("depth", "x")), "x": Var(np.arange(3.0), ("x",)),
+            "b": Var(np.zeros(4), ("x",)), "c": Var(np.zeros(2), ("a",)), "d": Var(np.zeros((2, 2)), ("depth",)),
+            "s": Var(1.5), "z": Var(np.arange(2.0) * 0.5, ("depth",))}, coords=("z",))
+    g = _tree(path)["g"]
+    assert g["a"].dims == ("depth", "x") and g["x"].values.tolist() == [0.0, 1.0, 2.0]
+    assert g["b"].dims == ("b_dim0",) and g["c"].dims == ("c_dim0",) and g["d"].dims == ("d_dim0", "d_dim1")
+    assert g["s"].dims == () and float(g["s"]) == 1.5 and "z" in g.coords and g["z"].dims == ("depth",)
