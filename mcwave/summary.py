@@ -62,11 +62,18 @@ def describe_file(f):
     try:
         if fmt == FORMAT:
             return _describe_result(f)
-        from .check.coverage import describe as coverage
-        from .check.report import describe as check
-        from .cost import describe as cost
+        from . import cost
+        from .check import coverage
+        from .check.core import FORMAT_VERSION as CHECK_VERSION
+        from .check.report import describe as check  # (mcwave.check.report is also a function)
 
-        return {"mcwave-check": check, "mcwave-coverage": coverage, "mcwave-cost": cost}[fmt](f)
+        version, describe = {"mcwave-check": (CHECK_VERSION, check),
+                             "mcwave-coverage": (coverage.FORMAT_VERSION, coverage.describe),
+                             "mcwave-cost": (cost.FORMAT_VERSION, cost.describe)}[fmt]
+        if f.attrs.get("format_version", 1) != version:
+            raise RunError(f"{f.filename}: an mcwave {what} file of format_version "
+                           f"{shown(f.attrs.get('format_version', 1))}; this mcwave shows version {version}")
+        return describe(f)
     except _Missing as e:
         raise RunError(f"{f.filename}: not a complete mcwave {what} file: {e}") from None
     except (KeyError, TypeError, ValueError, IndexError, AttributeError, OSError) as e:

@@ -246,3 +246,16 @@ def test_write_group_names_every_axis_even_when_declared_wrong(tmp_path):
     assert g["a"].dims == ("depth", "x") and g["x"].values.tolist() == [0.0, 1.0, 2.0]
     assert g["b"].dims == ("b_dim0",) and g["c"].dims == ("c_dim0",) and g["d"].dims == ("d_dim0", "d_dim1")
     assert g["s"].dims == () and float(g["s"]) == 1.5 and "z" in g.coords and g["z"].dims == ("depth",)
+
+
+def test_show_refuses_an_older_check_coverage_or_cost_file_in_one_line(files, tmp_path, capsys):
+    import shutil
+
+    for kind in ("check", "coverage", "cost"):
+        old = str(tmp_path / f"{kind}1.h5")
+        shutil.copy(files[kind][0], old)
+        with h5py.File(old, "a") as f:
+            del f.attrs["format_version"]              # the layout before format_version 2
+        assert cli.main(["show", old]) == 2
+        err = capsys.readouterr().err
+        assert err == f"mcwave: error: {old}: an mcwave {kind} file of format_version 1; this mcwave shows version 2\n"
