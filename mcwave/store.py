@@ -114,6 +114,9 @@ def scene_attrs(scene):
             elif isinstance(v, (bool, int, float, str)):
                 out[name] = v
     put("model", scene.model)
+    if out.get("model_geometry") == "wedge":
+        # a wedge's file stays as it was before piles had a geometry (no hoop closure either)
+        del out["model_geometry"], out["model_hoop"]
     if "model_noise" in out:
         out["model_noise_amplitude"] = out.pop("model_noise")
         out["model_noise_ell"] = out.pop("model_ell")

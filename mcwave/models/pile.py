@@ -45,7 +45,15 @@ from numba import njit
 from .. import rng
 from ..errors import SceneError
 from ..schema import GRID_RANGE, noise
-from ..theory.pile import LIMITERS, characteristic_slopes, characteristic_slopes_c0sq, fpa_params, slip_plane_c0sq
+from ..theory.pile import (
+    GEOMETRIES,
+    HOOPS,
+    LIMITERS,
+    characteristic_slopes,
+    characteristic_slopes_c0sq,
+    fpa_params,
+    slip_plane_c0sq,
+)
 from .base import Model, negative_levels
 from .wave import draw_noise
 
@@ -82,6 +90,8 @@ class PileSpec:
     noise: float
     ell: int
     tau: int
+    geometry: str = "wedge"
+    hoop: str = "uniaxial"
 
     @property
     def frozen(self):
@@ -139,6 +149,13 @@ def parse_spec(t):
     dx = t.number("dx", 1.0, lo=GRID_RANGE[0], hi=GRID_RANGE[1])
     limiter = t.string("limiter", "mc", choices=LIMITERS)
     eps, ell, tau = noise(t.sub("noise", {}))
+    geometry = t.string("geometry", "wedge", choices=GEOMETRIES)
+    if geometry == "cone":
+        hoop = t.string("hoop", HOOPS[0], choices=HOOPS)
+    elif t.has("hoop"):
+        raise SceneError(f"{t.key('hoop')}: the hoop-stress closure is for geometry = \"cone\" only")
+    else:
+        hoop = HOOPS[0]
     _check_slopes(t, closure, c0_key, c0sq, mu, phi)
     lp, lm = characteristic_slopes(math.sqrt(c0sq), mu)
     if not c > lp * (1.0 + 1e-12):
@@ -156,7 +173,7 @@ def parse_spec(t):
     if not GRID_RANGE[0] <= c <= GRID_RANGE[1]:       # phi given: c = cot(phi) checked like model.c
         raise SceneError(f"{t.key('phi')}: {t.raw('phi')!r} degrees gives c = cot(phi) = {c:.3g}, "
                          f"outside [{GRID_RANGE[0]:g}, {GRID_RANGE[1]:g}] (the range of model.c)")
-    return PileSpec(closure, phi, c, c0sq, mu, slip_plane, courant, dx, limiter, eps, ell, tau)
+    return PileSpec(closure, phi, c, c0sq, mu, slip_plane, courant, dx, limiter, eps, ell, tau, geometry, hoop)
 
 
 # l+ = (mu + sqrt(mu^2 + 4 c0^2)) / 2 (theory/pile.py characteristic_slopes_c0sq) cancels
@@ -185,7 +202,8 @@ def _check_slopes(t, closure, c0_key, c0sq, mu, phi):
 class Medium(NamedTuple):
     """The kernel's parameters: the medium's stream key, the surface slope c = cot(phi), the
     closure (c0sq, mu), the grid (dx, dz), the noise (eps on cells of ell sites redrawn every
-    tau layers, tau = 0: frozen; ell = L without noise) and the limiter's code."""
+    tau layers, tau = 0: frozen; ell = L without noise), the limiter's code and the
+    geometry (wedge or cone, with the cone's hoop closure)."""
 
     key: np.uint64
     c: float
@@ -197,6 +215,8 @@ class Medium(NamedTuple):
     ell: int
     tau: int
     limiter: int
+    geometry: int       # 0: wedge, 1: cone (the state then holds |x| szz, |x| sxz)
+    hoop: int           # the cone's hoop closure, its index in theory.pile.HOOPS
 
 
 def cells_left(L, ell):
@@ -242,12 +262,45 @@ def _pile_area(a, b, z0, z1, c):
 
 
 @njit(inline="always")
-def _add_source(P, a, e, half, dx, za, zb, c, rho):
+def _moment_antiderivative(y, lo, hi, w):
+    if y <= lo:
+        return 0.0
+    if y < hi:
+        return (y - lo) * (y - lo) * (y + 2.0 * lo) / 6.0
+    return w * w * (hi + 2.0 * lo) / 6.0 + 0.5 * (hi * hi - lo * lo) * (y - hi)
+
+
+@njit(inline="always")
+def _cone_moment(a, b, z0, z1, c):
+    """int int |x| over {a < x < b, z0 < z < z1, |x| < c z} for a cell not straddling x = 0
+    (the numba twin of reference/pile.py's _cone_moment)."""
+    lo = a if a >= 0.0 else -b
+    w = b - a
+    hi = lo + w
+    return (_moment_antiderivative(c * z1, lo, hi, w) - _moment_antiderivative(c * z0, lo, hi, w)) / c
+
+
+@njit(inline="always")
+def _add_source(P, a, e, half, dx, za, zb, c, rho, cone):
     for j in range(a, e):
-        g = rho * _pile_area((j - half) * dx, (j + 1 - half) * dx, za, zb, c) / dx
+        if cone:
+            g = rho * _cone_moment((j - half) * dx, (j + 1 - half) * dx, za, zb, c) / dx
+        else:
+            g = rho * _pile_area((j - half) * dx, (j + 1 - half) * dx, za, zb, c) / dx
         if g != 0.0:
             for b in range(P.shape[1]):
                 P[j, b] += g
+
+
+@njit(inline="always")
+def _hoop_gap(u1, u2, c2, mus, uniaxial):
+    """sxx - s_hh of the cone's hoop closure from the cell stresses u1 = szz, u2 = sxz
+    (reference/pile.py's hoop_gap)."""
+    sxx = c2 * u1 + mus * u2
+    if not uniaxial:
+        return sxx - sxx
+    hd = 0.5 * (u1 - sxx)
+    return sxx - (0.5 * (u1 + sxx) - math.sqrt(hd * hd + u2 * u2))
 
 
 @njit(cache=True)
@@ -256,21 +309,45 @@ def _step(P, S, loss, rho, m, a, e, half, nu, z0, z1, q0, C2, LP, LM, W):
     lies in noise cell (j - half) // ell + q0."""
     B = P.shape[1]
     dx, c, mu, ell, limiter = m.dx, m.c, m.mu, m.ell, m.limiter
+    cone, uniaxial = m.geometry == 1, m.hoop == 0
     zm = 0.5 * (z0 + z1)
-    _add_source(P, a, e, half, dx, z0, zm, c, rho)
+    dzn = z1 - z0
+    _add_source(P, a, e, half, dx, z0, zm, c, rho, cone)
+    if cone:
+        # the cone marches |x| U: its waves are those of the stresses U = (P, S)/|x_c| after
+        # half a step of the geometric source (the predictor of reference/pile.py), kept in
+        # W[8] = szz, W[9] = sxz
+        for j in range(a, e):
+            q = (j - half) // ell + q0
+            sg = 1.0 if j >= half else -1.0
+            mus = mu if j >= half else -mu
+            w = abs(0.5 * ((j + 1 - half) * dx + (j - half) * dx))
+            g = (0.5 * dzn) * sg / w
+            for b in range(B):
+                u1 = P[j, b] / w
+                u2 = S[j, b] / w
+                W[8, j, b] = u1 - g * u2
+                W[9, j, b] = u2 - g * _hoop_gap(u1, u2, C2[q, b], mus, uniaxial)
+        U1, U2 = W[8], W[9]
+    else:
+        U1, U2 = P, S
     # waves at interface j (between cells j and j+1): W[0:2] = b1 (1, s1), W[2:4] = b2 (1, s2)
     for j in range(a, e - 1):
         ql, qr = (j - half) // ell + q0, (j + 1 - half) // ell + q0
         right_l, right_r = j >= half, j + 1 >= half
         mul = mu if right_l else -mu
         mur = mu if right_r else -mu
+        on_axis = cone and j + 1 == half
         for b in range(B):
             s1 = LM[ql, b] if right_l else -LP[ql, b]
             s2 = LP[qr, b] if right_r else -LM[qr, b]
-            d0 = S[j + 1, b] - S[j, b]
-            d1 = (C2[qr, b] * P[j + 1, b] + mur * S[j + 1, b]) - (C2[ql, b] * P[j, b] + mul * S[j, b])
+            d0 = U2[j + 1, b] - U2[j, b]
+            d1 = (C2[qr, b] * U1[j + 1, b] + mur * U2[j + 1, b]) - (C2[ql, b] * U1[j, b] + mul * U2[j, b])
             b2 = (d1 - s1 * d0) * (1.0 / (s2 - s1))
             b1 = d0 - b2
+            if on_axis:
+                b1 = 0.0
+                b2 = 0.0
             W[0, j, b] = b1
             W[1, j, b] = b1 * s1
             W[2, j, b] = b2
@@ -299,28 +376,59 @@ def _step(P, S, loss, rho, m, a, e, half, nu, z0, z1, q0, C2, LP, LM, W):
                 l2 = _limiter(limiter, th2) * k2
                 W[6, j, b] = l1 * z1a + l2 * z2a
                 W[7, j, b] = l1 * z1b + l2 * z2b
-    for j in range(a, e):
-        has_r = j < e - 1
-        has_l = j > a
-        for b in range(B):
-            dp = 0.0
-            ds = 0.0
-            if has_r:
-                dp = W[0, j, b]
-                ds = W[1, j, b]
-            if has_l:
-                dp += W[2, j - 1, b]
-                ds += W[3, j - 1, b]
-            if limiter > 0:
+    if cone:
+        for j in range(a, e):
+            has_r = j < e - 1
+            has_l = j > a
+            q = (j - half) // ell + q0
+            sg = 1.0 if j >= half else -1.0
+            mus = mu if j >= half else -mu
+            wr = abs((j + 1 - half) * dx)           # |x| of the faces right and left of cell j
+            wl = abs((j - half) * dx)
+            for b in range(B):
+                dp = 0.0
+                ds = 0.0
                 if has_r:
-                    dp += W[6, j, b]
-                    ds += W[7, j, b]
+                    dp = wr * W[0, j, b]
+                    ds = wr * W[1, j, b]
                 if has_l:
-                    dp -= W[6, j - 1, b]
-                    ds -= W[7, j - 1, b]
-            P[j, b] -= nu * dp
-            S[j, b] -= nu * ds
-    _add_source(P, a, e, half, dx, zm, z1, c, rho)
+                    dp += wl * W[2, j - 1, b]
+                    ds += wl * W[3, j - 1, b]
+                if limiter > 0:
+                    if has_r:
+                        dp += wr * W[6, j, b]
+                        ds += wr * W[7, j, b]
+                    if has_l:
+                        dp -= wl * W[6, j - 1, b]
+                        ds -= wl * W[7, j - 1, b]
+                P[j, b] -= nu * dp
+                S[j, b] -= nu * ds
+                # the rest of the face-weighted flux difference and the hoop stress
+                P[j, b] -= dzn * (sg * U2[j, b])
+                S[j, b] -= dzn * (sg * _hoop_gap(U1[j, b], U2[j, b], C2[q, b], mus, uniaxial))
+    else:
+        for j in range(a, e):
+            has_r = j < e - 1
+            has_l = j > a
+            for b in range(B):
+                dp = 0.0
+                ds = 0.0
+                if has_r:
+                    dp = W[0, j, b]
+                    ds = W[1, j, b]
+                if has_l:
+                    dp += W[2, j - 1, b]
+                    ds += W[3, j - 1, b]
+                if limiter > 0:
+                    if has_r:
+                        dp += W[6, j, b]
+                        ds += W[7, j, b]
+                    if has_l:
+                        dp -= W[6, j - 1, b]
+                        ds -= W[7, j - 1, b]
+                P[j, b] -= nu * dp
+                S[j, b] -= nu * ds
+    _add_source(P, a, e, half, dx, zm, z1, c, rho, cone)
     # free surfaces: cells wholly outside the pile hold zero stress
     for b in range(B):
         W[0, 0, b] = 0.0
@@ -354,7 +462,8 @@ def advance(state, rho, m, rid0, n_from, n_to):
 
     rho[k]: weight density of channel k. A, C2, LP, LM (2 cells_left(L, ell), B): 1 + v,
     c0^2 and the slopes of each noise cell, counted from the axis (cells of width L, i.e.
-    one each side, when eps = 0); W (8, L, B): scratch."""
+    one each side, when eps = 0); W (10, L, B): scratch. For a cone P, S hold |x| szz and
+    |x| sxz (x the cell centre), see PileModel.stress."""
     P, S, loss, A, C2, LP, LM, W = state
     K, L, B = P.shape
     half = L // 2
@@ -398,8 +507,13 @@ class PileModel(Model):
         self.limiter = LIMITER_CODES[s.limiter]
         self.rho = scene.load.gravity
         ell, _ = self.noise_cells()
+        self.cone = s.geometry == "cone"
         self.medium = Medium(self.medium_key, float(s.c), float(s.c0sq), float(s.mu), float(self.dx),
-                             float(self.dz), float(s.noise), int(ell), int(s.tau), self.limiter)
+                             float(self.dz), float(s.noise), int(ell), int(s.tau), self.limiter,
+                             int(self.cone), HOOPS.index(s.hoop))
+        # |x| of the cell centres (the cone's weights), computed as the kernel does
+        e = (np.arange(self.L + 1) - self.L // 2) * self.dx
+        self.radius = np.abs(0.5 * (e[1:] + e[:-1]))
 
     # ---- geometry
     @property
@@ -461,14 +575,40 @@ class PileModel(Model):
         _, nq = self.noise_cells()
         return (np.zeros((K, L, B)), np.zeros((K, L, B)), np.zeros((K, B)),
                 np.ones((nq, B)), np.empty((nq, B)), np.empty((nq, B)), np.empty((nq, B)),
-                np.zeros((8, L, B)))
+                np.zeros((10, L, B)))
 
     def state_arrays(self, K):
-        return 2 * K + 8 + 4
+        return 2 * K + 10 + 4
+
+    def stress(self, state, n):
+        """szz at the current layer, shape (K, L, B) (a cone's state holds |x| szz)."""
+        if self.cone:
+            return state[0] / self.radius[None, :, None]
+        return state[0]
 
     def shear(self, state):
         """sxz at the current layer, shape (K, L, B)."""
+        if self.cone:
+            return state[1] / self.radius[None, :, None]
         return state[1]
+
+    def weight(self, z):
+        """The pile's weight above depth z: rho c z^2 (wedge, per unit length) or rho pi (c z)^2
+        z / 3 (cone)."""
+        if self.cone:
+            return self.rho * math.pi * (self.spec.c * z) ** 2 * z / 3.0
+        return self.rho * self.spec.c * z * z
+
+    def base_load(self, szz):
+        """The load on the base from szz per cell (..., L): sum_i szz_i dx, or pi sum_i |x_i|
+        szz_i dx for a cone (its two halves of the diameter each cover half the base)."""
+        if self.cone:
+            return math.pi * np.sum(szz * self.radius, axis=-1) * self.dx
+        return np.sum(szz, axis=-1) * self.dx
+
+    def load_factor(self):
+        """What the surface loss of the state (summed P dx) is multiplied by to be a load."""
+        return math.pi if self.cone else 1.0
 
     def surface_loss(self, state):
         """Weight removed at the free surfaces so far, per channel and realisation (K, B)."""
@@ -483,8 +623,9 @@ class PileModel(Model):
         return {"stress": negative_levels(self.stress(state, n)[k], i0, i1, cuts)}
 
     def mean_body_stress(self, n):
-        # the pile's weight rho c z^2 spread over its base 2 c z
-        return 0.5 * self.rho * n * self.dz
+        # the pile's weight spread over its base: rho c z^2 over 2 c z (wedge), rho pi (c z)^2 z / 3
+        # over pi (c z)^2 (cone)
+        return (1.0 / 3.0 if self.cone else 0.5) * self.rho * n * self.dz
 
     def clean_spec(self):
         return dataclasses.replace(self.spec, noise=0.0)

@@ -86,6 +86,25 @@ def _pile_area(a, b, z0, z1, c):
     return (H(c * z1 - lo) - H(c * z0 - lo)) / c
 
 
+def _cone_moment(a, b, z0, z1, c):
+    """Exact ``int int |x| dx dz'`` over ``{a < x < b, z0 < z' < z1, |x| < c z'}`` (cells not
+    straddling 0): the weight a cell of the cone's meridian line gains, over ``rho``.
+
+    For ``0 <= lo < hi`` the moment at depth ``z'`` is ``G(c z')``, ``G(y) = (clip(y, lo, hi)^2 -
+    lo^2)/2``, whose integral over ``z'`` is ``[H(c z1) - H(c z0)]/c`` with ``H`` the
+    antiderivative of ``G``: ``(y - lo)^2 (y + 2 lo)/6`` inside the cell, linear beyond it."""
+    lo = np.where(a >= 0.0, a, -b)
+    w = b - a
+    hi = lo + w
+
+    def H(y):
+        inside = (y - lo) * (y - lo) * (y + 2.0 * lo) / 6.0
+        full = w * w * (hi + 2.0 * lo) / 6.0 + 0.5 * (hi * hi - lo * lo) * (y - hi)
+        return np.where(y <= lo, 0.0, np.where(y < hi, inside, full))
+
+    return (H(c * z1) - H(c * z0)) / c
+
+
 def wedge_edges(ntot: int, dx: float) -> np.ndarray:
     """Cell edges of the marching grid: ``ntot`` (even) cells of width ``dx``, ``x = 0`` an edge."""
     return (np.arange(ntot + 1) - ntot / 2) * dx  # edges[ntot/2] == 0 exactly
@@ -93,7 +112,8 @@ def wedge_edges(ntot: int, dx: float) -> np.ndarray:
 
 def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nsteps: int,
                 ntot: int, *, limiter: str | None = "mc", enforce_surface: bool = True,
-                z_end: float | None = None, c0sq_at=None):
+                z_end: float | None = None, c0sq_at=None, geometry: str = "wedge",
+                hoop: str = "uniaxial"):
     """The depth march of ``solve_wedge`` on an explicit grid; returns ``(P, S, surface_loss)``.
 
     ``ntot`` (even) cells of width ``dx`` centred on the axis (``wedge_edges``), ``nsteps``
@@ -105,6 +125,19 @@ def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nst
     varying ``c0^2`` the f-wave split still uses the left cell's left-going and the right
     cell's right-going eigenvector, so the scheme stays exactly conservative. This is the
     numpy twin of the engine's kernel (mcwave/models/pile.py). No validation: callers check.
+
+    ``geometry="cone"``: the axisymmetric pile on its meridian line, ``|x| = r``. ``P, S`` are
+    then ``|x| szz`` and ``|x| sxz`` (cell averages of the stresses times the distance from the
+    axis), whose conservation law has the wedge's flux: ``d_z (|x| U) + d_x (A(x) |x| U) =
+    (rho |x| chi, sign(x) s_hh)``, with the hoop stress ``s_hh`` of ``hoop`` (theory/pile.py
+    ``hoop_stress``) from the cell's stresses ``U = (P, S)/|x_c|``. The weight is the exact
+    integral of ``rho |x| chi`` (``_cone_moment``), so ``pi (sum_i P_i dx + surface_loss) = rho pi
+    (c z)^2 z / 3`` to round-off. The flux through a face is ``|x_face|`` times the wave
+    solution of the stresses' Riemann problem: the f-wave fluctuations and the limiter's
+    correction are weighted by the faces' ``|x|`` (zero on the axis, so the two halves of the
+    diameter are two independent halves of a meridian plane), and the rest of the weighted flux
+    difference, ``sign(x) F(U) dx``, joins the hoop stress as a source in the same explicit
+    step, which keeps ``sum_i P_i`` exactly conservative.
     """
     edges = wedge_edges(ntot, dx)
     xc = 0.5 * (edges[1:] + edges[:-1])
@@ -129,41 +162,82 @@ def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nst
 
     if c0sq_at is None:
         c0sq_cells = np.full((ntot, 1), float(c0sq))
-        geometry = waves_geometry(c0sq_cells)
+        waves = waves_geometry(c0sq_cells)
         B = 1
     else:
         B = np.shape(c0sq_at(0))[1]
+    cone = geometry == "cone"
     P = np.zeros((ntot, B))
     S = np.zeros((ntot, B))
     surface_loss = np.zeros(B)
     zero_row = np.zeros((1, B))
 
+    moment = _cone_moment if cone else _pile_area
+    w_cell = np.abs(xc)[:, None]                  # |x| at the cell centres: the cone's weights
+    uniaxial = hoop == "uniaxial"
+
     def add_source(za, zb):
-        P[:] += (rho * _pile_area(left, right, za, zb, c) / dx)[:, None]
+        P[:] += (rho * moment(left, right, za, zb, c) / dx)[:, None]
+
+    def hoop_gap(u1, u2):
+        """sxx - s_hh of the cell stresses (u1, u2) = (szz, sxz): the hoop closure's source."""
+        sxx = c0sq_cells * u1 + mu_cell * u2
+        if not uniaxial:
+            return sxx - sxx
+        hd = 0.5 * (u1 - sxx)
+        return sxx - (0.5 * (u1 + sxx) - np.sqrt(hd * hd + u2 * u2))
+
+    w_face = np.abs(edges[1:-1])[:, None]         # |x| on the interior faces
+    side_col = side[:, None]
+    axis = ntot // 2 - 1                          # the interface on the axis
 
     for n in range(nsteps):
         if c0sq_at is not None:
             c0sq_cells = np.asarray(c0sq_at(n), dtype=float)
-            geometry = waves_geometry(c0sq_cells)
-        s1, s2, inv_ds, k1, k2 = geometry
+            waves = waves_geometry(c0sq_cells)
+        s1, s2, inv_ds, k1, k2 = waves
         z0 = n * dz
         z1 = (n + 1) * dz if (z_end is None or n + 1 < nsteps) else z_end
         zm = 0.5 * (z0 + z1)
+        dz_n = z1 - z0
         add_source(z0, zm)
 
-        f0 = S
-        f1 = c0sq_cells * P + mu_cell * S
+        if cone:
+            # the waves of the stresses U = (P, S)/|x_c|, weighted by the faces' |x| (0 on the
+            # axis, which the two halves of the diameter do not cross)
+            U1 = P / w_cell
+            U2 = S / w_cell
+            # predictor: the geometric source sign(x) (sxz, sxx - s_hh)/|x| over half a step, so
+            # that the waves and the source are taken at mid-step
+            g = (0.5 * dz_n) * side_col / w_cell
+            V1 = U1 - g * U2
+            V2 = U2 - g * hoop_gap(U1, U2)
+            U1, U2 = V1, V2
+            f0 = U2
+            f1 = c0sq_cells * U1 + mu_cell * U2
+        else:
+            f0 = S
+            f1 = c0sq_cells * P + mu_cell * S
         d0 = f0[1:] - f0[:-1]
         d1 = f1[1:] - f1[:-1]
         b2 = (d1 - s1 * d0) * inv_ds
         b1 = d0 - b2
+        if cone:
+            b1[axis] = 0.0
+            b2[axis] = 0.0
         # first-order fluctuations: Z1 = b1 (1, s1) into cell j, Z2 = b2 (1, s2) into cell j+1
         dP = np.zeros((ntot, B))
         dS = np.zeros((ntot, B))
-        dP[:-1] += b1
-        dS[:-1] += b1 * s1
-        dP[1:] += b2
-        dS[1:] += b2 * s2
+        if cone:
+            dP[:-1] += w_face * b1
+            dS[:-1] += w_face * (b1 * s1)
+            dP[1:] += w_face * b2
+            dS[1:] += w_face * (b2 * s2)
+        else:
+            dP[:-1] += b1
+            dS[:-1] += b1 * s1
+            dP[1:] += b2
+            dS[1:] += b2 * s2
         if limit is not None:
             # limit each wave against the same family at the upwind interface (projection)
             z1a, z1b = b1, b1 * s1
@@ -182,6 +256,9 @@ def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nst
             l2 = limit(th2) * k2
             ftP = l1 * z1a + l2 * z2a
             ftS = l1 * z1b + l2 * z2b
+            if cone:
+                ftP = w_face * ftP
+                ftS = w_face * ftS
             # correction flux at interface j: cell j loses, cell j+1 gains
             dP[:-1] += ftP
             dS[:-1] += ftS
@@ -189,6 +266,10 @@ def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nst
             dS[1:] -= ftS
         P -= nu * dP
         S -= nu * dS
+        if cone:
+            # the rest of the face-weighted flux difference, sign(x) F(U) dx, and the hoop stress
+            P -= dz_n * (side_col * f0)
+            S -= dz_n * (side_col * hoop_gap(U1, U2))
 
         add_source(zm, z1)
         if enforce_surface:

@@ -274,3 +274,124 @@ def yield_function(szz, sxz, sxx, phi: float):
     phi = _check_phi(phi)
     szz, sxz, sxx = (np.asarray(a, dtype=float) for a in (szz, sxz, sxx))
     return np.sqrt((szz - sxx) ** 2 + 4.0 * sxz ** 2) / ((szz + sxx) * math.sin(phi))
+
+
+# ----------------------------------------------------------------------------- cones
+#
+# The axisymmetric pile (docs/physics.md section 7.7): r = |x| the distance from the axis, the
+# hoop stress s_hh a secondary closure. Equilibrium
+#
+#     d_z szz + d_r srz + srz/r = rho,     d_z srz + d_r srr + (srr - s_hh)/r = 0,
+#
+# with the primary closure srr = c0^2 szz + mu srz (r > 0) and either hoop closure:
+#   "uniaxial": s_hh = the minor principal stress of the meridian-plane stress (szz, srz, srr), so
+#               the stress tensor has two equal principal values (the seed's choice for FPA);
+#   "radial":   s_hh = srr (for BCC the isotropic wave equation in 2+1 dimensions).
+# RSF scaling: szz = rho z p(s), srz = rho z q(s), s = r/z; with u = p - 1 the similarity
+# equations are homogeneous when the hoop closure is linear ("radial" always, "uniaxial" when
+# c0^2 = 1, where s_hh = szz - srz/l+ wherever srz >= 0):
+#
+#     [[-s, 1], [c0^2, mu - s]] (u, q)' = [[-1, -1/s], [0, -1 - kappa/s]] (u, q),
+#
+# kappa = (srr - s_hh)/srz = 0 (radial) or l+ (uniaxial, c0^2 = 1). The matrix on the left is
+# singular on the apex ray s = l+. Inside it the solution regular on the axis is the line
+# (u, q) = A (-2 - (mu + kappa) s / c0^2, s); outside, the solution vanishing at the surface
+# s = c. By Abel's identity the determinant W = det(v1, (u, q)) of the two is
+#
+#     W(s) = c (s/c)^-1 ((s - l+)/(c - l+))^r+ ((s - l-)/(c - l-))^r-,
+#     r+- = (l+-^2 + kappa l+- + 2 c0^2) / (l+- (l+- - l-+)),   r+ + r- = 3,
+#
+# which vanishes on the apex ray (r+ > 1: the stress is continuous there with a continuous
+# slope), and continuity there fixes A = int_{l+}^c c0^2 W(s) / (s^2 (s - l+)(s - l-)) ds.
+# The centre value is szz(0) = rho z (1 - 2 A). For FPA with the uniaxial closure r+ = 2,
+# r- = 1 and the integral is elementary: A = sin(phi)/2, szz(0) = rho z (1 - sin phi), the
+# wedge's value.
+
+HOOPS = ("uniaxial", "radial")        # hoop-stress closures of the cone; the first is the default
+GEOMETRIES = ("wedge", "cone")
+
+
+def hoop_stress(szz, sxz, sxx, hoop: str):
+    """The cone's hoop stress from the meridian-plane stresses (``sxz`` the shear, any sign).
+
+    ``uniaxial``: the minor principal stress ``(szz + sxx)/2 - sqrt(((szz - sxx)/2)^2 + sxz^2)``;
+    ``radial``: ``sxx``."""
+    szz, sxz, sxx = (np.asarray(a, dtype=float) for a in (szz, sxz, sxx))
+    if hoop == "radial":
+        return sxx.copy()
+    if hoop != "uniaxial":
+        raise ValueError(f"hoop must be one of {HOOPS}, got {hoop!r}")
+    return 0.5 * (szz + sxx) - np.hypot(0.5 * (szz - sxx), sxz)
+
+
+def hoop_kappa(c0sq: float, mu: float, hoop: str):
+    """``kappa = (srr - s_hh)/srz`` of a linear hoop closure, or ``None`` where it is nonlinear
+    (the uniaxial closure with ``c0^2 != 1``, whose principal axes turn across the pile)."""
+    if hoop == "radial":
+        return 0.0
+    if hoop != "uniaxial":
+        raise ValueError(f"hoop must be one of {HOOPS}, got {hoop!r}")
+    if c0sq != 1.0:
+        return None
+    return characteristic_slopes_c0sq(1.0, mu)[0]
+
+
+def cone_exponents(c0sq: float, mu: float, kappa: float):
+    """``(l+, l-, r+, r-)``: the slopes and the exponents of Abel's determinant at s = l+-."""
+    lp, lm = characteristic_slopes_c0sq(c0sq, mu)
+    rp = (lp * lp + kappa * lp + 2.0 * c0sq) / (lp * (lp - lm))
+    rm = (lm * lm + kappa * lm + 2.0 * c0sq) / (lm * (lm - lp))
+    return lp, lm, rp, rm
+
+
+def cone_amplitude(c: float, c0sq: float, mu: float, hoop: str = "uniaxial") -> float:
+    """``A`` of the cone's inner solution (module comment above), by quadrature; ``szz(0) =
+    rho z (1 - 2 A)``. Raises ``ValueError`` for an ill-posed pile or a nonlinear hoop closure."""
+    from scipy.integrate import quad
+
+    c = _finite("c", c)
+    check_wedge(c, math.sqrt(_finite("c0sq", c0sq)), mu)
+    kappa = hoop_kappa(c0sq, mu, hoop)
+    if kappa is None:
+        raise ValueError("the uniaxial hoop closure is linear only for c0^2 = 1 (fpa): no quadrature")
+    lp, lm, rp, rm = cone_exponents(c0sq, mu, kappa)
+
+    def integrand(s):
+        return (c0sq * c * c / (s ** 3 * (c - lp) * (c - lm))) * ((s - lp) / (c - lp)) ** (rp - 1.0) \
+            * ((s - lm) / (c - lm)) ** (rm - 1.0)
+
+    return float(quad(integrand, lp, c, epsabs=0.0, epsrel=1e-13, limit=200)[0])
+
+
+def cone_centre(c: float, c0sq: float, mu: float, hoop: str = "uniaxial", z=1.0, rho: float = 1.0):
+    """``szz(0, z) = rho z (1 - 2 A)`` on the axis of a cone (linear hoop closures)."""
+    return _check_rho(rho) * _check_z(z) * (1.0 - 2.0 * cone_amplitude(c, c0sq, mu, hoop))
+
+
+def fpa_cone_centre(z, phi: float, rho: float):
+    """FPA cone with the uniaxial hoop closure: ``szz(0, z) = rho z (1 - sin phi)`` (derived for
+    mcwave: Abel's exponents are 2 and 1, the integral for A elementary, A = sin(phi)/2)."""
+    return fpa_centre(z, phi, rho)
+
+
+def cone_base_load(c: float, z, rho: float):
+    """Total vertical load on the base of a cone at depth ``z``: its weight ``rho pi (c z)^2 z / 3``."""
+    c = _finite("c", c)
+    if c <= 0.0:
+        raise ValueError(f"c = cot(phi) must be > 0, got {c!r}")
+    z = _check_z(z)
+    return _check_rho(rho) * math.pi * c * c * z ** 3 / 3.0
+
+
+def yield_function_3d(szz, sxz, sxx, shh, phi: float):
+    """Mohr-Coulomb ``Y = (s1 - s3)/((s1 + s3) sin phi)`` with ``s1, s3`` the largest and the
+    smallest principal stress of the meridian-plane stress and the hoop stress ``shh``; the
+    wedge's ``yield_function`` when ``shh`` lies between the in-plane principal stresses (as
+    both hoop closures make it)."""
+    phi = _check_phi(phi)
+    szz, sxz, sxx, shh = (np.asarray(a, dtype=float) for a in (szz, sxz, sxx, shh))
+    mid, rad = 0.5 * (szz + sxx), np.hypot(0.5 * (szz - sxx), sxz)
+    s1 = np.maximum(mid + rad, shh)
+    s3 = np.minimum(mid - rad, shh)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (s1 - s3) / ((s1 + s3) * math.sin(phi))

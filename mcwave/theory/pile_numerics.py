@@ -22,16 +22,21 @@ import math
 
 import numpy as np
 
-from .pile import _check_phi, _check_rho, _finite, base_load, check_wedge, osl_cell_averages
+from .pile import _check_phi, _check_rho, _finite, base_load, check_wedge, cone_base_load, osl_cell_averages
 
 __all__ = ["solve_wedge", "l1_error", "convergence_study", "fit_order", "ife_sxx", "ife_active_similarity",
-           "ife_active_profile"]
+           "ife_active_profile", "cone_similarity", "cone_profile", "cone_cell_averages"]
 
 
 def solve_wedge(c: float, c0: float, mu: float, rho: float, z: float, nx: int, *,
                 cfl: float = 0.9, limiter: str | None = "mc", pad: int = 3,
-                enforce_surface: bool = True, return_info: bool = False):
+                enforce_surface: bool = True, return_info: bool = False,
+                geometry: str = "wedge", hoop: str = "uniaxial"):
     """March the OSL wedge problem from the apex to depth ``z``; return ``(x, szz, sxz)``.
+
+    ``geometry="cone"`` marches the axisymmetric pile instead (``x`` then runs along a
+    diameter of the base, ``|x| = r``, ``sxz`` is ``srz`` and ``hoop`` the secondary closure),
+    and ``szz, sxz`` are the ``|x|``-weighted cell averages (``cone_cell_averages``).
 
     ``nx`` (even, >= 4) cells cover the base ``[-c z, c z]``; ``x`` are their centres and
     ``szz, sxz`` the cell averages at depth ``z``. The step is ``dz = cfl dx / max(l+, |l-|)``,
@@ -71,9 +76,17 @@ def solve_wedge(c: float, c0: float, mu: float, rho: float, z: float, nx: int, *
     smax = max(lp, -lm)
     nsteps = max(1, math.ceil(z * smax / (cfl * dx)))
     dz = z / nsteps
+    if geometry not in ("wedge", "cone"):
+        raise ValueError(f"geometry must be 'wedge' or 'cone', got {geometry!r}")
+    cone = geometry == "cone"
     P, S, loss = march_wedge(c, c0 * c0, mu, rho, dx, dz, nsteps, ntot, limiter=limiter,
-                             enforce_surface=enforce_surface, z_end=z)
+                             enforce_surface=enforce_surface, z_end=z, geometry=geometry, hoop=hoop)
     P, S, surface_loss = P[:, 0], S[:, 0], float(loss[0])
+    # the cone's load pi sum |x| szz dx; its march holds |x| times the stresses
+    factor = math.pi if cone else 1.0
+    load = factor * float(np.sum(P)) * dx
+    if cone:
+        P, S = P / np.abs(xc), S / np.abs(xc)
 
     sl_ = slice(pad, pad + nx)
     x = xc[sl_]
@@ -84,9 +97,9 @@ def solve_wedge(c: float, c0: float, mu: float, rho: float, z: float, nx: int, *
     if return_info:
         info = {
             "edges": edges[pad:pad + nx + 1].copy(), "dx": dx, "dz": dz, "steps": nsteps,
-            "cfl": dz / dx * smax, "load": float(np.sum(P)) * dx,
-            "exact_load": base_load(c, z, rho),
-            "surface_loss": surface_loss, "l_plus": lp, "l_minus": lm,
+            "cfl": dz / dx * smax, "load": load,
+            "exact_load": cone_base_load(c, z, rho) if cone else base_load(c, z, rho),
+            "surface_loss": factor * surface_loss, "l_plus": lp, "l_minus": lm,
         }
         return x, szz, sxz, info
     return x, szz, sxz
@@ -95,9 +108,15 @@ def solve_wedge(c: float, c0: float, mu: float, rho: float, z: float, nx: int, *
 def l1_error(c: float, c0: float, mu: float, rho: float, z: float, nx: int, **kw):
     """Relative L1 errors of ``solve_wedge`` against the exact OSL cell averages.
 
-    Returns ``(err_szz, err_sxz)``, each ``sum |U_num - U_exact| dx / (rho c z^2)``.
+    Returns ``(err_szz, err_sxz)``, each ``sum |U_num - U_exact| dx / (rho c z^2)``; for
+    ``geometry="cone"`` against ``cone_cell_averages`` with the cone's weight, ``pi sum |x|
+    |U_num - U_exact| dx / (rho pi (c z)^2 z / 3)``.
     """
     x, szz, sxz, info = solve_wedge(c, c0, mu, rho, z, nx, return_info=True, **kw)
+    if kw.get("geometry", "wedge") == "cone":
+        ezz, exz = cone_cell_averages(info["edges"], z, c, c0 * c0, mu, rho, kw.get("hoop", "uniaxial"))
+        w = np.abs(x) * math.pi * info["dx"] / cone_base_load(c, z, rho)
+        return float(np.sum(np.abs(szz - ezz) * w)), float(np.sum(np.abs(sxz - exz) * w))
     ezz, exz = osl_cell_averages(info["edges"], z, c, c0, mu, rho)
     norm = base_load(c, z, rho)
     return (float(np.sum(np.abs(szz - ezz)) * info["dx"] / norm),
@@ -315,3 +334,171 @@ def ife_active_profile(x, z: float, phi: float, rho: float):
     p = np.where(inside, np.interp(sig, sim["sigma"], sim["p"]), 0.0)
     q = np.where(inside, np.interp(sig, sim["sigma"], sim["q"]), 0.0)
     return rho * z * p, rho * z * np.sign(x) * q
+
+
+# ----------------------------------------------------------------------------- cones
+
+
+def _cone_rhs(c0sq, mu, hoop):
+    """The cone's similarity equations (theory/pile.py, "cones") for (p, q, F1', F2') =
+    (szz, srz)/(rho z) and the weighted integrals F1 = int s p ds, F2 = int s q ds."""
+    from .pile import hoop_stress
+
+    def rhs(s, y):
+        p, q = y[0], y[1]
+        R = c0sq * p + mu * q
+        X = float(hoop_stress(p, q, R, hoop))
+        b1 = 1.0 - p - q / s
+        b2 = -q - (R - X) / s
+        det = s * s - mu * s - c0sq                 # det [[-s, 1], [c0^2, mu - s]]
+        dp = ((mu - s) * b1 - b2) / det
+        dq = (-c0sq * b1 - s * b2) / det
+        return [dp, dq, s * p, s * q]
+
+    return rhs
+
+
+_CONE_CACHE: dict = {}
+
+
+def cone_similarity(c: float, c0sq: float, mu: float, hoop: str = "uniaxial") -> dict:
+    """The cone's RSF solution ``szz = rho z p(r/z)``, ``srz = rho z q(r/z)`` by scipy.
+
+    Outer region ``l+ < s < c``: the similarity ODE integrated from the stress-free surface to
+    the apex ray (``solve_ivp``, DOP853, rtol 1e-12; it stops 1e-9 c short of the ray, where
+    the solution is continuous with a continuous slope). Inner region ``0 <= s < l+``: for a
+    linear hoop closure the line regular on the axis, ``p = 1 - A (2 + (mu + kappa) s / c0^2)``,
+    ``q = A s``, with ``A`` matched to the outer solution on the ray (and compared, in the tests,
+    with the quadrature ``theory.pile.cone_amplitude``); for the nonlinear uniaxial closure
+    (``c0^2 != 1``) the ODE shot from the axis, ``p(0) = p0``, ``q ~ (1 - p0) s / 2``, with
+    ``p0`` found by brentq so that ``q`` is continuous on the ray. Returns a dict: ``l_plus``,
+    ``l_minus``, ``p0`` (centre value over ``rho z``), ``A`` (NaN if nonlinear), ``kappa``
+    (None if nonlinear), ``mismatch`` (``|p_in - p_out|`` on the ray: the check that both
+    sides meet), ``load`` (``int_0^c s p ds``, which must be ``c^2/6``) and the callables
+    ``pq(s)`` and ``F(s)`` (``(F1, F2)``, the weighted integrals from the axis)."""
+    import warnings
+
+    from scipy.integrate import solve_ivp
+    from scipy.optimize import brentq
+
+    from .pile import characteristic_slopes_c0sq, check_wedge, hoop_kappa
+
+    key = (float(c), float(c0sq), float(mu), hoop)
+    if key in _CONE_CACHE:
+        return _CONE_CACHE[key]
+    check_wedge(c, math.sqrt(c0sq), mu)
+    kappa = hoop_kappa(c0sq, mu, hoop)
+    lp, lm = characteristic_slopes_c0sq(c0sq, mu)
+    rhs = _cone_rhs(c0sq, mu, hoop)
+    gap = 1e-9 * c
+    opts = dict(rtol=1e-12, atol=1e-15, method="DOP853", dense_output=True)
+    outer = solve_ivp(rhs, [c, lp + gap], [0.0, 0.0, 0.0, 0.0], **opts)
+    if outer.status != 0:
+        raise FloatingPointError(f"cone similarity ODE failed: {outer.message}")
+    # one Euler step back onto the ray (the slope is continuous there): error O(gap^r+), r+ > 1
+    end = outer.y[:, -1] - gap * np.asarray(rhs(lp + gap, outer.y[:, -1]))
+    po, qo, F1o, F2o = end
+    if kappa is not None:
+        A = qo / lp
+        slope = (mu + kappa) / c0sq
+
+        def inner(s):
+            s = np.asarray(s, dtype=float)
+            return 1.0 - A * (2.0 + slope * s), A * s
+
+        def inner_F(s):
+            s = np.asarray(s, dtype=float)
+            return (0.5 * (1.0 - 2.0 * A) * s ** 2 - A * slope * s ** 3 / 3.0), A * s ** 3 / 3.0
+
+        p_in_l = float(inner(lp)[0])
+        p0 = 1.0 - 2.0 * A
+    else:
+        A = math.nan
+        s0 = 1e-7 * lp
+
+        def shoot(p0, dense=False):
+            b = 0.5 * (1.0 - p0)
+            y0 = [p0, b * s0, 0.5 * p0 * s0 ** 2, b * s0 ** 3 / 3.0]
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                return solve_ivp(rhs, [s0, lp - gap], y0, **{**opts, "dense_output": dense})
+
+        # q on the ray falls from its maximum to 0 at p0 = 1 (the trivial column p = 1, q = 0):
+        # scan down from p0 = 1 for the first bracket (p0 smaller still gives a spurious root
+        # where the stress turns tensile)
+        miss = lambda a: shoot(a).y[1, -1] - qo  # noqa: E731
+        hi = 1.0 - 1e-9
+        for lo in np.arange(0.95, 0.0, -0.05):
+            if miss(lo) > 0.0:
+                break
+            hi = lo
+        else:
+            raise ValueError(f"no cone solution bracketed for c0^2 = {c0sq!r}, mu = {mu!r}, hoop = {hoop!r}")
+        p0 = brentq(miss, lo, hi, xtol=1e-14, rtol=1e-13)
+        sol = shoot(p0, dense=True)
+
+        def inner(s):
+            s = np.clip(np.asarray(s, dtype=float), s0, lp - gap)
+            y = sol.sol(s)
+            return y[0], y[1]
+
+        def inner_F(s):
+            s = np.asarray(s, dtype=float)
+            y = sol.sol(np.clip(s, s0, lp - gap))
+            return np.where(s < s0, 0.5 * p0 * s * s, y[2]), np.where(s < s0, 0.0, y[3])
+
+        p_in_l = float(sol.y[0, -1] + gap * rhs(lp - gap, sol.y[:, -1])[0])
+    Fl1, Fl2 = (float(v) for v in inner_F(lp))
+
+    def pq(s):
+        s = np.abs(np.asarray(s, dtype=float))
+        pin, qin = inner(np.minimum(s, lp))
+        yo = outer.sol(np.clip(s, lp + gap, c))
+        p = np.where(s <= lp, pin, np.where(s < c, yo[0], 0.0))
+        q = np.where(s <= lp, qin, np.where(s < c, yo[1], 0.0))
+        return p, q
+
+    def F(s):
+        s = np.abs(np.asarray(s, dtype=float))
+        fi1, fi2 = inner_F(np.minimum(s, lp))
+        yo = outer.sol(np.clip(s, lp + gap, c))
+        # the outer integrals run from the surface: F(s) = F(l+) + (F_out(s) - F_out(l+))
+        f1 = np.where(s <= lp, fi1, Fl1 + yo[2] - F1o)
+        f2 = np.where(s <= lp, fi2, Fl2 + yo[3] - F2o)
+        return f1, f2
+
+    out = {"l_plus": lp, "l_minus": lm, "c": float(c), "kappa": kappa, "A": A, "p0": p0,
+           "mismatch": abs(p_in_l - po), "load": Fl1 - F1o, "pq": pq, "F": F}
+    _CONE_CACHE[key] = out
+    return out
+
+
+def cone_profile(x, z: float, c: float, c0sq: float, mu: float, rho: float, hoop: str = "uniaxial"):
+    """Cone stresses ``(szz, srz)`` at signed distances ``x`` from the axis (``srz`` odd), depth ``z``."""
+    sim = cone_similarity(c, c0sq, mu, hoop)
+    rho = _check_rho(rho)
+    z = _finite("z", z)
+    if z <= 0.0:
+        raise ValueError(f"depth z must be > 0, got {z!r}")
+    x = np.asarray(x, dtype=float)
+    p, q = sim["pq"](x / z)
+    return rho * z * p, rho * z * np.sign(x) * q
+
+
+def cone_cell_averages(edges, z: float, c: float, c0sq: float, mu: float, rho: float,
+                       hoop: str = "uniaxial"):
+    """The cone's ``(szz, srz)`` averaged over each cell ``[edges[i], edges[i+1]]`` with the weight
+    ``|x|``, ``int |x| s dx / int |x| dx``: what the finite-volume march holds (it marches
+    ``|x|`` times the stresses). The cells must not straddle the axis."""
+    sim = cone_similarity(c, c0sq, mu, hoop)
+    edges = np.asarray(edges, dtype=float)
+    a, b = edges[:-1], edges[1:]
+    if np.any((a < 0.0) & (b > 0.0)):
+        raise ValueError("a cell straddles the axis x = 0")
+    z = float(z)
+    lo, hi = np.minimum(np.abs(a), np.abs(b)) / z, np.maximum(np.abs(a), np.abs(b)) / z
+    F1h, F2h = sim["F"](hi)
+    F1l, F2l = sim["F"](lo)
+    den = 0.5 * (hi * hi - lo * lo)
+    sg = np.sign(a + b)
+    return rho * z * (F1h - F1l) / den, rho * z * sg * (F2h - F2l) / den
