@@ -7,7 +7,7 @@ import numpy as np
 # The scene has no units of its own: lengths are in the unit of model.dx, loads in the unit
 # of load.*. A quantity measured in them has units "1" (UDUNITS knows no arbitrary unit)
 # and says which of these it is in `scene_units`.
-SCENE_UNITS = ("length", "1/length", "stress", "stress^2", "force/length")
+SCENE_UNITS = ("length", "1/length", "stress", "stress^2", "force/length", "force")
 
 
 @dataclass

@@ -462,3 +462,112 @@ def test_ife_closure_checks():
         ife_sxx(1.0, 0.1, PHI, branch="other")
     k_passive = (1 + math.sin(PHI)) / (1 - math.sin(PHI))
     assert ife_sxx(1.0, 0.0, PHI, "passive") == pytest.approx(k_passive)
+
+
+# ----------------------------------------------------------------------------- cones (section 7.7)
+
+from mcwave.theory.pile import (  # noqa: E402
+    cone_amplitude,
+    cone_base_load,
+    cone_centre,
+    fpa_cone_centre,
+    hoop_stress,
+    yield_function_3d,
+)
+from mcwave.theory.pile_numerics import cone_cell_averages, cone_profile, cone_similarity  # noqa: E402
+
+# (c0sq, mu, hoop) at phi = 30 deg: the linear hoop closures (quadrature) and the nonlinear one
+CONES = {
+    "fpa_uniaxial": (1.0, fpa_params(PHI)[1], "uniaxial"),
+    "fpa_radial": (1.0, fpa_params(PHI)[1], "radial"),
+    "bcc_radial": (slip_plane_c0sq(PHI), 0.0, "radial"),
+    "bcc_uniaxial": (slip_plane_c0sq(PHI), 0.0, "uniaxial"),
+    "osl_uniaxial": (slip_plane_c0sq(PHI, -0.5), -0.5, "uniaxial"),
+}
+
+
+@pytest.mark.parametrize("phi_deg", [20.0, 30.0, 35.0, 40.0])
+def test_fpa_cone_centre_is_the_wedges(phi_deg):
+    """FPA with the uniaxial hoop closure: Abel's exponents are 2 and 1, A = sin(phi)/2 and
+    szz(0) = rho z (1 - sin phi) (derived for mcwave); the quadrature and scipy's ODE agree."""
+    phi = math.radians(phi_deg)
+    c = 1.0 / math.tan(phi)
+    mu = fpa_params(phi)[1]
+    assert cone_amplitude(c, 1.0, mu) == pytest.approx(0.5 * math.sin(phi), rel=1e-12)
+    assert cone_centre(c, 1.0, mu, z=2.0, rho=1.5) == pytest.approx(fpa_cone_centre(2.0, phi, 1.5), rel=1e-12)
+    assert fpa_cone_centre(1.0, phi, 1.0) == pytest.approx(1.0 - math.sin(phi), rel=1e-15)
+    assert cone_similarity(c, 1.0, mu)["p0"] == pytest.approx(1.0 - math.sin(phi), abs=1e-11)
+
+
+@pytest.mark.parametrize("name", sorted(CONES))
+def test_cone_similarity_solution(name):
+    """The ODE solution: both sides meet on the apex ray, the base carries the cone's weight
+    (int_0^c s p ds = c^2/6), the stresses vanish on the surface, the equilibrium equations
+    hold (finite differences) and, for the linear closures, A is the quadrature's."""
+    c0sq, mu, hoop = CONES[name]
+    sim = cone_similarity(C, c0sq, mu, hoop)
+    assert sim["mismatch"] < 1e-8
+    assert sim["load"] == pytest.approx(C * C / 6.0, rel=1e-8)
+    if sim["kappa"] is not None:
+        assert sim["A"] == pytest.approx(cone_amplitude(C, c0sq, mu, hoop), rel=1e-10)
+        assert sim["p0"] == pytest.approx(cone_centre(C, c0sq, mu, hoop), rel=1e-10)
+    p, q = sim["pq"](np.array([C, 1.01 * C]))
+    assert np.all(p == 0.0) and np.all(q == 0.0)
+    lp = sim["l_plus"]
+    h = 1e-5
+    for s in np.concatenate([np.linspace(0.1, 0.9, 5) * lp, lp + np.linspace(0.1, 0.9, 5) * (C - lp)]):
+        (pm, pp), (qm, qp) = sim["pq"](np.array([s - h, s + h]))
+        p0, q0 = (float(v) for v in sim["pq"](s))
+        R = lambda a, b: c0sq * a + mu * b  # noqa: E731
+        X = lambda a, b: float(hoop_stress(a, b, R(a, b), hoop))  # noqa: E731
+        r1 = p0 - s * (pp - pm) / (2 * h) + (qp - qm) / (2 * h) + q0 / s - 1.0
+        r2 = q0 - s * (qp - qm) / (2 * h) + (R(pp, qp) - R(pm, qm)) / (2 * h) + (R(p0, q0) - X(p0, q0)) / s
+        assert abs(r1) < 1e-6 and abs(r2) < 1e-6, (s, r1, r2)
+    # weighted cell averages carry the exact load: pi sum |x| szz dx = rho pi (c z)^2 z / 3
+    z, rho = 1.7, 0.8
+    edges = np.linspace(-1.05 * C * z, 1.05 * C * z, 401)
+    ezz, exz = cone_cell_averages(edges, z, C, c0sq, mu, rho, hoop)
+    xc = 0.5 * (edges[1:] + edges[:-1])
+    load = math.pi * np.sum(ezz * np.abs(xc) * np.diff(edges))
+    assert load == pytest.approx(cone_base_load(C, z, rho), rel=1e-8)
+    assert cone_base_load(C, z, rho) == pytest.approx(rho * math.pi * (C * z) ** 2 * z / 3)
+    np.testing.assert_allclose(ezz, ezz[::-1], atol=1e-14)
+    np.testing.assert_allclose(exz, -exz[::-1], atol=1e-14)
+
+
+def test_cone_profiles_against_the_wedges():
+    """FPA: the cone has the wedge's centre value but a smaller dip; BCC: the wedge's flat top
+    becomes a lower flat top with the radial hoop closure and a broad maximum on the axis
+    with the uniaxial one."""
+    s = np.linspace(0.0, C, 4001)
+    p_fpa = cone_similarity(C, *CONES["fpa_uniaxial"])["pq"](s)[0]
+    wedge = osl_profile(s, 1.0, C, 1.0, fpa_params(PHI)[1], 1.0)[0]
+    assert p_fpa[0] == pytest.approx(wedge[0], abs=1e-11)
+    dip_cone, dip_wedge = 1 - p_fpa[0] / p_fpa.max(), 1 - wedge[0] / wedge.max()
+    assert dip_cone == pytest.approx(0.14774, abs=1e-4) and dip_wedge == pytest.approx(0.4, abs=1e-3)
+    c0 = math.sqrt(slip_plane_c0sq(PHI))
+    p_rad = cone_similarity(C, *CONES["bcc_radial"])["pq"](s)[0]
+    inner = s < 0.99 * c0
+    np.testing.assert_allclose(p_rad[inner], p_rad[0], rtol=1e-12)
+    assert p_rad[0] < C / (C + c0)                           # below the wedge's flat top
+    p_uni = cone_similarity(C, *CONES["bcc_uniaxial"])["pq"](s)[0]
+    assert np.argmax(p_uni) == 0 and np.all(np.diff(p_uni) <= 1e-12)
+
+
+@pytest.mark.parametrize("name", sorted(CONES))
+def test_cone_plastic_set_has_zero_volume(name):
+    """Mohr-Coulomb in the cone (slip-plane closures): Y < 1 everywhere inside, Y -> 1 only on
+    the free surface, where the wedge's whole wings are at failure."""
+    c0sq, mu, hoop = CONES[name]
+    z = 1.0
+    x = (1.0 - np.logspace(0, -6, 3001)) * C * z             # from the axis to 1e-6 c z below the surface
+    szz, sxz = cone_profile(x, z, C, c0sq, mu, 1.0, hoop)
+    sxx = osl_sxx(x, szz, sxz, math.sqrt(c0sq), mu)
+    Y = yield_function_3d(szz, sxz, sxx, hoop_stress(szz, sxz, sxx, hoop), PHI)
+    assert np.all(Y < 1.0)
+    assert abs(Y[-1] - 1.0) < 1e-5
+    # the set where Y >= 1 - eps shrinks onto the surface as eps -> 0
+    width = [C * z - x[np.argmax(Y >= 1.0 - eps)] for eps in (1e-2, 1e-3, 1e-4, 1e-5)]
+    assert np.all(np.diff(width) < 0) and width[-1] < 0.05 * C * z, width
+    # the hoop stress lies between the meridian-plane principal stresses: the 3D Y is the 2D one
+    np.testing.assert_allclose(Y[1:], yield_function(szz, sxz, sxx, PHI)[1:], rtol=1e-12)

@@ -252,10 +252,8 @@ def test_negative_observable_counts_inside_the_pile(tmp_path):
                                   by["profile"]["negative_fraction"].data)
 
 
-@pytest.mark.mpi
-def test_disordered_pile_rank_invariance(tmp_path):
-    """A disordered pile ensemble under mpirun -n 1 and -n 2: the same bits."""
-    scene = disordered(tmp_path, "result.h5", realisations=320, batch=24, extra_obs="\nnegative = true")
+def runs_on_one_and_two_ranks(scene, tmp_path):
+    """The scene (writing result.h5) under mpirun -n 1 and -n 2: the two files, asserted identical."""
     (tmp_path / "scene.toml").write_text(scene.text.replace(str(tmp_path / "result.h5"), "result.h5"))
     files = []
     for n in (1, 2):
@@ -265,6 +263,14 @@ def test_disordered_pile_rank_invariance(tmp_path):
         assert r.returncode == 0, r.stderr
         files.append(str(d / "result.h5"))
     assert_files_identical(*files)
+    return files
+
+
+@pytest.mark.mpi
+def test_disordered_pile_rank_invariance(tmp_path):
+    """A disordered pile ensemble under mpirun -n 1 and -n 2: the same bits."""
+    files = runs_on_one_and_two_ranks(
+        disordered(tmp_path, "result.h5", realisations=320, batch=24, extra_obs="\nnegative = true"), tmp_path)
     with h5py.File(files[1], "r") as f:
         assert f.attrs["n_ranks"] == 2 and f.attrs["model"] == "pile"
         assert f["profile/negative_fraction"][-1] > 0
@@ -294,6 +300,11 @@ def test_disordered_pile_rank_invariance(tmp_path):
     ('kind = "pile"\nphi = 30.0\nclosure = "fpa"\nnoise = {amplitude = 0.5}', "model.courant: CFL violated"),
     ('kind = "pile"\nphi = 60.0\nclosure = "bcc"\nc0 = 0.5\ncourant = 0.5\nnoise = {amplitude = 0.9}',
      "model.noise.amplitude: where c0^2 (1 + eps)"),
+    ('kind = "pile"\nphi = 30.0\nclosure = "fpa"\nhoop = "radial"', "model.hoop: the hoop-stress closure is for"),
+    ('kind = "pile"\nphi = 30.0\nclosure = "fpa"\ngeometry = "sphere"', "model.geometry"),
+    ('kind = "pile"\nphi = 30.0\nclosure = "fpa"\ngeometry = "cone"\nhoop = "levy"', "model.hoop"),
+    ('kind = "pile"\nphi = 30.0\nclosure = "fpa"\ngeometry = "cone"\ncourant = 0.8\nnoise = {amplitude = 0.1}',
+     "model.noise.amplitude: a disordered cone needs hoop"),
 ])
 def test_bad_pile_models_name_the_key(model, key):
     with pytest.raises(SceneError) as e:
@@ -353,3 +364,145 @@ def test_plot_script_draws_profiles_over_closed_forms(tmp_path):
     with open(out, "rb") as f:
         assert f.read(8) == b"\x89PNG\r\n\x1a\n"
     assert os.path.getsize(out) > 20000
+
+
+# ----------------------------------------------------------------------------- cones (issue 18)
+
+
+def cone_model(closure, hoop="uniaxial", extra=""):
+    return pile_model(closure, f'geometry = "cone"\nhoop = "{hoop}"\n{extra}')
+
+
+@pytest.mark.parametrize("closure,hoop,limiter,noise", [
+    ("fpa", "uniaxial", "mc", ""), ("bcc", "radial", "none", ""), ("osl_dip", "uniaxial", "superbee", ""),
+    ("bcc", "radial", "mc", "noise = {amplitude = 0.4, ell = 4, tau = 3}"),
+    ("fpa", "radial", "vanleer", 'noise = {amplitude = 0.3, ell = 5, tau = "frozen"}')])
+def test_cone_kernel_equals_numpy_march(closure, hoop, limiter, noise, tmp_path):
+    """The cone through the numba kernel and reference/pile.py's march: the same bits, and
+    pi (sum_i |x| szz dx + surface loss) = rho pi (c z)^2 z / 3 per realisation to round-off."""
+    model = cone_model(closure, hoop, f'limiter = "{limiter}"\ncourant = 0.8\n{noise}')
+    s = pile_scene(model, 40, tmp_path / "k.h5", rho=1.3, width=min_width(model, 40) + 6)
+    m = Plan(s).model
+    B, rid0 = 3, 5
+    P, S, loss = run_kernel(m, B, rid0, (0, 7), 40)[:3]
+    sp = s.model
+    kw = {}
+    if sp.noise > 0:
+        t = sp.tau
+        kw["c0sq_at"] = lambda n: sp.c0sq * pm.noise_np(m.medium_key, n // t if t else 0, m.L, sp.ell, rid0, B,
+                                                        sp.noise)
+    Pn, Sn, ln = march_wedge(sp.c, sp.c0sq, sp.mu, 1.3, m.dx, m.dz, 40, m.L,
+                             limiter=None if limiter == "none" else limiter, geometry="cone", hoop=hoop, **kw)
+    assert np.array_equal(P[0], np.broadcast_to(Pn, P[0].shape))
+    assert np.array_equal(S[0], np.broadcast_to(Sn, S[0].shape))
+    state = run_kernel(m, B, rid0, (0, 7), 40)
+    np.testing.assert_allclose(m.base_load(state)[0] + m.surface_loss(state)[0], m.weight(40 * m.dz), rtol=1e-13)
+    assert np.all(m.surface_loss(state)[0] < 1e-3 * m.weight(40 * m.dz))
+
+
+# Observed L1 orders of the cone's base profile against the self-similar solution (depths 25..200,
+# phi = 30 deg), measured when this was written (szz/sxz):
+#   MC limiter:   fpa uniaxial 1.06/1.03, fpa radial 1.27/1.17, bcc uniaxial 1.15/1.06,
+#                 bcc radial 1.14/1.11, osl_dip uniaxial 1.15/1.09, osl_dip radial 1.30/1.23
+#   first order:  fpa uniaxial 0.99/0.96, fpa radial 0.94/0.93, bcc uniaxial 1.06/1.04,
+#                 bcc radial 1.07/1.07, osl_dip 1.00/0.98 and 0.97/0.98
+# First order even with the limiter: the geometric source (sxz/r and (srr - s_hh)/r) is taken
+# explicitly at mid-step's predictor, which keeps the weight exactly conservative but is first
+# order in the depth step. The centre value szz(0) converges more slowly (relative error
+# 2.5e-2, 1.7e-2, 1.2e-2, 7.9e-3 for fpa uniaxial with MC: order about 0.55), being read off
+# the two cells next to the axis, where the source is largest.
+CONE_ORDER = (0.85, 1.45)
+
+
+@pytest.mark.parametrize("closure,hoop", [("fpa", "uniaxial"), ("bcc", "radial"), ("bcc", "uniaxial")])
+def test_cone_converges_to_the_similarity_solution(closure, hoop, tmp_path):
+    """The cone's L1 error against the scipy solution falls at every refinement with the measured
+    order; the FPA centre value approaches rho z (1 - sin phi); the base carries rho pi (c z)^2 z / 3."""
+    qs = []
+    for D in (25, 50, 100, 200):
+        s = pile_scene(cone_model(closure, hoop), D, tmp_path / f"r{D}.h5", depths=[D // 2, D],
+                       ensemble="realisations = 2\nblock = 1")
+        qs.append({sec.name: sec.quantities for sec in run_in_process(s)[2]})
+    h = [1.0 / q["profile"]["depth"].data[-1] for q in qs]
+    for name in ("l1_szz", "l1_sxz"):
+        e = np.array([q["profile"][name].data[-1] for q in qs])
+        assert np.all(np.diff(e) < 0), (name, e)
+        assert CONE_ORDER[0] < fit_order(h, e) < CONE_ORDER[1], (name, fit_order(h, e), e)
+    centre = np.array([abs(q["profile"]["centre"].data[-1] / q["profile"]["centre_exact"].data[-1] - 1)
+                       for q in qs])
+    assert np.all(np.diff(centre) < 0) and centre[-1] < 1e-2, centre
+    assert fit_order(h, centre) > 0.4
+    p = qs[-1]["profile"]
+    if closure == "fpa":
+        z = p["z"].data[-1]
+        assert p["centre_exact"].data[-1] == pytest.approx(z * (1 - math.sin(math.radians(30.0))), rel=1e-10)
+        assert p["dip"].data[-1] == pytest.approx(p["dip_exact"].data[-1], abs=0.01)
+        assert p["peak_xi"].data[-1] == pytest.approx(p["peak_xi_exact"].data[-1], abs=0.01)
+    for q in qs:
+        np.testing.assert_allclose(q["profile"]["load"].data + q["profile"]["surface_loss"].data,
+                                   q["profile"]["load_exact"].data, rtol=1e-13)
+        assert q["diagnostics"]["conservation"].data.max() < 1e-13
+    # the yield map: Y of the mean stresses approaches the closed form's, plastic only at the surface
+    # (Y is a ratio of stresses that vanish at the surface: compared away from it)
+    body = np.abs(p["xi"].data[-1]) < 0.9
+    assert np.nanmax(np.abs(p["yield"].data[-1] - p["yield_exact"].data[-1])[body]) < 0.02
+    assert np.nanmax(p["yield_exact"].data[-1]) < 1.0
+    assert p["plastic_edge"].data[-1] == pytest.approx(p["plastic_edge_exact"].data[-1], abs=0.03)
+
+
+def test_wedge_yield_map_at_the_slip_plane(tmp_path):
+    """BCC at the slip plane in the wedge: Y = 1 in the wings |x| >= c0 z, the plastic zone's
+    edge on the apex ray (the seed's figure comp, inset)."""
+    s = pile_scene(pile_model("bcc"), 200, tmp_path / "w.h5")
+    q = run_in_process(s)[2][0].quantities
+    c, c0 = 1 / math.tan(math.radians(30.0)), math.sqrt(0.6)
+    dxi = q["xi"].data[0, 1] - q["xi"].data[0, 0]
+    assert q["plastic_edge_exact"].data[0] == pytest.approx(c0 / c, abs=3 * dxi)    # Y >= 1 - tol a few cells in
+    assert q["plastic_edge"].data[0] == pytest.approx(c0 / c, abs=0.03)
+    xi, Y = q["xi"].data[0], q["yield_exact"].data[0]
+    wing = (np.abs(xi) > c0 / c + 0.01) & (np.abs(xi) < 0.99)
+    np.testing.assert_allclose(Y[wing], 1.0, rtol=1e-9)
+    assert np.all(Y[np.abs(xi) < c0 / c - 0.01] < 1.0)
+
+
+def disordered_cone(tmp_path, name="d.h5", realisations=128, batch=24):
+    model = cone_model("fpa", "radial", "courant = 0.8\nnoise = {amplitude = 0.5, ell = 8, tau = 18}")
+    return pile_scene(model, 120, tmp_path / name, depths=[60, 120],
+                      ensemble=f"realisations = {realisations}\nblock = 32\nbatch = {batch}\nseed = 11",
+                      observables="profile = true\nnegative = true")
+
+
+def test_disordered_cone_mean_fluctuations(tmp_path):
+    """Random c0^2 in the cone: exact weight per pile, the mean near the same scheme without
+    noise, O(1) fluctuations, and the numbers do not depend on the batch size."""
+    secs = {sec.name: sec.quantities for sec in run_in_process(disordered_cone(tmp_path))[2]}
+    q = secs["profile"]
+    assert secs["diagnostics"]["conservation"].data.max() < 1e-13
+    assert q["l1_szz_clean"].data[-1] < 0.05
+    h = q["x"].data.size // 2
+    assert np.all(q["szz_std"].data[-1, h - 10:h + 10] > 0.05 * q["z"].data[-1])
+    assert q["centre"].stderr[-1] > 0
+    other = {sec.name: sec.quantities for sec in run_in_process(disordered_cone(tmp_path, "b.h5", batch=7))[2]}
+    for name, quantity in q.items():
+        assert np.array_equal(quantity.data, other["profile"][name].data, equal_nan=True), name
+
+
+@pytest.mark.mpi
+def test_disordered_cone_rank_invariance(tmp_path):
+    """A disordered cone under mpirun -n 1 and -n 2: the same bits."""
+    files = runs_on_one_and_two_ranks(disordered_cone(tmp_path, "result.h5", realisations=96, batch=16), tmp_path)
+    with h5py.File(files[1], "r") as f:
+        assert f.attrs["n_ranks"] == 2 and f.attrs["model_geometry"] == "cone"
+        assert f["diagnostics/conservation"][()].max() < 1e-13
+
+
+def test_cone_jobs_are_valid_and_wedge_files_keep_their_attributes(tmp_path):
+    from mcwave.scene import load_scene
+    from mcwave.store import scene_attrs
+
+    for name, closure in (("fpa", "fpa"), ("bcc", "bcc")):
+        s = load_scene(os.path.join(ROOT, "jobs", f"pile_cone_{name}.toml"))
+        assert s.model.geometry == "cone" and s.model.hoop == "uniaxial" and s.model.closure == closure
+        assert scene_attrs(s)["model_geometry"] == "cone"
+    attrs = scene_attrs(load_scene(os.path.join(ROOT, "jobs", "pile_fpa.toml")))
+    assert "model_geometry" not in attrs and "model_hoop" not in attrs

@@ -156,6 +156,13 @@ def parse_spec(t):
         raise SceneError(f"{t.key('hoop')}: the hoop-stress closure is for geometry = \"cone\" only")
     else:
         hoop = HOOPS[0]
+    if geometry == "cone" and hoop == "uniaxial" and eps > 0:
+        # the uniaxial closure's kink at srz = 0 (where the noise makes srz change sign near
+        # the axis) gives its source a rate up to 1/(l+ |x|), and the explicit march goes
+        # unstable on the cells next to the axis (seen at eps = 0.2 in a frozen medium)
+        raise SceneError("model.noise.amplitude: a disordered cone needs hoop = \"radial\" (the uniaxial hoop "
+                         "closure is not stable in the explicit march once the noise lets srz change sign "
+                         "near the axis)")
     _check_slopes(t, closure, c0_key, c0sq, mu, phi)
     lp, lm = characteristic_slopes(math.sqrt(c0sq), mu)
     if not c > lp * (1.0 + 1e-12):
@@ -592,27 +599,30 @@ class PileModel(Model):
             return state[1] / self.radius[None, :, None]
         return state[1]
 
-    def weight(self, z):
+    def weight(self, z, rho=None):
         """The pile's weight above depth z: rho c z^2 (wedge, per unit length) or rho pi (c z)^2
-        z / 3 (cone)."""
+        z / 3 (cone); rho: the scene's gravity unless given."""
+        rho = self.rho if rho is None else rho
         if self.cone:
-            return self.rho * math.pi * (self.spec.c * z) ** 2 * z / 3.0
-        return self.rho * self.spec.c * z * z
+            return rho * math.pi * (self.spec.c * z) ** 2 * z / 3.0
+        return rho * self.spec.c * z * z
 
-    def base_load(self, szz):
-        """The load on the base from szz per cell (..., L): sum_i szz_i dx, or pi sum_i |x_i|
-        szz_i dx for a cone (its two halves of the diameter each cover half the base)."""
-        if self.cone:
-            return math.pi * np.sum(szz * self.radius, axis=-1) * self.dx
-        return np.sum(szz, axis=-1) * self.dx
+    def base_load(self, state):
+        """The load on the base per channel and realisation (K, B), summed in site order:
+        sum_i szz_i dx, or for a cone pi sum_i |x_i| szz_i dx (the state's own |x| szz; the
+        two halves of the diameter each cover half the base)."""
+        from ..observables.diagnostics import site_sums
+
+        return site_sums(state[0])[0] * self.dx * self.load_factor()
 
     def load_factor(self):
-        """What the surface loss of the state (summed P dx) is multiplied by to be a load."""
+        """pi for a cone, 1 for a wedge: what sum_i P_i dx of the state (and its surface loss)
+        is multiplied by to be the load on the base."""
         return math.pi if self.cone else 1.0
 
     def surface_loss(self, state):
         """Weight removed at the free surfaces so far, per channel and realisation (K, B)."""
-        return state[2]
+        return state[2] * self.load_factor()
 
     def negative_fractions(self, state, rid0, n, k, i0, i1, cuts):
         """Negative szz among the sites [i0, i1) that lie inside the pile at layer n."""

@@ -67,6 +67,16 @@ __all__ = [
     "fpa_peak_x",
     "base_load",
     "yield_function",
+    "HOOPS",
+    "GEOMETRIES",
+    "hoop_stress",
+    "hoop_kappa",
+    "cone_exponents",
+    "cone_amplitude",
+    "cone_centre",
+    "fpa_cone_centre",
+    "cone_base_load",
+    "yield_function_3d",
 ]
 
 
