@@ -68,6 +68,9 @@ def _why(t, report):
                 f"draws the noise into an array and then runs the stencil (two passes)"
                 + (f"; 512-bit vectors make it {wide['speedup']:.2f}x faster than 256-bit (section 2)" if wide
                    else ""))
+    if "checkpoint" in t["name"]:
+        return (f"  why {t['name']} misses: writing the checkpoint took {_fmt_target(t['measured'], t['name'])} of "
+                f"the interval; on a loaded machine the file system and the other processes set that")
     case = next(c for c in MODELS if report["kernels"][c]["label"] in t["name"])
     return (f"  why {t['name']} misses: {100 * lim[case]['rng_share']:.0f}% of its time is the random "
             f"numbers (RNG alone {_e(lim['rng_per_s'])}/s, stencil alone "
