@@ -77,11 +77,16 @@ cost: $(STAMP)
 	$(BIN)/mpirun -n $(NP) $(BIN)/mcwave cost --force $(SCENE)
 	$(BIN)/mcwave plot results/cost-$(basename $(notdir $(SCENE))).h5
 
-# The README's figures (docs/figures/): the default job's peaks and a sweep's c_R against eps.
+# The README's figures (docs/figures/): the default job's peaks, a sweep's c_R against eps, and
+# the pile profiles of wedges and cones with their yield functions.
+PILES = results/pile_fpa.h5 results/pile_cone_fpa.h5 results/pile_bcc.h5 results/pile_cone_bcc.h5
 figures: $(STAMP)
 	$(BIN)/mpirun -n $(NP) $(BIN)/mcwave run --force --quiet jobs/default.toml jobs/sweep_wave_cR.toml
 	$(BIN)/mcwave plot results/default.h5 results/sweep_wave_cR.h5 -o results/figures
+	$(BIN)/mpirun -n $(NP) $(BIN)/mcwave run --force --quiet jobs/pile_fpa.toml jobs/pile_cone_fpa.toml \
+		jobs/pile_bcc.toml jobs/pile_cone_bcc.toml
 	mkdir -p docs/figures
+	$(BIN)/python analysis/plot_pile.py $(PILES) --yield -o docs/figures/pile-cone-wedge.png
 	cp results/figures/default-peaks.png results/figures/sweep_wave_cR-sweep.png docs/figures/
 
 clean:

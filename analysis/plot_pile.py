@@ -1,7 +1,7 @@
 """Base profiles of sandpile result files over the closed forms, like the seed's figure "comp".
 
     python analysis/plot_pile.py results/pile_bcc.h5 results/pile_fpa.h5 [-o comp.png]
-           [--depth N] [--ife]
+           [--depth N] [--ife] [--yield]
 
 Upper panel: the reduced normal stress szz/(rho z) at the base against x/(c z); lower panel:
 the reduced shear sxz/(rho z). Each file is drawn as points (every few cells) with its
@@ -10,7 +10,12 @@ same colour. A file with disorder also shows the standard error of the mean (err
 the fluctuations (a band of +-1 standard deviation over realisations), the same scheme
 without noise (dashed), and, in a third panel, the frequency of negative szz per cell.
 `--depth N` picks the recorded depth (layers; default: the deepest); `--ife` adds the active
-IFE (Mohr-Coulomb) hump for the first file's repose angle. Prints the path it wrote.
+IFE (Mohr-Coulomb) hump for the first file's repose angle; `--yield` adds a panel of the
+Mohr-Coulomb yield function Y of each file's mean stresses (points) and closed form (line), with
+the plastic zone's edge (dotted), like the seed's inset. Wedges and cones (geometry = "cone",
+the closed form then the self-similar solution of docs/physics.md section 7.7) can be drawn
+together: the horizontal axis is x/(c z), the distance from the axis over the base's half-width.
+Prints the path it wrote.
 """
 import argparse
 import math
@@ -26,7 +31,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 from mcwave.theory.pile import osl_profile  # noqa: E402
-from mcwave.theory.pile_numerics import ife_active_profile  # noqa: E402
+from mcwave.theory.pile_numerics import cone_profile, ife_active_profile  # noqa: E402
 
 MARKERS = "osD^v<>p"
 
@@ -47,6 +52,8 @@ def read_profile(path, depth=None):
         out = {k: g[k][()][di] for k in ("xi", "szz", "sxz", "szz_std", "sxz_std", "szz_stderr",
                                           "sxz_stderr", "negative_frequency",
                                           "negative_frequency_stderr", "z", "depth")}
+        for k in ("yield", "yield_exact", "plastic_edge", "plastic_edge_exact"):
+            out[k] = g[k][()][di] if k in g else None
         for k in ("szz_clean", "sxz_clean"):
             out[k] = g[k][()][di] if k in g else None
         out["attrs"] = dict(g.attrs)
@@ -59,23 +66,35 @@ def label_of(p):
     a = p["attrs"]
     text = {"bcc": "BCC", "fpa": "FPA", "osl": f"OSL mu = {a['mu']:+.2g}"}[str(a["closure"])]
     text += f", c0^2 = {a['c0sq']:.3g}"
+    if is_cone(p):
+        text = f"cone, {text}, {a['hoop']} hoop"
+    else:
+        text = f"wedge, {text}"
     if a["noise_amplitude"] > 0:
         text += f", random c0^2 eps = {a['noise_amplitude']:g} ({p['realisations']} piles)"
     return text
+
+
+def is_cone(p):
+    return str(p["attrs"].get("geometry", "wedge")) == "cone"
 
 
 def closed_form(p, xi):
     a = p["attrs"]
     z = float(p["z"])
     x = xi * a["c"] * z
-    szz, sxz = osl_profile(x, z, a["c"], math.sqrt(a["c0sq"]), a["mu"], a["rho"])
+    if is_cone(p):
+        szz, sxz = cone_profile(x, z, a["c"], a["c0sq"], a["mu"], a["rho"], str(a["hoop"]))
+    else:
+        szz, sxz = osl_profile(x, z, a["c"], math.sqrt(a["c0sq"]), a["mu"], a["rho"])
     return szz / (a["rho"] * z), sxz / (a["rho"] * z)
 
 
-def plot(profiles, out, ife=False):
+def plot(profiles, out, ife=False, yield_map=False):
     noisy = any(p["attrs"]["noise_amplitude"] > 0 for p in profiles)
-    rows = 3 if noisy else 2
+    rows = 2 + int(noisy) + int(yield_map)
     fig, axes = plt.subplots(rows, 1, figsize=(7.5, 3.3 * rows), sharex=True)
+    ax_y = axes[2 + int(noisy)] if yield_map else None
     xi_line = np.linspace(-1.08, 1.08, 2161)
     for k, p in enumerate(profiles):
         a = p["attrs"]
@@ -105,6 +124,11 @@ def plot(profiles, out, ife=False):
             else:
                 ax.plot(xi[pick], v[pick], marker, ms=3.5, color=colour, mfc="none",
                         label=f"mcwave, n = {int(p['depth'])} layers" if name == "szz" else None)
+        if ax_y is not None and p["yield"] is not None:
+            ax_y.plot(xi[pick], p["yield"][inside][pick], marker, ms=3.5, color=colour, mfc="none")
+            ax_y.plot(xi, p["yield_exact"][inside], "-", color=colour, lw=1.1, label=label_of(p))
+            for sgn in (-1, 1):
+                ax_y.axvline(sgn * p["plastic_edge_exact"], color=colour, ls=":", lw=0.9)
         if noisy and a["noise_amplitude"] > 0:
             f = p["negative_frequency"][inside]
             fe = p["negative_frequency_stderr"][inside]
@@ -119,13 +143,20 @@ def plot(profiles, out, ife=False):
         axes[1].plot(xi_line, sxz, ":", color="k", lw=1.3)
     axes[0].set_ylabel("szz / (rho z)")
     axes[1].set_ylabel("sxz / (rho z)")
-    axes[0].set_title("base stresses of a 2D sandpile against x/(c z)")
+    kinds = sorted({"cone" if is_cone(p) else "wedge" for p in profiles})
+    axes[0].set_title(f"base stresses of a sandpile ({' and '.join(kinds)}) against x/(c z)")
     axes[0].legend(fontsize=7, loc="upper right" if noisy else "lower center")
     axes[0].set_ylim(bottom=min(0.0, axes[0].get_ylim()[0]))
     for ax in axes:
         ax.axhline(0.0, color="0.6", lw=0.6)
         ax.axvline(0.0, color="0.8", lw=0.5)
         ax.grid(alpha=0.25)
+    if ax_y is not None:
+        ax_y.axhline(1.0, color="k", lw=0.7)
+        ax_y.set_ylabel("yield function Y")
+        ax_y.set_ylim(0.0, 1.15)
+        ax_y.legend(fontsize=7, loc="lower right")
+        ax_y.set_title("Mohr-Coulomb Y (1: failure); dotted: plastic edge (Y >= 0.99 outward)", fontsize=8)
     if noisy:
         axes[2].set_ylabel("frequency of szz < 0")
         axes[2].set_ylim(bottom=0.0)
@@ -145,11 +176,13 @@ def main(argv=None):
                     "<stem>_profile.png)")
     ap.add_argument("--depth", type=int, help="recorded depth in layers (default: the deepest)")
     ap.add_argument("--ife", action="store_true", help="add the active IFE hump")
+    ap.add_argument("--yield", dest="yield_map", action="store_true",
+                    help="add a panel of the yield function Y and the plastic edge")
     args = ap.parse_args(argv)
     profiles = [read_profile(p, args.depth) for p in args.files]
     out = args.out or os.path.splitext(args.files[0])[0] + "_profile.png"
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    print(plot(profiles, out, ife=args.ife))
+    print(plot(profiles, out, ife=args.ife, yield_map=args.yield_map))
     return 0
 
 

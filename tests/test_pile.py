@@ -471,6 +471,7 @@ from mcwave.theory.pile import (  # noqa: E402
     cone_base_load,
     cone_centre,
     fpa_cone_centre,
+    fpa_cone_profile,
     hoop_stress,
     yield_function_3d,
 )
@@ -497,6 +498,24 @@ def test_fpa_cone_centre_is_the_wedges(phi_deg):
     assert cone_centre(c, 1.0, mu, z=2.0, rho=1.5) == pytest.approx(fpa_cone_centre(2.0, phi, 1.5), rel=1e-12)
     assert fpa_cone_centre(1.0, phi, 1.0) == pytest.approx(1.0 - math.sin(phi), rel=1e-15)
     assert cone_similarity(c, 1.0, mu)["p0"] == pytest.approx(1.0 - math.sin(phi), abs=1e-11)
+
+
+@pytest.mark.parametrize("phi_deg", [20.0, 30.0, 40.0])
+def test_fpa_cone_closed_form_is_the_ode_solution(phi_deg):
+    """The FPA cone (uniaxial hoop closure) in closed form (rational functions of r/z) against
+    scipy's solution of the similarity equations, and its base load."""
+    phi = math.radians(phi_deg)
+    c = 1.0 / math.tan(phi)
+    x = np.linspace(-1.1 * c, 1.1 * c, 2201) * 1.3
+    szz, srz = fpa_cone_profile(x, 1.3, phi, 0.7)
+    ozz, orz = cone_profile(x, 1.3, c, 1.0, fpa_params(phi)[1], 0.7, "uniaxial")
+    np.testing.assert_allclose(szz, ozz, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(srz, orz, rtol=0, atol=1e-10)
+    assert float(fpa_cone_profile(0.0, 1.3, phi, 0.7)[0]) == pytest.approx(fpa_cone_centre(1.3, phi, 0.7), rel=1e-14)
+    r = np.linspace(0.0, c * 1.3, 200001)
+    p = fpa_cone_profile(r, 1.3, phi, 0.7)[0]
+    load = 2 * math.pi * np.sum(0.5 * (p[1:] * r[1:] + p[:-1] * r[:-1]) * np.diff(r))
+    assert load == pytest.approx(cone_base_load(c, 1.3, 0.7), rel=1e-8)
 
 
 @pytest.mark.parametrize("name", sorted(CONES))

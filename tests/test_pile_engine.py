@@ -369,6 +369,19 @@ def test_plot_script_draws_profiles_over_closed_forms(tmp_path):
 # ----------------------------------------------------------------------------- cones (issue 18)
 
 
+def test_plot_script_draws_cones_wedges_and_the_yield_map(tmp_path):
+    files = []
+    for name, model in (("w", pile_model("bcc")), ("c", cone_model("fpa"))):
+        s = pile_scene(model, 60, tmp_path / f"{name}.h5", width=min_width(pile_model("bcc"), 60))
+        run_in_process(s)
+        files.append(str(tmp_path / f"{name}.h5"))
+    out = tmp_path / "cw.png"
+    r = subprocess.run([sys.executable, os.path.join(ROOT, "analysis", "plot_pile.py"), *files, "-o", str(out),
+                        "--yield"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == str(out) and os.path.getsize(out) > 20000
+
+
 def cone_model(closure, hoop="uniaxial", extra=""):
     return pile_model(closure, f'geometry = "cone"\nhoop = "{hoop}"\n{extra}')
 

@@ -92,6 +92,7 @@ from .pile import (  # noqa: F401
     cone_centre,
     fpa_centre,
     fpa_cone_centre,
+    fpa_cone_profile,
     fpa_params,
     fpa_peak_x,
     hoop_stress,

@@ -75,6 +75,7 @@ __all__ = [
     "cone_amplitude",
     "cone_centre",
     "fpa_cone_centre",
+    "fpa_cone_profile",
     "cone_base_load",
     "yield_function_3d",
 ]
@@ -382,6 +383,37 @@ def fpa_cone_centre(z, phi: float, rho: float):
     """FPA cone with the uniaxial hoop closure: ``szz(0, z) = rho z (1 - sin phi)`` (derived for
     mcwave: Abel's exponents are 2 and 1, the integral for A elementary, A = sin(phi)/2)."""
     return fpa_centre(z, phi, rho)
+
+
+def fpa_cone_profile(x, z, phi: float, rho: float):
+    """FPA cone with the uniaxial hoop closure in closed form: ``(szz, srz)`` at signed distances
+    ``x`` from the axis (``srz`` odd), depth ``z`` (derived for mcwave; docs/physics.md 7.7).
+
+    With ``t = tan(phi)``, ``c = cot(phi)``, ``l+ = tan(pi/4 - phi/2)``, ``l- = -1/l+`` and
+    ``s = |x|/z``: inside the apex ray (``s <= l+``) ``szz = rho z (1 - sin phi + (sin phi / 2)
+    (2 t - l+) s)``, ``srz = rho z (sin phi / 2) s``; outside it ``srz = rho z s a(s)`` and
+    ``szz = rho z [1 + a(s) ((2 t - l+) s - 2) - c^2 (s - l+)^2 (s - l-) / (s^2 (c - l+)^2 (c - l-))]``
+    with ``a(s) = (c - s)(2 c s - l+ (c + s)) / (2 s^2 (c - l+)^2 (c - l-))``; zero beyond the surface."""
+    phi = _check_phi(phi)
+    rho = _check_rho(rho)
+    z = _finite("z", z)
+    if z <= 0.0:
+        raise ValueError(f"depth z must be > 0, got {z!r}")
+    t, c = math.tan(phi), 1.0 / math.tan(phi)
+    lp = math.tan(0.25 * math.pi - 0.5 * phi)
+    lm = -1.0 / lp
+    x = np.asarray(x, dtype=float)
+    s = np.abs(x) / z
+    A = 0.5 * math.sin(phi)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = (c - s) * (2.0 * c * s - lp * (c + s)) / (2.0 * s * s * (c - lp) ** 2 * (c - lm))
+        p_out = 1.0 + a * ((2.0 * t - lp) * s - 2.0) - c * c * (s - lp) ** 2 * (s - lm) / (
+            s * s * (c - lp) ** 2 * (c - lm))
+        q_out = s * a
+    inner = s <= lp
+    p = np.where(inner, 1.0 - 2.0 * A + A * (2.0 * t - lp) * s, np.where(s < c, p_out, 0.0))
+    q = np.where(inner, A * s, np.where(s < c, q_out, 0.0))
+    return rho * z * p, rho * z * np.sign(x) * q
 
 
 def cone_base_load(c: float, z, rho: float):
