@@ -304,7 +304,9 @@ def test_disordered_pile_rank_invariance(tmp_path):
     ('kind = "pile"\nphi = 30.0\nclosure = "fpa"\ngeometry = "sphere"', "model.geometry"),
     ('kind = "pile"\nphi = 30.0\nclosure = "fpa"\ngeometry = "cone"\nhoop = "levy"', "model.hoop"),
     ('kind = "pile"\nphi = 30.0\nclosure = "fpa"\ngeometry = "cone"\ncourant = 0.8\nnoise = {amplitude = 0.1}',
-     "model.noise.amplitude: a disordered cone needs hoop"),
+     "model.noise.amplitude: a disordered cone needs hoop = \"radial\""),
+    ('kind = "pile"\nphi = 30.0\nclosure = "bcc"\nc0sq = 0.5\ngeometry = "cone"\ncourant = 0.8\n'
+     'noise = {amplitude = 0.1}', "model.noise.amplitude: a disordered cone needs hoop"),
 ])
 def test_bad_pile_models_name_the_key(model, key):
     with pytest.raises(SceneError) as e:
@@ -478,24 +480,27 @@ def test_wedge_yield_map_at_the_slip_plane(tmp_path):
     assert np.all(Y[np.abs(xi) < c0 / c - 0.01] < 1.0)
 
 
-def disordered_cone(tmp_path, name="d.h5", realisations=128, batch=24):
-    model = cone_model("fpa", "radial", "courant = 0.8\nnoise = {amplitude = 0.5, ell = 8, tau = 18}")
+def disordered_cone(tmp_path, name="d.h5", realisations=128, batch=24, closure="fpa", hoop="radial"):
+    model = cone_model(closure, hoop, "courant = 0.8\nnoise = {amplitude = 0.5, ell = 8, tau = 18}")
     return pile_scene(model, 120, tmp_path / name, depths=[60, 120],
                       ensemble=f"realisations = {realisations}\nblock = 32\nbatch = {batch}\nseed = 11",
                       observables="profile = true\nnegative = true")
 
 
-def test_disordered_cone_mean_fluctuations(tmp_path):
+@pytest.mark.parametrize("closure,hoop", [("fpa", "radial"), ("bcc", "radial")])
+def test_disordered_cone_mean_fluctuations(closure, hoop, tmp_path):
     """Random c0^2 in the cone: exact weight per pile, the mean near the same scheme without
     noise, O(1) fluctuations, and the numbers do not depend on the batch size."""
-    secs = {sec.name: sec.quantities for sec in run_in_process(disordered_cone(tmp_path))[2]}
+    secs = {sec.name: sec.quantities
+            for sec in run_in_process(disordered_cone(tmp_path, closure=closure, hoop=hoop))[2]}
     q = secs["profile"]
     assert secs["diagnostics"]["conservation"].data.max() < 1e-13
     assert q["l1_szz_clean"].data[-1] < 0.05
     h = q["x"].data.size // 2
     assert np.all(q["szz_std"].data[-1, h - 10:h + 10] > 0.05 * q["z"].data[-1])
     assert q["centre"].stderr[-1] > 0
-    other = {sec.name: sec.quantities for sec in run_in_process(disordered_cone(tmp_path, "b.h5", batch=7))[2]}
+    other = {sec.name: sec.quantities
+             for sec in run_in_process(disordered_cone(tmp_path, "b.h5", batch=7, closure=closure, hoop=hoop))[2]}
     for name, quantity in q.items():
         assert np.array_equal(quantity.data, other["profile"][name].data, equal_nan=True), name
 

@@ -157,12 +157,14 @@ def parse_spec(t):
     else:
         hoop = HOOPS[0]
     if geometry == "cone" and hoop == "uniaxial" and eps > 0:
-        # the uniaxial closure's kink at srz = 0 (where the noise makes srz change sign near
-        # the axis) gives its source a rate up to 1/(l+ |x|), and the explicit march goes
-        # unstable on the cells next to the axis (seen at eps = 0.2 in a frozen medium)
-        raise SceneError("model.noise.amplitude: a disordered cone needs hoop = \"radial\" (the uniaxial hoop "
-                         "closure is not stable in the explicit march once the noise lets srz change sign "
-                         "near the axis)")
+        # next to the axis the noise turns srz round, and the minor principal stress has a kink
+        # at srz = 0 where the meridian-plane stress is isotropic (FPA's is, on the axis): on its
+        # wrong side the hoop term drives srz away at the rate 1/(l+ r). Measured (bcc, eps = 0.1
+        # and 0.5, fpa eps = 0.2): the stress next to the axis grows without bound with depth
+        # (docs/physics.md section 7.7)
+        raise SceneError("model.noise.amplitude: a disordered cone needs hoop = \"radial\": with a random c0^2 "
+                         "the uniaxial hoop closure is unstable next to the axis, where the noise turns srz "
+                         "round the closure's kink at srz = 0")
     _check_slopes(t, closure, c0_key, c0sq, mu, phi)
     lp, lm = characteristic_slopes(math.sqrt(c0sq), mu)
     if not c > lp * (1.0 + 1e-12):
