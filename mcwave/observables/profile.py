@@ -254,12 +254,16 @@ class Profile(Observable):
         per = {name: self.moments(total, name) for name in self.PER_REALISATION}
         x = m.x()
         xi = x[None, :] / (s.c * self.z[:, None])
-        weight = m.weight(self.z)               # rho c z^2 (wedge), rho pi (c z)^2 z / 3 (cone)
         ezz, exz = self.exact()
-        # the L1 norm of a cone weighs each cell by its share of the base, pi |x| dx
-        wl1 = (m.radius * math.pi if m.cone else np.ones(m.L)) * m.dx
-        l1_zz = (np.abs(szz - ezz) * wl1).sum(axis=1) / weight
-        l1_xz = (np.abs(sxz - exz) * wl1).sum(axis=1) / weight
+        if m.cone:
+            weight = m.weight(self.z)           # rho pi (c z)^2 z / 3
+            # the L1 norm of a cone weighs each cell by its share of the base, pi |x| dx
+            wl1 = m.radius * math.pi * m.dx
+            l1 = lambda d: (np.abs(d) * wl1).sum(axis=1) / weight  # noqa: E731
+        else:
+            weight = self.rho * s.c * self.z ** 2               # rho c z^2, the pile's weight
+            l1 = lambda d: np.abs(d).sum(axis=1) * m.dx / weight  # noqa: E731
+        l1_zz, l1_xz = l1(szz - ezz), l1(sxz - exz)
         Y = self.yield_map(x, szz, sxz)
         pts = [self.exact_point(x, z) for z in self.z]
         Y_exact = self.yield_map(x, np.array([p[0] for p in pts]), np.array([p[1] for p in pts]))
@@ -354,7 +358,7 @@ class Profile(Observable):
                                       scene_units="stress")
             q["sxz_clean"] = Quantity(cxz, "1", "sxz of the same scheme without noise", dims=dx,
                                       scene_units="stress")
-            diff = (np.abs(szz - czz) * wl1).sum(axis=1) / weight
+            diff = l1(szz - czz)
             with np.errstate(divide="ignore", invalid="ignore"):
                 zscore = np.where(szz_err > 0, np.abs(szz - czz) / szz_err, np.nan)
             zmax = np.array([np.nanmax(r) if np.isfinite(r).any() else np.nan for r in zscore])
