@@ -417,36 +417,37 @@ def test_cone_kernel_equals_numpy_march(closure, hoop, limiter, noise, tmp_path)
 
 # Observed L1 orders of the cone's base profile against the self-similar solution (depths 25..200,
 # phi = 30 deg), measured when this was written (szz/sxz):
-#   MC limiter:   fpa uniaxial 1.06/1.03, fpa radial 1.27/1.17, bcc uniaxial 1.15/1.06,
-#                 bcc radial 1.14/1.11, osl_dip uniaxial 1.15/1.09, osl_dip radial 1.30/1.23
+#   MC limiter:   fpa uniaxial 1.60/1.74, fpa radial 1.67/1.76, bcc uniaxial 1.75/1.75,
+#                 bcc radial 1.75/1.77, osl_dip uniaxial 1.76/1.79, osl_dip radial 1.78/1.79
 #   first order:  fpa uniaxial 0.99/0.96, fpa radial 0.94/0.93, bcc uniaxial 1.06/1.04,
 #                 bcc radial 1.07/1.07, osl_dip 1.00/0.98 and 0.97/0.98
-# First order even with the limiter: the geometric source (sxz/r and (srr - s_hh)/r) is taken
-# explicitly at mid-step's predictor, which keeps the weight exactly conservative but is first
-# order in the depth step. The centre value szz(0) converges more slowly (relative error
-# 2.5e-2, 1.7e-2, 1.2e-2, 7.9e-3 for fpa uniaxial with MC: order about 0.55), being read off
-# the two cells next to the axis, where the source is largest.
-CONE_ORDER = (0.85, 1.45)
+# MUSCL-Hancock with the geometric source in its predictor: the wedge's orders. The centre value,
+# read off the two cells beside the axis (where the slopes are not limited but set to zero),
+# converges at first order: relative error 1.3e-2, 6.7e-3, 3.4e-3 for fpa uniaxial at depths
+# 50, 100, 200 (1.9e-3 at 25 by a cancellation); 8.0e-4, 4.2e-4, 2.7e-4 for bcc uniaxial.
+CONE_ORDER = {"mc": (1.45, 2.0), "none": (0.85, 1.2)}
 
 
-@pytest.mark.parametrize("closure,hoop", [("fpa", "uniaxial"), ("bcc", "radial"), ("bcc", "uniaxial")])
-def test_cone_converges_to_the_similarity_solution(closure, hoop, tmp_path):
+@pytest.mark.parametrize("closure,hoop,limiter", [("fpa", "uniaxial", "mc"), ("bcc", "radial", "mc"),
+                                                  ("bcc", "uniaxial", "mc"), ("osl_dip", "uniaxial", "none")])
+def test_cone_converges_to_the_similarity_solution(closure, hoop, limiter, tmp_path):
     """The cone's L1 error against the scipy solution falls at every refinement with the measured
     order; the FPA centre value approaches rho z (1 - sin phi); the base carries rho pi (c z)^2 z / 3."""
     qs = []
     for D in (25, 50, 100, 200):
-        s = pile_scene(cone_model(closure, hoop), D, tmp_path / f"r{D}.h5", depths=[D // 2, D],
-                       ensemble="realisations = 2\nblock = 1")
+        s = pile_scene(cone_model(closure, hoop, f'limiter = "{limiter}"'), D, tmp_path / f"r{D}.h5",
+                       depths=[D // 2, D], ensemble="realisations = 2\nblock = 1")
         qs.append({sec.name: sec.quantities for sec in run_in_process(s)[2]})
     h = [1.0 / q["profile"]["depth"].data[-1] for q in qs]
     for name in ("l1_szz", "l1_sxz"):
         e = np.array([q["profile"][name].data[-1] for q in qs])
         assert np.all(np.diff(e) < 0), (name, e)
-        assert CONE_ORDER[0] < fit_order(h, e) < CONE_ORDER[1], (name, fit_order(h, e), e)
+        lo, hi = CONE_ORDER[limiter]
+        assert lo < fit_order(h, e) < hi, (name, fit_order(h, e), e)
     centre = np.array([abs(q["profile"]["centre"].data[-1] / q["profile"]["centre_exact"].data[-1] - 1)
-                       for q in qs])
-    assert np.all(np.diff(centre) < 0) and centre[-1] < 1e-2, centre
-    assert fit_order(h, centre) > 0.4
+                       for q in qs])[1:]
+    assert np.all(np.diff(centre) < 0) and centre[-1] < (6e-3 if limiter == "mc" else 1e-2), centre
+    assert fit_order(h[1:], centre) > 0.6
     p = qs[-1]["profile"]
     if closure == "fpa":
         z = p["z"].data[-1]
@@ -457,11 +458,11 @@ def test_cone_converges_to_the_similarity_solution(closure, hoop, tmp_path):
         np.testing.assert_allclose(q["profile"]["load"].data + q["profile"]["surface_loss"].data,
                                    q["profile"]["load_exact"].data, rtol=1e-13)
         assert q["diagnostics"]["conservation"].data.max() < 1e-13
-    # the yield map: Y of the mean stresses approaches the closed form's, plastic only at the surface
-    # (Y is a ratio of stresses that vanish at the surface: compared away from it)
+    # the yield map: Y of the mean stresses approaches the closed form's (Y is a ratio of stresses
+    # that vanish at the surface: compared away from it); at the slip plane (bcc, fpa) Y < 1 inside
     body = np.abs(p["xi"].data[-1]) < 0.9
     assert np.nanmax(np.abs(p["yield"].data[-1] - p["yield_exact"].data[-1])[body]) < 0.02
-    assert np.nanmax(p["yield_exact"].data[-1]) < 1.0
+    assert (np.nanmax(p["yield_exact"].data[-1]) < 1.0) == (closure != "osl_dip")
     assert p["plastic_edge"].data[-1] == pytest.approx(p["plastic_edge_exact"].data[-1], abs=0.03)
 
 

@@ -1,4 +1,6 @@
-"""A 2D sandpile (wedge) under its own weight, with a random c0^2 (docs/physics.md section 7.5).
+"""A sandpile under its own weight, a 2D wedge or an axisymmetric cone (geometry = "cone",
+docs/physics.md section 7.7, marched by _cone_step), with a random c0^2 (section 7.5).
+The wedge:
 
     d_z szz + d_x sxz = rho chi(x, z),     d_z sxz + d_x sxx = 0,
     sxx = c0^2 (1 + v) szz + mu sign(x) sxz,            chi: the pile |x| < c z,
@@ -70,7 +72,8 @@ PILE_CLOSURES = ("bcc", "osl", "fpa")
 
 @dataclass(frozen=True)
 class PileSpec:
-    """A 2D sandpile (wedge) under its own weight (docs/physics.md section 7), marched in depth.
+    """A sandpile under its own weight (docs/physics.md section 7), marched in depth: a wedge, or
+    a cone (geometry = "cone") whose hoop stress follows `hoop` (theory.pile.HOOPS).
 
     Free surfaces x = +-c z, c = cot(phi); closure sxx = c0sq szz + mu sign(x) sxz
     (bcc: mu = 0; fpa: c0sq = 1, mu = -2 tan(phi)). `noise` is the half-width eps of
@@ -99,7 +102,8 @@ class PileSpec:
 
 
 def parse_spec(t):
-    """The [model] table of kind = "pile": geometry, closure, grid and noise of a 2D sandpile."""
+    """The [model] table of kind = "pile": geometry (wedge or cone, with the cone's hoop
+    closure), closure, grid and noise of a sandpile."""
     if t.has("phi") == t.has("c"):
         raise SceneError(f"{t.key('phi')}: give the repose angle phi (degrees) or c = cot(phi), "
                          f"exactly one of them")
@@ -312,51 +316,132 @@ def _hoop_gap(u1, u2, c2, mus, uniaxial):
     return sxx - (0.5 * (u1 + sxx) - math.sqrt(hd * hd + u2 * u2))
 
 
+@njit(inline="always")
+def _free_surfaces(P, S, loss, a, e, half, dx, c, z1, W):
+    """Cells wholly outside the pile hold zero stress; what that removes joins the loss
+    (W[0, 0] is scratch)."""
+    B = P.shape[1]
+    for b in range(B):
+        W[0, 0, b] = 0.0
+    for j in range(a, e):
+        inner = (j - half) * dx if j >= half else -((j + 1 - half) * dx)
+        if inner >= c * z1:
+            for b in range(B):
+                W[0, 0, b] += P[j, b]
+                P[j, b] = 0.0
+                S[j, b] = 0.0
+    for b in range(B):
+        loss[b] += W[0, 0, b] * dx
+
+
+@njit(cache=True)
+def _cone_step(P, S, loss, rho, m, a, e, half, nu, z0, z1, q0, C2, LP, LM, W):
+    """One depth step of a cone (P, S = |x| szz, |x| sxz on cells [a, e)): MUSCL-Hancock on the
+    stresses U = (P, S)/|x_c| with face fluxes weighted by the faces' |x| (the numba twin of
+    reference/pile.py's cone march; docs/physics.md section 7.7). Scratch: W[8], W[9] = U,
+    W[0], W[1] the limited slopes, W[2], W[3] the half-step predictor, W[4], W[5] the
+    weighted face fluxes."""
+    B = P.shape[1]
+    L = P.shape[0]
+    dx, c, mu, ell, limiter = m.dx, m.c, m.mu, m.ell, m.limiter
+    uniaxial = m.hoop == 0
+    zm = 0.5 * (z0 + z1)
+    h = z1 - z0
+    _add_source(P, a, e, half, dx, z0, zm, c, rho, True)
+    for j in range(a, e):
+        w = abs(0.5 * ((j + 1 - half) * dx + (j - half) * dx))
+        for b in range(B):
+            W[8, j, b] = P[j, b] / w
+            W[9, j, b] = S[j, b] / w
+    # limited slopes, none in the two cells beside the axis (nor at the grid's ends)
+    for j in range(a, e):
+        edge = j == 0 or j == L - 1 or j == half - 1 or j == half or limiter == 0
+        for b in range(B):
+            for k in range(2):
+                g = 0.0
+                if not edge:
+                    dl = W[8 + k, j, b] - W[8 + k, j - 1, b]
+                    dr = W[8 + k, j + 1, b] - W[8 + k, j, b]
+                    if dr != 0.0:
+                        g = _limiter(limiter, dl / dr) * dr
+                W[k, j, b] = g
+    # predictor: half a step of U_z = -A U_x - sign(x) (sxz, sxx - s_hh) / |x|
+    for j in range(a, e):
+        q = (j - half) // ell + q0
+        sg = 1.0 if j >= half else -1.0
+        mus = mu if j >= half else -mu
+        w = abs(0.5 * ((j + 1 - half) * dx + (j - half) * dx))
+        for b in range(B):
+            u1, u2, g1, g2 = W[8, j, b], W[9, j, b], W[0, j, b], W[1, j, b]
+            W[2, j, b] = u1 - (0.5 * h) * (g2 / dx + sg * u2 / w)
+            W[3, j, b] = u2 - (0.5 * h) * ((C2[q, b] * g1 + mus * g2) / dx
+                                           + sg * _hoop_gap(u1, u2, C2[q, b], mus, uniaxial) / w)
+    # the f-wave flux of the face states, times the face's |x| (zero on the axis)
+    for j in range(a, e - 1):
+        ql, qr = (j - half) // ell + q0, (j + 1 - half) // ell + q0
+        right_l, right_r = j >= half, j + 1 >= half
+        mul = mu if right_l else -mu
+        mur = mu if right_r else -mu
+        wf = abs((j + 1 - half) * dx)
+        for b in range(B):
+            if j + 1 == half:
+                W[4, j, b] = 0.0
+                W[5, j, b] = 0.0
+                continue
+            s1 = LM[ql, b] if right_l else -LP[ql, b]
+            s2 = LP[qr, b] if right_r else -LM[qr, b]
+            l1 = W[2, j, b] + 0.5 * W[0, j, b]
+            l2 = W[3, j, b] + 0.5 * W[1, j, b]
+            r1 = W[2, j + 1, b] - 0.5 * W[0, j + 1, b]
+            r2 = W[3, j + 1, b] - 0.5 * W[1, j + 1, b]
+            fl2 = C2[ql, b] * l1 + mul * l2
+            fr2 = C2[qr, b] * r1 + mur * r2
+            d0 = r2 - l2
+            d1 = fr2 - fl2
+            b2 = (d1 - s1 * d0) * (1.0 / (s2 - s1))
+            b1 = d0 - b2
+            W[4, j, b] = wf * (l2 + b1)
+            W[5, j, b] = wf * (fl2 + b1 * s1)
+    # the conservative update of |x| U and the hoop stress at mid-step
+    for j in range(a, e):
+        has_r = j < e - 1
+        has_l = j > a
+        q = (j - half) // ell + q0
+        sg = 1.0 if j >= half else -1.0
+        mus = mu if j >= half else -mu
+        for b in range(B):
+            # the weighted flux out through the right face minus that in through the left one
+            dp = (W[4, j, b] if has_r else 0.0) - (W[4, j - 1, b] if has_l else 0.0)
+            ds = (W[5, j, b] if has_r else 0.0) - (W[5, j - 1, b] if has_l else 0.0)
+            P[j, b] -= (h / dx) * dp
+            S[j, b] -= (h / dx) * ds
+            v1, v2 = W[2, j, b], W[3, j, b]
+            S[j, b] += (h * sg) * ((C2[q, b] * v1 + mus * v2) - _hoop_gap(v1, v2, C2[q, b], mus, uniaxial))
+    _add_source(P, a, e, half, dx, zm, z1, c, rho, True)
+    _free_surfaces(P, S, loss, a, e, half, dx, c, z1, W)
+
+
 @njit(cache=True)
 def _step(P, S, loss, rho, m, a, e, half, nu, z0, z1, q0, C2, LP, LM, W):
     """One depth step of one channel on cells [a, e) (zero stress outside them); site j
     lies in noise cell (j - half) // ell + q0."""
     B = P.shape[1]
     dx, c, mu, ell, limiter = m.dx, m.c, m.mu, m.ell, m.limiter
-    cone, uniaxial = m.geometry == 1, m.hoop == 0
     zm = 0.5 * (z0 + z1)
-    dzn = z1 - z0
-    _add_source(P, a, e, half, dx, z0, zm, c, rho, cone)
-    if cone:
-        # the cone marches |x| U: its waves are those of the stresses U = (P, S)/|x_c| after
-        # half a step of the geometric source (the predictor of reference/pile.py), kept in
-        # W[8] = szz, W[9] = sxz
-        for j in range(a, e):
-            q = (j - half) // ell + q0
-            sg = 1.0 if j >= half else -1.0
-            mus = mu if j >= half else -mu
-            w = abs(0.5 * ((j + 1 - half) * dx + (j - half) * dx))
-            g = (0.5 * dzn) * sg / w
-            for b in range(B):
-                u1 = P[j, b] / w
-                u2 = S[j, b] / w
-                W[8, j, b] = u1 - g * u2
-                W[9, j, b] = u2 - g * _hoop_gap(u1, u2, C2[q, b], mus, uniaxial)
-        U1, U2 = W[8], W[9]
-    else:
-        U1, U2 = P, S
+    _add_source(P, a, e, half, dx, z0, zm, c, rho, False)
     # waves at interface j (between cells j and j+1): W[0:2] = b1 (1, s1), W[2:4] = b2 (1, s2)
     for j in range(a, e - 1):
         ql, qr = (j - half) // ell + q0, (j + 1 - half) // ell + q0
         right_l, right_r = j >= half, j + 1 >= half
         mul = mu if right_l else -mu
         mur = mu if right_r else -mu
-        on_axis = cone and j + 1 == half
         for b in range(B):
             s1 = LM[ql, b] if right_l else -LP[ql, b]
             s2 = LP[qr, b] if right_r else -LM[qr, b]
-            d0 = U2[j + 1, b] - U2[j, b]
-            d1 = (C2[qr, b] * U1[j + 1, b] + mur * U2[j + 1, b]) - (C2[ql, b] * U1[j, b] + mul * U2[j, b])
+            d0 = S[j + 1, b] - S[j, b]
+            d1 = (C2[qr, b] * P[j + 1, b] + mur * S[j + 1, b]) - (C2[ql, b] * P[j, b] + mul * S[j, b])
             b2 = (d1 - s1 * d0) * (1.0 / (s2 - s1))
             b1 = d0 - b2
-            if on_axis:
-                b1 = 0.0
-                b2 = 0.0
             W[0, j, b] = b1
             W[1, j, b] = b1 * s1
             W[2, j, b] = b2
@@ -385,71 +470,29 @@ def _step(P, S, loss, rho, m, a, e, half, nu, z0, z1, q0, C2, LP, LM, W):
                 l2 = _limiter(limiter, th2) * k2
                 W[6, j, b] = l1 * z1a + l2 * z2a
                 W[7, j, b] = l1 * z1b + l2 * z2b
-    if cone:
-        for j in range(a, e):
-            has_r = j < e - 1
-            has_l = j > a
-            q = (j - half) // ell + q0
-            sg = 1.0 if j >= half else -1.0
-            mus = mu if j >= half else -mu
-            wr = abs((j + 1 - half) * dx)           # |x| of the faces right and left of cell j
-            wl = abs((j - half) * dx)
-            for b in range(B):
-                dp = 0.0
-                ds = 0.0
-                if has_r:
-                    dp = wr * W[0, j, b]
-                    ds = wr * W[1, j, b]
-                if has_l:
-                    dp += wl * W[2, j - 1, b]
-                    ds += wl * W[3, j - 1, b]
-                if limiter > 0:
-                    if has_r:
-                        dp += wr * W[6, j, b]
-                        ds += wr * W[7, j, b]
-                    if has_l:
-                        dp -= wl * W[6, j - 1, b]
-                        ds -= wl * W[7, j - 1, b]
-                P[j, b] -= nu * dp
-                S[j, b] -= nu * ds
-                # the rest of the face-weighted flux difference and the hoop stress
-                P[j, b] -= dzn * (sg * U2[j, b])
-                S[j, b] -= dzn * (sg * _hoop_gap(U1[j, b], U2[j, b], C2[q, b], mus, uniaxial))
-    else:
-        for j in range(a, e):
-            has_r = j < e - 1
-            has_l = j > a
-            for b in range(B):
-                dp = 0.0
-                ds = 0.0
-                if has_r:
-                    dp = W[0, j, b]
-                    ds = W[1, j, b]
-                if has_l:
-                    dp += W[2, j - 1, b]
-                    ds += W[3, j - 1, b]
-                if limiter > 0:
-                    if has_r:
-                        dp += W[6, j, b]
-                        ds += W[7, j, b]
-                    if has_l:
-                        dp -= W[6, j - 1, b]
-                        ds -= W[7, j - 1, b]
-                P[j, b] -= nu * dp
-                S[j, b] -= nu * ds
-    _add_source(P, a, e, half, dx, zm, z1, c, rho, cone)
-    # free surfaces: cells wholly outside the pile hold zero stress
-    for b in range(B):
-        W[0, 0, b] = 0.0
     for j in range(a, e):
-        inner = (j - half) * dx if j >= half else -((j + 1 - half) * dx)
-        if inner >= c * z1:
-            for b in range(B):
-                W[0, 0, b] += P[j, b]
-                P[j, b] = 0.0
-                S[j, b] = 0.0
-    for b in range(B):
-        loss[b] += W[0, 0, b] * dx
+        has_r = j < e - 1
+        has_l = j > a
+        for b in range(B):
+            dp = 0.0
+            ds = 0.0
+            if has_r:
+                dp = W[0, j, b]
+                ds = W[1, j, b]
+            if has_l:
+                dp += W[2, j - 1, b]
+                ds += W[3, j - 1, b]
+            if limiter > 0:
+                if has_r:
+                    dp += W[6, j, b]
+                    ds += W[7, j, b]
+                if has_l:
+                    dp -= W[6, j - 1, b]
+                    ds -= W[7, j - 1, b]
+            P[j, b] -= nu * dp
+            S[j, b] -= nu * ds
+    _add_source(P, a, e, half, dx, zm, z1, c, rho, False)
+    _free_surfaces(P, S, loss, a, e, half, dx, c, z1, W)
 
 
 @njit(cache=True)
@@ -493,7 +536,10 @@ def advance(state, rho, m, rid0, n_from, n_to):
         a = max(0, half - reach)
         e = min(L, half + reach)
         for k in range(K):
-            _step(P[k], S[k], loss[k], rho[k], m, a, e, half, nu, z0, z1, q0, C2, LP, LM, W)
+            if m.geometry == 1:
+                _cone_step(P[k], S[k], loss[k], rho[k], m, a, e, half, nu, z0, z1, q0, C2, LP, LM, W)
+            else:
+                _step(P[k], S[k], loss[k], rho[k], m, a, e, half, nu, z0, z1, q0, C2, LP, LM, W)
 
 
 class PileModel(Model):

@@ -39,6 +39,10 @@ Random media. ``march_wedge`` marches on an explicit grid, with an optional ``c0
 and step (the stochastic wave equation in the pile, issue 8): it is the numpy twin of the
 engine's numba kernel (mcwave/models/pile.py, compared in tests/test_pile_engine.py), and
 theory/pile_numerics.py's ``solve_wedge`` calls it.
+
+Cones. ``march_wedge(..., geometry="cone")`` marches the axisymmetric pile on a diameter of its
+base with ``_cone_step`` (MUSCL-Hancock on the stresses, face fluxes times the faces' ``|x|``;
+docs/physics.md section 7.7), the numpy twin of the kernel's ``_cone_step``.
 """
 
 from __future__ import annotations
@@ -110,6 +114,78 @@ def wedge_edges(ntot: int, dx: float) -> np.ndarray:
     return (np.arange(ntot + 1) - ntot / 2) * dx  # edges[ntot/2] == 0 exactly
 
 
+def _hoop_gap(u1, u2, c2, mus, uniaxial):
+    """``sxx - s_hh`` of the cone's hoop closure from the cell stresses ``u1 = szz``, ``u2 = sxz``
+    (``c2 = c0^2``, ``mus = mu sign(x)``): 0 for the radial closure, ``sxx`` minus the minor
+    principal stress for the uniaxial one."""
+    sxx = c2 * u1 + mus * u2
+    if not uniaxial:
+        return sxx - sxx
+    hd = 0.5 * (u1 - sxx)
+    return sxx - (0.5 * (u1 + sxx) - np.sqrt(hd * hd + u2 * u2))
+
+
+def _cone_step(P, S, loss, c, C2, m, side, w, wf, left, right, inner_edge, rho, dx, z0, z1,
+               s1, s2, inv_ds, limit, uniaxial, enforce_surface):
+    """One depth step of the cone in place: MUSCL-Hancock on the stresses ``U = (P, S)/|x_c|``.
+
+    The weight's first half; limited slopes of ``U`` (the limiter function of the ratio of the
+    left to the right difference, times the right one; none beside the axis, nor with
+    ``limit=None``); a half-step predictor of ``U_z = -A U_x - sign(x) (sxz, sxx - s_hh)/|x|``;
+    the f-wave Godunov flux of the face states, times the face's ``|x|`` (zero on the axis, so
+    the two halves of the diameter are independent); the conservative update of ``|x| U`` and the
+    hoop stress ``sign(x) s_hh`` at the predictor; the weight's second half; the free surfaces.
+    ``sum_i P_i`` changes only by the weight and the surface loss."""
+    ntot = P.shape[0]
+    zm = 0.5 * (z0 + z1)
+    h = z1 - z0
+    P += (rho * _cone_moment(left, right, z0, zm, c) / dx)[:, None]
+    U1 = P / w
+    U2 = S / w
+    g = []
+    for U in (U1, U2):
+        dl = U[1:-1] - U[:-2]
+        dr = U[2:] - U[1:-1]
+        gk = np.zeros_like(U)
+        if limit is not None:
+            theta = np.divide(dl, dr, out=np.zeros_like(dl), where=dr != 0.0)
+            gk[1:-1] = np.where(dr != 0.0, limit(theta) * dr, 0.0)
+        gk[ntot // 2 - 1:ntot // 2 + 1] = 0.0
+        g.append(gk)
+    g1, g2 = g
+    V1 = U1 - (0.5 * h) * (g2 / dx + side * U2 / w)
+    V2 = U2 - (0.5 * h) * ((C2 * g1 + m * g2) / dx + side * _hoop_gap(U1, U2, C2, m, uniaxial) / w)
+    l1 = (V1 + 0.5 * g1)[:-1]
+    l2 = (V2 + 0.5 * g2)[:-1]
+    r1 = (V1 - 0.5 * g1)[1:]
+    r2 = (V2 - 0.5 * g2)[1:]
+    fl2 = C2[:-1] * l1 + m[:-1] * l2
+    fr2 = C2[1:] * r1 + m[1:] * r2
+    d0 = r2 - l2
+    d1 = fr2 - fl2
+    b2 = (d1 - s1 * d0) * inv_ds
+    b1 = d0 - b2
+    G1 = wf * (l2 + b1)
+    G2 = wf * (fl2 + b1 * s1)
+    G1[ntot // 2 - 1] = 0.0
+    G2[ntot // 2 - 1] = 0.0
+    dP = np.zeros_like(P)
+    dS = np.zeros_like(S)
+    dP[:-1] += G1
+    dP[1:] -= G1
+    dS[:-1] += G2
+    dS[1:] -= G2
+    P -= (h / dx) * dP
+    S -= (h / dx) * dS
+    S += (h * side) * ((C2 * V1 + m * V2) - _hoop_gap(V1, V2, C2, m, uniaxial))
+    P += (rho * _cone_moment(left, right, zm, z1, c) / dx)[:, None]
+    if enforce_surface:
+        out = inner_edge >= c * z1
+        loss += np.sum(P[out], axis=0) * dx
+        P[out] = 0.0
+        S[out] = 0.0
+
+
 def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nsteps: int,
                 ntot: int, *, limiter: str | None = "mc", enforce_surface: bool = True,
                 z_end: float | None = None, c0sq_at=None, geometry: str = "wedge",
@@ -126,18 +202,10 @@ def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nst
     cell's right-going eigenvector, so the scheme stays exactly conservative. This is the
     numpy twin of the engine's kernel (mcwave/models/pile.py). No validation: callers check.
 
-    ``geometry="cone"``: the axisymmetric pile on its meridian line, ``|x| = r``. ``P, S`` are
-    then ``|x| szz`` and ``|x| sxz`` (cell averages of the stresses times the distance from the
-    axis), whose conservation law has the wedge's flux: ``d_z (|x| U) + d_x (A(x) |x| U) =
-    (rho |x| chi, sign(x) s_hh)``, with the hoop stress ``s_hh`` of ``hoop`` (theory/pile.py
-    ``hoop_stress``) from the cell's stresses ``U = (P, S)/|x_c|``. The weight is the exact
-    integral of ``rho |x| chi`` (``_cone_moment``), so ``pi (sum_i P_i dx + surface_loss) = rho pi
-    (c z)^2 z / 3`` to round-off. The flux through a face is ``|x_face|`` times the wave
-    solution of the stresses' Riemann problem: the f-wave fluctuations and the limiter's
-    correction are weighted by the faces' ``|x|`` (zero on the axis, so the two halves of the
-    diameter are two independent halves of a meridian plane), and the rest of the weighted flux
-    difference, ``sign(x) F(U) dx``, joins the hoop stress as a source in the same explicit
-    step, which keeps ``sum_i P_i`` exactly conservative.
+    ``geometry="cone"``: the axisymmetric pile on its meridian line, ``|x| = r``, with the hoop
+    closure ``hoop`` (theory/pile.py ``hoop_stress``). ``P, S`` are then ``|x| szz`` and
+    ``|x| sxz``, whose conservation law has the wedge's flux times ``|x|``, ``d_z (|x| U) +
+    d_x (|x| A(x) U) = (rho |x| chi, sign(x) s_hh)``, marched by ``_cone_step`` (MUSCL-Hancock).
     """
     edges = wedge_edges(ntot, dx)
     xc = 0.5 * (edges[1:] + edges[:-1])
@@ -166,30 +234,13 @@ def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nst
         B = 1
     else:
         B = np.shape(c0sq_at(0))[1]
-    cone = geometry == "cone"
     P = np.zeros((ntot, B))
     S = np.zeros((ntot, B))
     surface_loss = np.zeros(B)
     zero_row = np.zeros((1, B))
 
-    moment = _cone_moment if cone else _pile_area
-    w_cell = np.abs(xc)[:, None]                  # |x| at the cell centres: the cone's weights
-    uniaxial = hoop == "uniaxial"
-
     def add_source(za, zb):
-        P[:] += (rho * moment(left, right, za, zb, c) / dx)[:, None]
-
-    def hoop_gap(u1, u2):
-        """sxx - s_hh of the cell stresses (u1, u2) = (szz, sxz): the hoop closure's source."""
-        sxx = c0sq_cells * u1 + mu_cell * u2
-        if not uniaxial:
-            return sxx - sxx
-        hd = 0.5 * (u1 - sxx)
-        return sxx - (0.5 * (u1 + sxx) - np.sqrt(hd * hd + u2 * u2))
-
-    w_face = np.abs(edges[1:-1])[:, None]         # |x| on the interior faces
-    side_col = side[:, None]
-    axis = ntot // 2 - 1                          # the interface on the axis
+        P[:] += (rho * _pile_area(left, right, za, zb, c) / dx)[:, None]
 
     for n in range(nsteps):
         if c0sq_at is not None:
@@ -199,45 +250,26 @@ def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nst
         z0 = n * dz
         z1 = (n + 1) * dz if (z_end is None or n + 1 < nsteps) else z_end
         zm = 0.5 * (z0 + z1)
-        dz_n = z1 - z0
+        if geometry == "cone":
+            _cone_step(P, S, surface_loss, c, c0sq_cells, mu_cell, side[:, None], np.abs(xc)[:, None],
+                       np.abs(edges[1:-1])[:, None], left, right, inner_edge, rho, dx, z0, z1,
+                       s1, s2, inv_ds, limit, hoop == "uniaxial", enforce_surface)
+            continue
         add_source(z0, zm)
 
-        if cone:
-            # the waves of the stresses U = (P, S)/|x_c|, weighted by the faces' |x| (0 on the
-            # axis, which the two halves of the diameter do not cross)
-            U1 = P / w_cell
-            U2 = S / w_cell
-            # predictor: the geometric source sign(x) (sxz, sxx - s_hh)/|x| over half a step, so
-            # that the waves and the source are taken at mid-step
-            g = (0.5 * dz_n) * side_col / w_cell
-            V1 = U1 - g * U2
-            V2 = U2 - g * hoop_gap(U1, U2)
-            U1, U2 = V1, V2
-            f0 = U2
-            f1 = c0sq_cells * U1 + mu_cell * U2
-        else:
-            f0 = S
-            f1 = c0sq_cells * P + mu_cell * S
+        f0 = S
+        f1 = c0sq_cells * P + mu_cell * S
         d0 = f0[1:] - f0[:-1]
         d1 = f1[1:] - f1[:-1]
         b2 = (d1 - s1 * d0) * inv_ds
         b1 = d0 - b2
-        if cone:
-            b1[axis] = 0.0
-            b2[axis] = 0.0
         # first-order fluctuations: Z1 = b1 (1, s1) into cell j, Z2 = b2 (1, s2) into cell j+1
         dP = np.zeros((ntot, B))
         dS = np.zeros((ntot, B))
-        if cone:
-            dP[:-1] += w_face * b1
-            dS[:-1] += w_face * (b1 * s1)
-            dP[1:] += w_face * b2
-            dS[1:] += w_face * (b2 * s2)
-        else:
-            dP[:-1] += b1
-            dS[:-1] += b1 * s1
-            dP[1:] += b2
-            dS[1:] += b2 * s2
+        dP[:-1] += b1
+        dS[:-1] += b1 * s1
+        dP[1:] += b2
+        dS[1:] += b2 * s2
         if limit is not None:
             # limit each wave against the same family at the upwind interface (projection)
             z1a, z1b = b1, b1 * s1
@@ -256,9 +288,6 @@ def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nst
             l2 = limit(th2) * k2
             ftP = l1 * z1a + l2 * z2a
             ftS = l1 * z1b + l2 * z2b
-            if cone:
-                ftP = w_face * ftP
-                ftS = w_face * ftS
             # correction flux at interface j: cell j loses, cell j+1 gains
             dP[:-1] += ftP
             dS[:-1] += ftS
@@ -266,10 +295,6 @@ def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nst
             dS[1:] -= ftS
         P -= nu * dP
         S -= nu * dS
-        if cone:
-            # the rest of the face-weighted flux difference, sign(x) F(U) dx, and the hoop stress
-            P -= dz_n * (side_col * f0)
-            S -= dz_n * (side_col * hoop_gap(U1, U2))
 
         add_source(zm, z1)
         if enforce_surface:
