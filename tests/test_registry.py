@@ -109,6 +109,7 @@ def test_a_model_is_one_module(kind):
     import sys
 
     from mcwave.models import MODELS, model_class, model_for
+    from mcwave.sweep import job_from_text
 
     cls = model_class(kind)
     assert cls.kind == kind and MODELS[kind].startswith(kind + ".")
@@ -117,7 +118,8 @@ def test_a_model_is_one_module(kind):
     scenes = [p for p in sorted(jobs.rglob("*.toml")) if f'kind = "{kind}"' in p.read_text()]
     assert scenes
     for path in scenes:
-        scene = parse_scene(path.read_text(), source=str(path))
-        assert scene.kind == kind and type(scene.model).__module__ == module.__name__
-        model = model_for(scene)
-        assert type(model.medium) is module.Medium and model.medium.key == model.medium_key
+        job = job_from_text(path.read_text(), source=str(path))         # a scene, or a sweep's points
+        for scene in getattr(job, "points", (job,)):
+            assert scene.kind == kind and type(scene.model).__module__ == module.__name__
+            model = model_for(scene)
+            assert type(model.medium) is module.Medium and model.medium.key == model.medium_key
