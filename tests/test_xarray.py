@@ -30,6 +30,7 @@ PILE = scene_text('kind = "pile"\nphi = 30.0\nclosure = "fpa"\ncourant = 0.8\n'
                   lattice="width = 96\ndepth = 40", load="gravity = 1.0",
                   observables="depths = [10, 20, 40]\nprofile = true\nnegative = true",
                   ensemble="realisations = 16\nblock = 4\nseed = 45", output="pile.h5")
+CONE = PILE.replace('closure = "fpa"', 'closure = "fpa"\ngeometry = "cone"\nhoop = "radial"')
 COST = scene_text('kind = "wave"\ncourant = 0.5\nnoise = {amplitude = 0.3, ell = 4, tau = 3}',
                   lattice="width = 240\ndepth = 60", load="point = 1.0\npoint_width = 3.0",
                   observables="depths = [30, 60]\nresponse = true",
@@ -62,6 +63,9 @@ def files(tmp_path_factory):
     s = parse_scene(PILE.replace('"pile.h5"', f'"{d / "pile.h5"}"'))
     run_in_process(s)
     out["pile"] = (s.output, s)
+    s = parse_scene(CONE.replace('"pile.h5"', f'"{d / "cone.h5"}"'))
+    run_in_process(s)
+    out["cone"] = (s.output, s)
     cwd = os.getcwd()
     os.chdir(d)
     try:
@@ -91,7 +95,7 @@ def _values(ds):
     return v
 
 
-@pytest.mark.parametrize("kind", ["wave", "threeleg", "qmodel", "pile", "check", "coverage", "cost"])
+@pytest.mark.parametrize("kind", ["wave", "threeleg", "qmodel", "pile", "cone", "check", "coverage", "cost"])
 def test_every_group_opens_with_named_dimensions_and_the_same_numbers(files, kind):
     path, _ = files[kind]
     tree = _tree(path)
@@ -113,7 +117,7 @@ def test_every_group_opens_with_named_dimensions_and_the_same_numbers(files, kin
                 seen += 1
     assert seen >= 3
     # the one-group reader gives the same named dimensions
-    g = {"wave": "response", "threeleg": "response", "qmodel": "histogram", "pile": "profile",
+    g = {"wave": "response", "threeleg": "response", "qmodel": "histogram", "pile": "profile", "cone": "profile",
          "check": "table", "coverage": "qmodel_correlation", "cost": "statistical"}[kind]
     one = xr.open_dataset(path, engine="h5netcdf", group=g)
     assert one.sizes == tree[g].to_dataset(inherit=False).sizes and not [d for d in one.dims if "phony" in d]
@@ -166,6 +170,20 @@ def test_pile_file(files):
     np.testing.assert_array_equal(p["depth"].values, [10, 20, 40])
     assert p["load"].attrs["scene_units"] == "force/length" and p["szz"].attrs["scene_units"] == "stress"
     assert _tree(path)["diagnostics"]["surface_loss"].dims == ("depth", "channel")
+    assert p["yield"].dims == ("depth", "x") and p["plastic_edge"].dims == ("depth",)
+
+
+def test_cone_file(files):
+    """A cone's file: the same profile section, its load in force units, the geometry and hoop
+    closure among the scene's attributes and the profile's."""
+    path, scene = files["cone"]
+    t = _tree(path)
+    p = t["profile"]
+    assert p["szz"].dims == ("depth", "x") and p["yield_exact"].dims == ("depth", "x")
+    assert p["load"].attrs["scene_units"] == "force" and p["szz_clean"].dims == ("depth", "x")
+    assert t.attrs["model_geometry"] == "cone" and t.attrs["model_hoop"] == "radial"
+    assert p.attrs["geometry"] == "cone" and p.attrs["hoop"] == "radial"
+    np.testing.assert_allclose(p["load"].values + p["surface_loss"].values, p["load_exact"].values, rtol=1e-13)
 
 
 def test_check_coverage_and_cost_files(files):

@@ -10,8 +10,15 @@ sum_i szz_i dx. The dip depth 1 - szz(0)/max_x szz and the position of the maxim
 nonlinear in the mean profile: jackknife over groups. With noise, the section also holds the
 same scheme without noise on the same grid (one realisation), the baseline of the mean.
 
+A cone (docs/physics.md section 7.7) stores the same quantities: its cells hold |x|-weighted
+averages, its closed form is the self-similar solution (theory.pile_numerics), its centre value
+extrapolates with the weights 7/4, -3/4 and its load is pi sum_i |x_i| szz_i dx. Both geometries
+store the yield map (section 7.8): Y of the mean stresses and of the closed form per cell, and
+the plastic zone's edge.
+
 `PileDiagnostics` replaces the strip models' conservation check: per realisation,
-sum_i szz_i dx + surface_loss = rho c z^2 (the weight of the pile above depth z) to round-off.
+sum_i szz_i dx + surface_loss = rho c z^2 (the weight of the pile above depth z; a cone's
+rho pi (c z)^2 z / 3) to round-off.
 """
 import math
 

@@ -16,8 +16,10 @@ comes from the O(k^2) imaginary part of the Bourret dispersion relation taken on
 (omega = c0 k); see the derivation note in `gamma_bourret`.
 
 The sandpile (section 7): `pile` (closed-form wedge stresses, characteristic slopes, limiter
-names), `arching` (Edwards' scalar arching) and `pile_numerics` (the wedge solver built on the
-numpy march of mcwave/reference/pile.py, its convergence study, the IFE solution).
+names; the cone's hoop closures, its quadrature and the FPA cone in closed form), `arching`
+(Edwards' scalar arching) and `pile_numerics` (the wedge and cone solver built on the numpy
+march of mcwave/reference/pile.py, its convergence study, the cone's self-similar solution by
+scipy, the IFE solution).
 """
 from .arching import arching_profile_nodiff, solve_arching  # noqa: F401
 from .bourret import (  # noqa: F401

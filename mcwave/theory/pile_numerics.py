@@ -12,6 +12,11 @@ each kink over ``~sqrt(dx z)``) and 1.4-1.75 with the MC limiter, which clips th
 local extrema (the FPA / ``mu < 0`` maximum at ``x = l+ z``); see ``convergence_study`` and
 tests/test_pile.py for the measured values.
 
+Cones (docs/physics.md section 7.7): ``solve_wedge(..., geometry="cone")`` marches the
+axisymmetric pile (MUSCL-Hancock, L1 order 1.6-1.8 with MC); ``cone_similarity`` solves its
+self-similar equations with scipy (the reference for the march), ``cone_profile`` and
+``cone_cell_averages`` evaluate it.
+
 Stretch: the active IFE (Mohr-Coulomb everywhere, seed eq. ife) wedge solution, which is
 nonlinear, is found by shooting the similarity ODE from the axis (``ife_active_similarity``).
 """
