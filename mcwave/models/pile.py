@@ -1,4 +1,6 @@
-"""A 2D sandpile (wedge) under its own weight, with a random c0^2 (docs/physics.md section 7.5).
+"""A sandpile under its own weight, a 2D wedge or an axisymmetric cone (geometry = "cone",
+docs/physics.md section 7.7, marched by _cone_step), with a random c0^2 (section 7.5).
+The wedge:
 
     d_z szz + d_x sxz = rho chi(x, z),     d_z sxz + d_x sxx = 0,
     sxx = c0^2 (1 + v) szz + mu sign(x) sxz,            chi: the pile |x| < c z,
@@ -45,7 +47,15 @@ from numba import njit
 from .. import rng
 from ..errors import SceneError
 from ..schema import GRID_RANGE, noise
-from ..theory.pile import LIMITERS, characteristic_slopes, characteristic_slopes_c0sq, fpa_params, slip_plane_c0sq
+from ..theory.pile import (
+    GEOMETRIES,
+    HOOPS,
+    LIMITERS,
+    characteristic_slopes,
+    characteristic_slopes_c0sq,
+    fpa_params,
+    slip_plane_c0sq,
+)
 from .base import Model, negative_levels
 from .wave import draw_noise
 
@@ -62,7 +72,8 @@ PILE_CLOSURES = ("bcc", "osl", "fpa")
 
 @dataclass(frozen=True)
 class PileSpec:
-    """A 2D sandpile (wedge) under its own weight (docs/physics.md section 7), marched in depth.
+    """A sandpile under its own weight (docs/physics.md section 7), marched in depth: a wedge, or
+    a cone (geometry = "cone") whose hoop stress follows `hoop` (theory.pile.HOOPS).
 
     Free surfaces x = +-c z, c = cot(phi); closure sxx = c0sq szz + mu sign(x) sxz
     (bcc: mu = 0; fpa: c0sq = 1, mu = -2 tan(phi)). `noise` is the half-width eps of
@@ -82,6 +93,8 @@ class PileSpec:
     noise: float
     ell: int
     tau: int
+    geometry: str = "wedge"
+    hoop: str = "uniaxial"
 
     @property
     def frozen(self):
@@ -89,7 +102,8 @@ class PileSpec:
 
 
 def parse_spec(t):
-    """The [model] table of kind = "pile": geometry, closure, grid and noise of a 2D sandpile."""
+    """The [model] table of kind = "pile": geometry (wedge or cone, with the cone's hoop
+    closure), closure, grid and noise of a sandpile."""
     if t.has("phi") == t.has("c"):
         raise SceneError(f"{t.key('phi')}: give the repose angle phi (degrees) or c = cot(phi), "
                          f"exactly one of them")
@@ -139,6 +153,22 @@ def parse_spec(t):
     dx = t.number("dx", 1.0, lo=GRID_RANGE[0], hi=GRID_RANGE[1])
     limiter = t.string("limiter", "mc", choices=LIMITERS)
     eps, ell, tau = noise(t.sub("noise", {}))
+    geometry = t.string("geometry", "wedge", choices=GEOMETRIES)
+    if geometry == "cone":
+        hoop = t.string("hoop", HOOPS[0], choices=HOOPS)
+    elif t.has("hoop"):
+        raise SceneError(f"{t.key('hoop')}: the hoop-stress closure is for geometry = \"cone\" only")
+    else:
+        hoop = HOOPS[0]
+    if geometry == "cone" and hoop == "uniaxial" and eps > 0:
+        # next to the axis the noise turns srz round, and the minor principal stress has a kink
+        # at srz = 0 where the meridian-plane stress is isotropic (FPA's is, on the axis): on its
+        # wrong side the hoop term drives srz away at the rate 1/(l+ r). Measured (bcc, eps = 0.1
+        # and 0.5, fpa eps = 0.2): the stress next to the axis grows without bound with depth
+        # (docs/physics.md section 7.7)
+        raise SceneError("model.noise.amplitude: a disordered cone needs hoop = \"radial\": with a random c0^2 "
+                         "the uniaxial hoop closure is unstable next to the axis, where the noise turns srz "
+                         "round the closure's kink at srz = 0")
     _check_slopes(t, closure, c0_key, c0sq, mu, phi)
     lp, lm = characteristic_slopes(math.sqrt(c0sq), mu)
     if not c > lp * (1.0 + 1e-12):
@@ -156,7 +186,7 @@ def parse_spec(t):
     if not GRID_RANGE[0] <= c <= GRID_RANGE[1]:       # phi given: c = cot(phi) checked like model.c
         raise SceneError(f"{t.key('phi')}: {t.raw('phi')!r} degrees gives c = cot(phi) = {c:.3g}, "
                          f"outside [{GRID_RANGE[0]:g}, {GRID_RANGE[1]:g}] (the range of model.c)")
-    return PileSpec(closure, phi, c, c0sq, mu, slip_plane, courant, dx, limiter, eps, ell, tau)
+    return PileSpec(closure, phi, c, c0sq, mu, slip_plane, courant, dx, limiter, eps, ell, tau, geometry, hoop)
 
 
 # l+ = (mu + sqrt(mu^2 + 4 c0^2)) / 2 (theory/pile.py characteristic_slopes_c0sq) cancels
@@ -185,7 +215,8 @@ def _check_slopes(t, closure, c0_key, c0sq, mu, phi):
 class Medium(NamedTuple):
     """The kernel's parameters: the medium's stream key, the surface slope c = cot(phi), the
     closure (c0sq, mu), the grid (dx, dz), the noise (eps on cells of ell sites redrawn every
-    tau layers, tau = 0: frozen; ell = L without noise) and the limiter's code."""
+    tau layers, tau = 0: frozen; ell = L without noise), the limiter's code and the
+    geometry (wedge or cone, with the cone's hoop closure)."""
 
     key: np.uint64
     c: float
@@ -197,6 +228,8 @@ class Medium(NamedTuple):
     ell: int
     tau: int
     limiter: int
+    geometry: int       # 0: wedge, 1: cone (the state then holds |x| szz, |x| sxz)
+    hoop: int           # the cone's hoop closure, its index in theory.pile.HOOPS
 
 
 def cells_left(L, ell):
@@ -242,12 +275,150 @@ def _pile_area(a, b, z0, z1, c):
 
 
 @njit(inline="always")
-def _add_source(P, a, e, half, dx, za, zb, c, rho):
+def _moment_antiderivative(y, lo, hi, w):
+    if y <= lo:
+        return 0.0
+    if y < hi:
+        return (y - lo) * (y - lo) * (y + 2.0 * lo) / 6.0
+    return w * w * (hi + 2.0 * lo) / 6.0 + 0.5 * (hi * hi - lo * lo) * (y - hi)
+
+
+@njit(inline="always")
+def _cone_moment(a, b, z0, z1, c):
+    """int int |x| over {a < x < b, z0 < z < z1, |x| < c z} for a cell not straddling x = 0
+    (the numba twin of reference/pile.py's _cone_moment)."""
+    lo = a if a >= 0.0 else -b
+    w = b - a
+    hi = lo + w
+    return (_moment_antiderivative(c * z1, lo, hi, w) - _moment_antiderivative(c * z0, lo, hi, w)) / c
+
+
+@njit(inline="always")
+def _add_source(P, a, e, half, dx, za, zb, c, rho, cone):
     for j in range(a, e):
-        g = rho * _pile_area((j - half) * dx, (j + 1 - half) * dx, za, zb, c) / dx
+        if cone:
+            g = rho * _cone_moment((j - half) * dx, (j + 1 - half) * dx, za, zb, c) / dx
+        else:
+            g = rho * _pile_area((j - half) * dx, (j + 1 - half) * dx, za, zb, c) / dx
         if g != 0.0:
             for b in range(P.shape[1]):
                 P[j, b] += g
+
+
+@njit(inline="always")
+def _hoop_gap(u1, u2, c2, mus, uniaxial):
+    """sxx - s_hh of the cone's hoop closure from the cell stresses u1 = szz, u2 = sxz
+    (reference/pile.py's hoop_gap)."""
+    sxx = c2 * u1 + mus * u2
+    if not uniaxial:
+        return sxx - sxx
+    hd = 0.5 * (u1 - sxx)
+    return sxx - (0.5 * (u1 + sxx) - math.sqrt(hd * hd + u2 * u2))
+
+
+@njit(inline="always")
+def _free_surfaces(P, S, loss, a, e, half, dx, c, z1, W):
+    """Cells wholly outside the pile hold zero stress; what that removes joins the loss
+    (W[0, 0] is scratch)."""
+    B = P.shape[1]
+    for b in range(B):
+        W[0, 0, b] = 0.0
+    for j in range(a, e):
+        inner = (j - half) * dx if j >= half else -((j + 1 - half) * dx)
+        if inner >= c * z1:
+            for b in range(B):
+                W[0, 0, b] += P[j, b]
+                P[j, b] = 0.0
+                S[j, b] = 0.0
+    for b in range(B):
+        loss[b] += W[0, 0, b] * dx
+
+
+@njit(cache=True)
+def _cone_step(P, S, loss, rho, m, a, e, half, nu, z0, z1, q0, C2, LP, LM, W):
+    """One depth step of a cone (P, S = |x| szz, |x| sxz on cells [a, e)): MUSCL-Hancock on the
+    stresses U = (P, S)/|x_c| with face fluxes weighted by the faces' |x| (the numba twin of
+    reference/pile.py's cone march; docs/physics.md section 7.7). Scratch: W[8], W[9] = U,
+    W[0], W[1] the limited slopes, W[2], W[3] the half-step predictor, W[4], W[5] the
+    weighted face fluxes."""
+    B = P.shape[1]
+    L = P.shape[0]
+    dx, c, mu, ell, limiter = m.dx, m.c, m.mu, m.ell, m.limiter
+    uniaxial = m.hoop == 0
+    zm = 0.5 * (z0 + z1)
+    h = z1 - z0
+    _add_source(P, a, e, half, dx, z0, zm, c, rho, True)
+    for j in range(a, e):
+        w = abs(0.5 * ((j + 1 - half) * dx + (j - half) * dx))
+        for b in range(B):
+            W[8, j, b] = P[j, b] / w
+            W[9, j, b] = S[j, b] / w
+    # limited slopes, none in the two cells beside the axis (nor at the grid's ends)
+    for j in range(a, e):
+        edge = j == 0 or j == L - 1 or j == half - 1 or j == half or limiter == 0
+        for b in range(B):
+            for k in range(2):
+                g = 0.0
+                if not edge:
+                    dl = W[8 + k, j, b] - W[8 + k, j - 1, b]
+                    dr = W[8 + k, j + 1, b] - W[8 + k, j, b]
+                    if dr != 0.0:
+                        g = _limiter(limiter, dl / dr) * dr
+                W[k, j, b] = g
+    # predictor: half a step of U_z = -A U_x - sign(x) (sxz, sxx - s_hh) / |x|
+    for j in range(a, e):
+        q = (j - half) // ell + q0
+        sg = 1.0 if j >= half else -1.0
+        mus = mu if j >= half else -mu
+        w = abs(0.5 * ((j + 1 - half) * dx + (j - half) * dx))
+        for b in range(B):
+            u1, u2, g1, g2 = W[8, j, b], W[9, j, b], W[0, j, b], W[1, j, b]
+            W[2, j, b] = u1 - (0.5 * h) * (g2 / dx + sg * u2 / w)
+            W[3, j, b] = u2 - (0.5 * h) * ((C2[q, b] * g1 + mus * g2) / dx
+                                           + sg * _hoop_gap(u1, u2, C2[q, b], mus, uniaxial) / w)
+    # the f-wave flux of the face states, times the face's |x| (zero on the axis)
+    for j in range(a, e - 1):
+        ql, qr = (j - half) // ell + q0, (j + 1 - half) // ell + q0
+        right_l, right_r = j >= half, j + 1 >= half
+        mul = mu if right_l else -mu
+        mur = mu if right_r else -mu
+        wf = abs((j + 1 - half) * dx)
+        for b in range(B):
+            if j + 1 == half:
+                W[4, j, b] = 0.0
+                W[5, j, b] = 0.0
+                continue
+            s1 = LM[ql, b] if right_l else -LP[ql, b]
+            s2 = LP[qr, b] if right_r else -LM[qr, b]
+            l1 = W[2, j, b] + 0.5 * W[0, j, b]
+            l2 = W[3, j, b] + 0.5 * W[1, j, b]
+            r1 = W[2, j + 1, b] - 0.5 * W[0, j + 1, b]
+            r2 = W[3, j + 1, b] - 0.5 * W[1, j + 1, b]
+            fl2 = C2[ql, b] * l1 + mul * l2
+            fr2 = C2[qr, b] * r1 + mur * r2
+            d0 = r2 - l2
+            d1 = fr2 - fl2
+            b2 = (d1 - s1 * d0) * (1.0 / (s2 - s1))
+            b1 = d0 - b2
+            W[4, j, b] = wf * (l2 + b1)
+            W[5, j, b] = wf * (fl2 + b1 * s1)
+    # the conservative update of |x| U and the hoop stress at mid-step
+    for j in range(a, e):
+        has_r = j < e - 1
+        has_l = j > a
+        q = (j - half) // ell + q0
+        sg = 1.0 if j >= half else -1.0
+        mus = mu if j >= half else -mu
+        for b in range(B):
+            # the weighted flux out through the right face minus that in through the left one
+            dp = (W[4, j, b] if has_r else 0.0) - (W[4, j - 1, b] if has_l else 0.0)
+            ds = (W[5, j, b] if has_r else 0.0) - (W[5, j - 1, b] if has_l else 0.0)
+            P[j, b] -= (h / dx) * dp
+            S[j, b] -= (h / dx) * ds
+            v1, v2 = W[2, j, b], W[3, j, b]
+            S[j, b] += (h * sg) * ((C2[q, b] * v1 + mus * v2) - _hoop_gap(v1, v2, C2[q, b], mus, uniaxial))
+    _add_source(P, a, e, half, dx, zm, z1, c, rho, True)
+    _free_surfaces(P, S, loss, a, e, half, dx, c, z1, W)
 
 
 @njit(cache=True)
@@ -257,7 +428,7 @@ def _step(P, S, loss, rho, m, a, e, half, nu, z0, z1, q0, C2, LP, LM, W):
     B = P.shape[1]
     dx, c, mu, ell, limiter = m.dx, m.c, m.mu, m.ell, m.limiter
     zm = 0.5 * (z0 + z1)
-    _add_source(P, a, e, half, dx, z0, zm, c, rho)
+    _add_source(P, a, e, half, dx, z0, zm, c, rho, False)
     # waves at interface j (between cells j and j+1): W[0:2] = b1 (1, s1), W[2:4] = b2 (1, s2)
     for j in range(a, e - 1):
         ql, qr = (j - half) // ell + q0, (j + 1 - half) // ell + q0
@@ -320,19 +491,8 @@ def _step(P, S, loss, rho, m, a, e, half, nu, z0, z1, q0, C2, LP, LM, W):
                     ds -= W[7, j - 1, b]
             P[j, b] -= nu * dp
             S[j, b] -= nu * ds
-    _add_source(P, a, e, half, dx, zm, z1, c, rho)
-    # free surfaces: cells wholly outside the pile hold zero stress
-    for b in range(B):
-        W[0, 0, b] = 0.0
-    for j in range(a, e):
-        inner = (j - half) * dx if j >= half else -((j + 1 - half) * dx)
-        if inner >= c * z1:
-            for b in range(B):
-                W[0, 0, b] += P[j, b]
-                P[j, b] = 0.0
-                S[j, b] = 0.0
-    for b in range(B):
-        loss[b] += W[0, 0, b] * dx
+    _add_source(P, a, e, half, dx, zm, z1, c, rho, False)
+    _free_surfaces(P, S, loss, a, e, half, dx, c, z1, W)
 
 
 @njit(cache=True)
@@ -354,7 +514,8 @@ def advance(state, rho, m, rid0, n_from, n_to):
 
     rho[k]: weight density of channel k. A, C2, LP, LM (2 cells_left(L, ell), B): 1 + v,
     c0^2 and the slopes of each noise cell, counted from the axis (cells of width L, i.e.
-    one each side, when eps = 0); W (8, L, B): scratch."""
+    one each side, when eps = 0); W (10, L, B): scratch. For a cone P, S hold |x| szz and
+    |x| sxz (x the cell centre), see PileModel.stress."""
     P, S, loss, A, C2, LP, LM, W = state
     K, L, B = P.shape
     half = L // 2
@@ -375,7 +536,10 @@ def advance(state, rho, m, rid0, n_from, n_to):
         a = max(0, half - reach)
         e = min(L, half + reach)
         for k in range(K):
-            _step(P[k], S[k], loss[k], rho[k], m, a, e, half, nu, z0, z1, q0, C2, LP, LM, W)
+            if m.geometry == 1:
+                _cone_step(P[k], S[k], loss[k], rho[k], m, a, e, half, nu, z0, z1, q0, C2, LP, LM, W)
+            else:
+                _step(P[k], S[k], loss[k], rho[k], m, a, e, half, nu, z0, z1, q0, C2, LP, LM, W)
 
 
 class PileModel(Model):
@@ -398,8 +562,13 @@ class PileModel(Model):
         self.limiter = LIMITER_CODES[s.limiter]
         self.rho = scene.load.gravity
         ell, _ = self.noise_cells()
+        self.cone = s.geometry == "cone"
         self.medium = Medium(self.medium_key, float(s.c), float(s.c0sq), float(s.mu), float(self.dx),
-                             float(self.dz), float(s.noise), int(ell), int(s.tau), self.limiter)
+                             float(self.dz), float(s.noise), int(ell), int(s.tau), self.limiter,
+                             int(self.cone), HOOPS.index(s.hoop))
+        # |x| of the cell centres (the cone's weights), computed as the kernel does
+        e = (np.arange(self.L + 1) - self.L // 2) * self.dx
+        self.radius = np.abs(0.5 * (e[1:] + e[:-1]))
 
     # ---- geometry
     @property
@@ -461,18 +630,47 @@ class PileModel(Model):
         _, nq = self.noise_cells()
         return (np.zeros((K, L, B)), np.zeros((K, L, B)), np.zeros((K, B)),
                 np.ones((nq, B)), np.empty((nq, B)), np.empty((nq, B)), np.empty((nq, B)),
-                np.zeros((8, L, B)))
+                np.zeros((10, L, B)))
 
     def state_arrays(self, K):
-        return 2 * K + 8 + 4
+        return 2 * K + 10 + 4
+
+    def stress(self, state, n):
+        """szz at the current layer, shape (K, L, B) (a cone's state holds |x| szz)."""
+        if self.cone:
+            return state[0] / self.radius[None, :, None]
+        return state[0]
 
     def shear(self, state):
         """sxz at the current layer, shape (K, L, B)."""
+        if self.cone:
+            return state[1] / self.radius[None, :, None]
         return state[1]
+
+    def weight(self, z, rho=None):
+        """The pile's weight above depth z: rho c z^2 (wedge, per unit length) or rho pi (c z)^2
+        z / 3 (cone); rho: the scene's gravity unless given."""
+        rho = self.rho if rho is None else rho
+        if self.cone:
+            return rho * math.pi * (self.spec.c * z) ** 2 * z / 3.0
+        return rho * self.spec.c * z * z
+
+    def base_load(self, state):
+        """The load on the base per channel and realisation (K, B), summed in site order:
+        sum_i szz_i dx, or for a cone pi sum_i |x_i| szz_i dx (the state's own |x| szz; the
+        two halves of the diameter each cover half the base)."""
+        from ..observables.diagnostics import site_sums
+
+        return site_sums(state[0])[0] * self.dx * self.load_factor()
+
+    def load_factor(self):
+        """pi for a cone, 1 for a wedge: what sum_i P_i dx of the state (and its surface loss)
+        is multiplied by to be the load on the base."""
+        return math.pi if self.cone else 1.0
 
     def surface_loss(self, state):
         """Weight removed at the free surfaces so far, per channel and realisation (K, B)."""
-        return state[2]
+        return state[2] * self.load_factor()
 
     def negative_fractions(self, state, rid0, n, k, i0, i1, cuts):
         """Negative szz among the sites [i0, i1) that lie inside the pile at layer n."""
@@ -483,8 +681,9 @@ class PileModel(Model):
         return {"stress": negative_levels(self.stress(state, n)[k], i0, i1, cuts)}
 
     def mean_body_stress(self, n):
-        # the pile's weight rho c z^2 spread over its base 2 c z
-        return 0.5 * self.rho * n * self.dz
+        # the pile's weight spread over its base: rho c z^2 over 2 c z (wedge), rho pi (c z)^2 z / 3
+        # over pi (c z)^2 (cone)
+        return (1.0 / 3.0 if self.cone else 0.5) * self.rho * n * self.dz
 
     def clean_spec(self):
         return dataclasses.replace(self.spec, noise=0.0)

@@ -39,6 +39,10 @@ Random media. ``march_wedge`` marches on an explicit grid, with an optional ``c0
 and step (the stochastic wave equation in the pile, issue 8): it is the numpy twin of the
 engine's numba kernel (mcwave/models/pile.py, compared in tests/test_pile_engine.py), and
 theory/pile_numerics.py's ``solve_wedge`` calls it.
+
+Cones. ``march_wedge(..., geometry="cone")`` marches the axisymmetric pile on a diameter of its
+base with ``_cone_step`` (MUSCL-Hancock on the stresses, face fluxes times the faces' ``|x|``;
+docs/physics.md section 7.7), the numpy twin of the kernel's ``_cone_step``.
 """
 
 from __future__ import annotations
@@ -86,14 +90,106 @@ def _pile_area(a, b, z0, z1, c):
     return (H(c * z1 - lo) - H(c * z0 - lo)) / c
 
 
+def _cone_moment(a, b, z0, z1, c):
+    """Exact ``int int |x| dx dz'`` over ``{a < x < b, z0 < z' < z1, |x| < c z'}`` (cells not
+    straddling 0): the weight a cell of the cone's meridian line gains, over ``rho``.
+
+    For ``0 <= lo < hi`` the moment at depth ``z'`` is ``G(c z')``, ``G(y) = (clip(y, lo, hi)^2 -
+    lo^2)/2``, whose integral over ``z'`` is ``[H(c z1) - H(c z0)]/c`` with ``H`` the
+    antiderivative of ``G``: ``(y - lo)^2 (y + 2 lo)/6`` inside the cell, linear beyond it."""
+    lo = np.where(a >= 0.0, a, -b)
+    w = b - a
+    hi = lo + w
+
+    def H(y):
+        inside = (y - lo) * (y - lo) * (y + 2.0 * lo) / 6.0
+        full = w * w * (hi + 2.0 * lo) / 6.0 + 0.5 * (hi * hi - lo * lo) * (y - hi)
+        return np.where(y <= lo, 0.0, np.where(y < hi, inside, full))
+
+    return (H(c * z1) - H(c * z0)) / c
+
+
 def wedge_edges(ntot: int, dx: float) -> np.ndarray:
     """Cell edges of the marching grid: ``ntot`` (even) cells of width ``dx``, ``x = 0`` an edge."""
     return (np.arange(ntot + 1) - ntot / 2) * dx  # edges[ntot/2] == 0 exactly
 
 
+def _hoop_gap(u1, u2, c2, mus, uniaxial):
+    """``sxx - s_hh`` of the cone's hoop closure from the cell stresses ``u1 = szz``, ``u2 = sxz``
+    (``c2 = c0^2``, ``mus = mu sign(x)``): 0 for the radial closure, ``sxx`` minus the minor
+    principal stress for the uniaxial one."""
+    sxx = c2 * u1 + mus * u2
+    if not uniaxial:
+        return sxx - sxx
+    hd = 0.5 * (u1 - sxx)
+    return sxx - (0.5 * (u1 + sxx) - np.sqrt(hd * hd + u2 * u2))
+
+
+def _cone_step(P, S, loss, c, C2, m, side, w, wf, left, right, inner_edge, rho, dx, z0, z1,
+               s1, s2, inv_ds, limit, uniaxial, enforce_surface):
+    """One depth step of the cone in place: MUSCL-Hancock on the stresses ``U = (P, S)/|x_c|``.
+
+    The weight's first half; limited slopes of ``U`` (the limiter function of the ratio of the
+    left to the right difference, times the right one; none beside the axis, nor with
+    ``limit=None``); a half-step predictor of ``U_z = -A U_x - sign(x) (sxz, sxx - s_hh)/|x|``;
+    the f-wave Godunov flux of the face states, times the face's ``|x|`` (zero on the axis, so
+    the two halves of the diameter are independent); the conservative update of ``|x| U`` and the
+    hoop stress ``sign(x) s_hh`` at the predictor; the weight's second half; the free surfaces.
+    ``sum_i P_i`` changes only by the weight and the surface loss."""
+    ntot = P.shape[0]
+    zm = 0.5 * (z0 + z1)
+    h = z1 - z0
+    P += (rho * _cone_moment(left, right, z0, zm, c) / dx)[:, None]
+    U1 = P / w
+    U2 = S / w
+    g = []
+    for U in (U1, U2):
+        dl = U[1:-1] - U[:-2]
+        dr = U[2:] - U[1:-1]
+        gk = np.zeros_like(U)
+        if limit is not None:
+            theta = np.divide(dl, dr, out=np.zeros_like(dl), where=dr != 0.0)
+            gk[1:-1] = np.where(dr != 0.0, limit(theta) * dr, 0.0)
+        gk[ntot // 2 - 1:ntot // 2 + 1] = 0.0
+        g.append(gk)
+    g1, g2 = g
+    V1 = U1 - (0.5 * h) * (g2 / dx + side * U2 / w)
+    V2 = U2 - (0.5 * h) * ((C2 * g1 + m * g2) / dx + side * _hoop_gap(U1, U2, C2, m, uniaxial) / w)
+    l1 = (V1 + 0.5 * g1)[:-1]
+    l2 = (V2 + 0.5 * g2)[:-1]
+    r1 = (V1 - 0.5 * g1)[1:]
+    r2 = (V2 - 0.5 * g2)[1:]
+    fl2 = C2[:-1] * l1 + m[:-1] * l2
+    fr2 = C2[1:] * r1 + m[1:] * r2
+    d0 = r2 - l2
+    d1 = fr2 - fl2
+    b2 = (d1 - s1 * d0) * inv_ds
+    b1 = d0 - b2
+    G1 = wf * (l2 + b1)
+    G2 = wf * (fl2 + b1 * s1)
+    G1[ntot // 2 - 1] = 0.0
+    G2[ntot // 2 - 1] = 0.0
+    dP = np.zeros_like(P)
+    dS = np.zeros_like(S)
+    dP[:-1] += G1
+    dP[1:] -= G1
+    dS[:-1] += G2
+    dS[1:] -= G2
+    P -= (h / dx) * dP
+    S -= (h / dx) * dS
+    S += (h * side) * ((C2 * V1 + m * V2) - _hoop_gap(V1, V2, C2, m, uniaxial))
+    P += (rho * _cone_moment(left, right, zm, z1, c) / dx)[:, None]
+    if enforce_surface:
+        out = inner_edge >= c * z1
+        loss += np.sum(P[out], axis=0) * dx
+        P[out] = 0.0
+        S[out] = 0.0
+
+
 def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nsteps: int,
                 ntot: int, *, limiter: str | None = "mc", enforce_surface: bool = True,
-                z_end: float | None = None, c0sq_at=None):
+                z_end: float | None = None, c0sq_at=None, geometry: str = "wedge",
+                hoop: str = "uniaxial"):
     """The depth march of ``solve_wedge`` on an explicit grid; returns ``(P, S, surface_loss)``.
 
     ``ntot`` (even) cells of width ``dx`` centred on the axis (``wedge_edges``), ``nsteps``
@@ -105,6 +201,11 @@ def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nst
     varying ``c0^2`` the f-wave split still uses the left cell's left-going and the right
     cell's right-going eigenvector, so the scheme stays exactly conservative. This is the
     numpy twin of the engine's kernel (mcwave/models/pile.py). No validation: callers check.
+
+    ``geometry="cone"``: the axisymmetric pile on its meridian line, ``|x| = r``, with the hoop
+    closure ``hoop`` (theory/pile.py ``hoop_stress``). ``P, S`` are then ``|x| szz`` and
+    ``|x| sxz``, whose conservation law has the wedge's flux times ``|x|``, ``d_z (|x| U) +
+    d_x (|x| A(x) U) = (rho |x| chi, sign(x) s_hh)``, marched by ``_cone_step`` (MUSCL-Hancock).
     """
     edges = wedge_edges(ntot, dx)
     xc = 0.5 * (edges[1:] + edges[:-1])
@@ -129,7 +230,7 @@ def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nst
 
     if c0sq_at is None:
         c0sq_cells = np.full((ntot, 1), float(c0sq))
-        geometry = waves_geometry(c0sq_cells)
+        waves = waves_geometry(c0sq_cells)
         B = 1
     else:
         B = np.shape(c0sq_at(0))[1]
@@ -144,11 +245,16 @@ def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nst
     for n in range(nsteps):
         if c0sq_at is not None:
             c0sq_cells = np.asarray(c0sq_at(n), dtype=float)
-            geometry = waves_geometry(c0sq_cells)
-        s1, s2, inv_ds, k1, k2 = geometry
+            waves = waves_geometry(c0sq_cells)
+        s1, s2, inv_ds, k1, k2 = waves
         z0 = n * dz
         z1 = (n + 1) * dz if (z_end is None or n + 1 < nsteps) else z_end
         zm = 0.5 * (z0 + z1)
+        if geometry == "cone":
+            _cone_step(P, S, surface_loss, c, c0sq_cells, mu_cell, side[:, None], np.abs(xc)[:, None],
+                       np.abs(edges[1:-1])[:, None], left, right, inner_edge, rho, dx, z0, z1,
+                       s1, s2, inv_ds, limit, hoop == "uniaxial", enforce_surface)
+            continue
         add_source(z0, zm)
 
         f0 = S
