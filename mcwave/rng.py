@@ -2,16 +2,26 @@
 (seed, stream, realisation id, layer, site).
 
 No generator state exists anywhere, so a realisation gives the same numbers on any
-rank, in any batch and after a resume. The hash is the splitmix64 finaliser:
+rank, in any batch and after a resume. The hash is the splitmix64 finaliser `mix`, and
+one 64-bit hash gives the uniforms of two neighbouring sites (a site pair 2m, 2m + 1):
 
     stream key  k_s   = mix(mix(seed) ^ (stream * GAMMA))        (once per run)
     layer key   k_n   = mix(k_s ^ (layer * GAMMA))                (once per layer)
-    site key    k_ni  = mix(k_n + site)                           (once per site, per layer)
-    draw        x     = mix(k_ni + realisation * GAMMA)           (once per draw)
+    pair key    k_nm  = mix(k_n + m),  m = site >> 1              (once per site pair, per layer)
+    hash        h     = mix(k_nm + realisation * GAMMA)           (once per realisation and pair)
+    x           = h >> 32 for the even site 2m, h & (2^32 - 1) for the odd site 2m + 1
+    uniform     u     = (x + 1/2) 2^-32
 
-The last step is exactly splitmix64's output sequence started at `k_ni`, evaluated at
-the realisation id, so the realisation axis (the innermost, vectorised loop of every
-kernel) walks a generator that passes BigCrush. `uniform01` keeps the top 53 bits.
+The hash over the realisation axis is exactly splitmix64's output sequence started at
+`k_nm` (which passes BigCrush), and the kernels loop over realisations innermost and
+contiguously, so each hash fills one element of two rows with plain vector stores. The
+uniforms have 32 bits of resolution: 2^32 equally spaced values in (0, 1), symmetric
+about 1/2 (mean exactly 1/2; never 0 or 1, so log(u) and log(1 - u) are finite). Per
+(stream, layer, site pair) the realisation counter runs through 2^64 values before it
+repeats. tests/test_rng_quality.py checks the statistics.
+
+Kernels draw `lo + w u` for u ~ U(0, 1) as `a + b x` with (a, b) = affine(lo, w), one
+multiply and one add per draw; a + b x is lo + w u up to one rounding.
 
 The `_np` functions are their numpy forms, which the twins in mcwave/reference use.
 """
@@ -24,8 +34,12 @@ _M2 = np.uint64(0x94D049BB133111EB)
 _S30 = np.uint64(30)
 _S27 = np.uint64(27)
 _S31 = np.uint64(31)
-_S11 = np.uint64(11)
-_TWO_M53 = 1.0 / 9007199254740992.0
+_S32 = np.uint64(32)
+_ONE = np.uint64(1)
+_LOW32 = np.uint64(0xFFFFFFFF)
+_TWO_M32 = 1.0 / 4294967296.0
+_TWO_M33 = 0.5 / 4294967296.0
+BITS = 32      # resolution of one uniform
 
 # Streams: one per independent source of randomness in a scene.
 STREAM_MEDIUM = 0      # p of the three-leg lattice, q of the q-model, v of the wave equation
@@ -47,15 +61,114 @@ def layer_key(stream_key_, layer):
 
 
 @njit(inline="always")
-def site_key(layer_key_, site):
-    """Key of one site within a layer."""
-    return mix(layer_key_ + uint64(site))
+def pair_key(layer_key_, site):
+    """Key of the site pair (2m, 2m + 1) holding `site`, within a layer."""
+    return mix(layer_key_ + (uint64(site) >> _ONE))
 
 
 @njit(inline="always")
-def uniform01(site_key_, rid):
-    """Uniform draw in [0, 1) for realisation `rid` at a site key (53-bit resolution)."""
-    return float64(mix(site_key_ + uint64(rid) * GAMMA) >> _S11) * _TWO_M53
+def hash64(pair_key_, rid):
+    """The 64-bit hash of realisation `rid` at a site pair: x of the even site in its high
+    half, of the odd site in its low half."""
+    return mix(pair_key_ + uint64(rid) * GAMMA)
+
+
+@njit(inline="always")
+def high(h):
+    """x of the even site of a pair, as a float64 (0 <= x < 2^32)."""
+    return float64(h >> _S32)
+
+
+@njit(inline="always")
+def low(h):
+    """x of the odd site of a pair, as a float64."""
+    return float64(h & _LOW32)
+
+
+@njit(inline="always")
+def half(h, site):
+    """x of `site` (high half if even, low half if odd) from its pair's hash."""
+    return float64((h >> (_S32 * (_ONE - (uint64(site) & _ONE)))) & _LOW32)
+
+
+@njit(inline="always")
+def affine(lo, w):
+    """(a, b) with a + b x = lo + w u for u = (x + 1/2) 2^-32, up to one rounding."""
+    return lo + w * _TWO_M33, w * _TWO_M32
+
+
+@njit(inline="always")
+def uniform01(pair_key_, site, rid):
+    """Uniform draw in (0, 1) of realisation `rid` at `site`, whose pair key is given
+    (exactly (x + 1/2) 2^-32: a = 2^-33, b = 2^-32 in a + b x)."""
+    return _TWO_M33 + _TWO_M32 * half(hash64(pair_key_, rid), site)
+
+
+@njit(inline="always")
+def draw(pair_key_, site, rid, a, b):
+    """a + b x of realisation `rid` at `site` (see affine)."""
+    return a + b * half(hash64(pair_key_, rid), site)
+
+
+@njit(inline="always")
+def fill_pair(r0, r1, pk, rid0, a, b):
+    """Rows r0 (even site) and r1 (odd site) of one site pair with key pk: a + b x for
+    realisations rid0, rid0 + 1, ...: one hash per element of the two rows."""
+    z = pk + uint64(rid0) * GAMMA
+    for j in range(r0.shape[0]):
+        h = mix(z)
+        r0[j] = a + b * high(h)
+        r1[j] = a + b * low(h)
+        z += GAMMA
+
+
+@njit(inline="always")
+def fill_one(r, pk, site, rid0, a, b):
+    """One row: a + b x of `site` (pair key pk) for realisations rid0, rid0 + 1, ..."""
+    z = pk + uint64(rid0) * GAMMA
+    s = _S32 * (_ONE - (uint64(site) & _ONE))
+    for j in range(r.shape[0]):
+        r[j] = a + b * float64((mix(z) >> s) & _LOW32)
+        z += GAMMA
+
+
+@njit(inline="always")
+def fill_ring(ring, kn, r, L, rid0, a, b):
+    """Sites r (even) and r + 1 of a strip of L sites (r alone if r + 1 = L), layer key kn,
+    into rows r & 3 and (r + 1) & 3 of ring (>= 4 rows): the kernels' sweeps keep the rows
+    of two site pairs in hand."""
+    pk = pair_key(kn, r)
+    if r + 1 < L:
+        fill_pair(ring[r & 3], ring[(r + 1) & 3], pk, rid0, a, b)
+    else:
+        fill_one(ring[r & 3], pk, r, rid0, a, b)
+
+
+@njit(cache=True)
+def fill(out, key, layer, first, rid0, a, b):
+    """out[c, j] = a + b x of site first + c, realisation rid0 + j, at `layer` of the
+    stream with key `key` (any parity of `first`: a pair cut by either end is drawn alone)."""
+    kn = layer_key(key, layer)
+    n = out.shape[0]
+    c = 0
+    if n > 0 and (first & 1):
+        fill_one(out[0], pair_key(kn, first), first, rid0, a, b)
+        c = 1
+    while c + 1 < n:
+        fill_pair(out[c], out[c + 1], pair_key(kn, first + c), rid0, a, b)
+        c += 2
+    if c < n:
+        fill_one(out[c], pair_key(kn, first + c), first + c, rid0, a, b)
+
+
+@njit(cache=True)
+def uniform_block(key, layer, n_sites, rid0, n_rids):
+    """Uniforms of shape (n_sites, n_rids) for sites 0.. of one layer, drawn by the kernel
+    path (used by tests to compare kernel and numpy twin)."""
+    out = np.empty((n_sites, n_rids))
+    a, b = affine(0.0, 1.0)
+    fill(out, key, layer, 0, rid0, a, b)
+    return out
 
 
 # ---------------------------------------------------------------- numpy twins
@@ -74,24 +187,30 @@ def stream_key(seed, stream):
     return _mix_np(s ^ (np.array([stream], dtype=np.uint64) * GAMMA))[0]
 
 
-def uniform01_np(key, layers, sites, rids):
-    """numpy twin of the kernel draw: uniforms for broadcastable arrays of
-    layers, sites and realisation ids under one stream key."""
+def affine_np(lo, w):
+    """numpy twin of affine (float64 scalars)."""
+    lo, w = np.float64(lo), np.float64(w)
+    return lo + w * _TWO_M33, w * _TWO_M32
+
+
+def bits_np(key, layers, sites, rids):
+    """x (uint64 below 2^32) for broadcastable arrays of layers, sites and realisation ids
+    under one stream key."""
     k = np.array([key], dtype=np.uint64)
     kn = _mix_np(k ^ (np.asarray(layers, dtype=np.uint64) * GAMMA))
-    ki = _mix_np(kn + np.asarray(sites, dtype=np.uint64))
-    x = _mix_np(ki + np.asarray(rids, dtype=np.uint64) * GAMMA)
-    return (x >> _S11).astype(np.float64) * _TWO_M53
+    site = np.asarray(sites, dtype=np.uint64)
+    km = _mix_np(kn + (site >> _ONE))
+    h = _mix_np(km + np.asarray(rids, dtype=np.uint64) * GAMMA)
+    return (h >> (_S32 * (_ONE - (site & _ONE)))) & _LOW32
 
 
-@njit(cache=True)
-def uniform_block(key, layer, n_sites, rid0, n_rids):
-    """Uniforms of shape (n_sites, n_rids) for one layer, drawn by the kernel path
-    (used by tests to compare kernel and numpy twin)."""
-    out = np.empty((n_sites, n_rids))
-    kn = layer_key(key, layer)
-    for i in range(n_sites):
-        ki = site_key(kn, i)
-        for b in range(n_rids):
-            out[i, b] = uniform01(ki, rid0 + b)
-    return out
+def draw_np(key, layers, sites, rids, a, b):
+    """numpy twin of the kernels' draws: a + b x for broadcastable arrays of layers, sites
+    and realisation ids under one stream key."""
+    return np.float64(a) + np.float64(b) * bits_np(key, layers, sites, rids).astype(np.float64)
+
+
+def uniform01_np(key, layers, sites, rids):
+    """Uniforms (x + 1/2) 2^-32 in (0, 1) for broadcastable arrays of layers, sites and
+    realisation ids under one stream key."""
+    return draw_np(key, layers, sites, rids, _TWO_M33, _TWO_M32)

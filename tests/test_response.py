@@ -37,17 +37,17 @@ def test_wave_moment_identity_per_realisation():
     key = rng.stream_key(6, 0)
     x = np.arange(L) - L // 2
     P, S = top[None].copy(), np.zeros((1, L, B))
-    A, U = np.ones((L // ell, B)), np.empty((2, B))
+    A, U, N = np.ones((L // ell, B)), np.empty((1, 3, B)), np.empty((2, B))
     Pt, St, At = P.copy(), S.copy(), A.copy()          # the twin's state
     medium = wave.Medium(key, r * r, eps, ell, tau)
     m = wave.WaveModel(parse_scene(scene_text(f'kind = "wave"\ncourant = {r}', lattice=f"width = {L}\ndepth = 60")))
     J_prev = None
     for n in range(1, 61):
         s = Pt[0].copy()                                 # s[n - 1]
-        reference.wave.advance((Pt, St, At, U), np.zeros(1), medium, 0, n - 1, n)
+        reference.wave.advance((Pt, St, At, U, N), np.zeros(1), medium, 0, n - 1, n)
         onev = np.repeat(At, ell, axis=0)                # 1 + v[n - 1]
-        wave.advance((P, S, A, U), np.zeros(1), medium, 0, n - 1, n)
-        J = m.horizontal_moment((P, S, A, U), 0)
+        wave.advance((P, S, A, U, N), np.zeros(1), medium, 0, n - 1, n)
+        J = m.horizontal_moment((P, S, A, U, N), 0)
         dM2 = (x**2) @ Pt[0] - (x**2) @ s
         np.testing.assert_allclose(2 * J, dM2, rtol=1e-10, atol=1e-10)
         if J_prev is not None:
@@ -63,10 +63,10 @@ def test_threeleg_moment_identity_per_realisation():
     x = (np.arange(L) - L // 2).astype(float)
     Ft, X = np.zeros((1, L, B)), np.zeros((1, L, B))
     Ft[0, L // 2] = 1.0
-    P, buf = np.empty((L, B)), np.empty((5, B))
+    P, buf = np.empty((L, B)), np.empty((1, 5, B))
     J_prev = 0.0
     for n in range(n_max):
-        p = reference.helpers.uniform_block(key, n, L, 0, B) * 0.6 + 0.1
+        p = rng.draw_np(key, n, np.arange(L)[:, None], np.arange(B)[None, :], *rng.affine_np(0.1, 0.6))
         growth = ((1.0 - p) * Ft[0]).sum(axis=0)
         reference.threeleg.advance((Ft, X, P, buf), np.zeros(1), threeleg.Medium(key, 0.1, 0.7), 0, n, n + 1)
         J = threeleg.weighted_site_sums(X[0], x)

@@ -56,21 +56,22 @@ def region(L):
     return 2, L - 3
 
 
-def threeleg_args(rs, L, B, p, n_from, n_to):
-    state = (rs.random((2, L, B)), rs.normal(0.0, 0.3, (2, L, B)), nan(L, B), nan(5, B))
-    return state, np.array([0.7, 0.0]), threeleg.Medium(MEDIUM, *p), int(rs.integers(1000)), n_from, n_to
+def threeleg_args(rs, L, B, p, n_from, n_to, K=2):
+    state = (rs.random((K, L, B)), rs.normal(0.0, 0.3, (K, L, B)), nan(max(L, 5), B), nan(K, 5, B))
+    return state, np.array([0.7, 0.0])[:K], threeleg.Medium(MEDIUM, *p), int(rs.integers(1000)), n_from, n_to
 
 
-def qmodel_args(rs, L, B, q, n_from, n_to):
-    state = (rs.exponential(size=(2, L, B)), nan(L, B), nan(5, B))
-    return state, np.array([0.6, 0.0]), qmodel.Medium(MEDIUM, *q), int(rs.integers(1000)), n_from, n_to
+def qmodel_args(rs, L, B, q, n_from, n_to, K=2):
+    state = (rs.exponential(size=(K, L, B)), nan(max(L, 5), B), nan(K, 5, B))
+    return state, np.array([0.6, 0.0])[:K], qmodel.Medium(MEDIUM, *q), int(rs.integers(1000)), n_from, n_to
 
 
-def wave_args(rs, L, B, eps, tau, n_from, n_to, r=0.6):
-    ell = ell_for(L)
-    S = np.zeros((2, L, B)) if n_from == 0 else rs.normal(0.0, 0.1, (2, L, B))
-    state = (rs.random((2, L, B)), S, nan(L // ell, B), nan(2, B))
-    return (state, np.array([0.3, 0.0]), wave.Medium(MEDIUM, r * r, eps, ell, tau), int(rs.integers(1000)),
+def wave_args(rs, L, B, eps, tau, n_from, n_to, r=0.6, ell=None, channels=2):
+    ell = ell_for(L) if ell is None or L % ell else ell
+    K = channels
+    S = np.zeros((K, L, B)) if n_from == 0 else rs.normal(0.0, 0.1, (K, L, B))
+    state = (rs.random((K, L, B)), S, nan(L // ell, B), nan(K, 3, B), nan(2, B))
+    return (state, np.array([0.3, 0.0])[:K], wave.Medium(MEDIUM, r * r, eps, ell, tau), int(rs.integers(1000)),
             n_from, n_to)
 
 
@@ -100,10 +101,24 @@ PAIRS = {
     "rng.mix": Pair(rng.mix, H.mix, lambda rs, L, B: (u64(rs, L * B),), scalar=True),
     "rng.layer_key": Pair(rng.layer_key, H.layer_key,
                           lambda rs, L, B: (u64(rs, L * B), rs.integers(0, 10**6, L * B)), scalar=True),
-    "rng.site_key": Pair(rng.site_key, H.site_key,
-                         lambda rs, L, B: (u64(rs, L * B), rs.integers(0, 2**33, L * B)), scalar=True),
+    "rng.pair_key": Pair(rng.pair_key, H.pair_key,
+                         lambda rs, L, B: (u64(rs, L * B), rs.integers(0, 2**34, L * B)), scalar=True),
+    "rng.hash64": Pair(rng.hash64, H.hash64,
+                       lambda rs, L, B: (u64(rs, L * B), rs.integers(0, 10**10, L * B)), scalar=True),
+    "rng.affine": Pair(rng.affine, H.affine,
+                       lambda rs, L, B: (rs.normal(size=L * B), rs.exponential(size=L * B)), scalar=True),
     "rng.uniform01": Pair(rng.uniform01, H.uniform01,
-                          lambda rs, L, B: (u64(rs, L * B), rs.integers(0, 10**10, L * B)), scalar=True),
+                          lambda rs, L, B: (u64(rs, L * B), rs.integers(0, 2**34, L * B),
+                                            rs.integers(0, 10**10, L * B)), scalar=True),
+    "rng.draw": Pair(rng.draw, H.draw,
+                     lambda rs, L, B: (u64(rs, L * B), rs.integers(0, 2**34, L * B), rs.integers(0, 10**10, L * B),
+                                       rs.normal(size=L * B), rs.exponential(size=L * B)), scalar=True),
+    "rng.fill, from an even site": Pair(rng.fill, H.fill,
+                                        lambda rs, L, B: (nan(L, B), MEDIUM, 12, 2**32, int(rs.integers(10**6)),
+                                                          *rng.affine(0.2, 0.5)), outputs=(0,)),
+    "rng.fill, from an odd site": Pair(rng.fill, H.fill,
+                                       lambda rs, L, B: (nan(L, B), MEDIUM, 3, 2**32 - 5, int(rs.integers(10**6)),
+                                                         *rng.affine(-1.0, 3.0)), outputs=(0,)),
     "rng.uniform_block": Pair(rng.uniform_block, H.uniform_block,
                               lambda rs, L, B: (MEDIUM, int(rs.integers(10**4)), L, int(rs.integers(10**6)), B)),
     # ---- models/threeleg.py
@@ -114,7 +129,10 @@ PAIRS = {
                                outputs=(3, 4)),
     "threeleg.advance, random p": Pair(
         threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, L, B, (0.0, 1.0), 0, 23),
-        outputs=state(0, 1, 2)),
+        outputs=state(0, 1)),
+    "threeleg.advance, random p, one channel, widths 1 to 4": Pair(
+        threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, 1 + L % 4, B, (0.2, 0.9), 3, 11, K=1),
+        outputs=state(0, 1)),
     "threeleg.advance, fixed p, from layer 5": Pair(
         threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, L, B, (0.4, 0.4), 5, 19),
         outputs=state(0, 1, 2)),
@@ -130,14 +148,21 @@ PAIRS = {
     "qmodel._draw_q": Pair(qmodel._draw_q, Q.draw_q,
                            lambda rs, L, B: (nan(L, B), MEDIUM, 3, 11, 0.1, 0.9), outputs=(0,)),
     "qmodel.advance, random q": Pair(qmodel.advance, Q.advance,
-                                     lambda rs, L, B: qmodel_args(rs, L, B, (0.0, 1.0), 0, 33), outputs=state(0, 1)),
+                                     lambda rs, L, B: qmodel_args(rs, L, B, (0.0, 1.0), 0, 33), outputs=state(0)),
+    "qmodel.advance, random q, one channel, widths 1 to 4": Pair(
+        qmodel.advance, Q.advance, lambda rs, L, B: qmodel_args(rs, 1 + L % 4, B, (0.1, 0.8), 2, 13, K=1),
+        outputs=state(0)),
     "qmodel.advance, fixed q, from layer 4": Pair(
         qmodel.advance, Q.advance, lambda rs, L, B: qmodel_args(rs, L, B, (0.5, 0.5), 4, 21), outputs=state(0, 1)),
     # ---- models/wave.py
     "wave.draw_noise": Pair(wave.draw_noise, W.draw_noise,
                             lambda rs, L, B: (nan(L, B), MEDIUM, 9, 40, 0.3, 2**32 - 5), outputs=(0,)),
     "wave.advance, white noise": Pair(wave.advance, W.advance,
-                                      lambda rs, L, B: wave_args(rs, L, B, 0.4, 1, 0, 29), outputs=state(0, 1, 2)),
+                                      lambda rs, L, B: wave_args(rs, L, B, 0.4, 1, 0, 29, ell=1), outputs=state(0, 1)),
+    "wave.advance, white noise on cells, from layer 4": Pair(
+        wave.advance, W.advance, lambda rs, L, B: wave_args(rs, L, B, 0.2, 1, 4, 17, ell=3), outputs=state(0, 1, 2)),
+    "wave.advance, white noise, one channel, width 2": Pair(
+        wave.advance, W.advance, lambda rs, L, B: wave_args(rs, 2, B, 0.4, 1, 0, 9, channels=1), outputs=state(0, 1)),
     "wave.advance, noise held 3 layers": Pair(
         wave.advance, W.advance, lambda rs, L, B: wave_args(rs, L, B, 0.3, 3, 0, 29), outputs=state(0, 1, 2)),
     "wave.advance, frozen noise, from layer 7": Pair(
@@ -206,7 +231,8 @@ def test_kernel_equals_twin(name, L, B):
     pair = PAIRS[name]
     args = pair.make(np.random.default_rng([L, B, sorted(PAIRS).index(name)]), L, B)
     if pair.scalar:
-        twin = np.asarray(pair.twin(*args))
+        ret = pair.twin(*args)
+        twin = np.stack(ret, axis=-1) if isinstance(ret, tuple) else np.asarray(ret)   # tuple: one column each
         kernel = np.array([pair.kernel(*x) for x in zip(*args)], dtype=twin.dtype)
         assert_agree([kernel], [twin], pair.rtol)
         return

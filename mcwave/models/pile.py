@@ -207,8 +207,8 @@ def cells_left(L, ell):
 def noise_np(key, layer, L, ell, rid0, B, eps):
     """numpy twin of the medium: 1 + v on every site of a row, shape (L, B)."""
     q = (np.arange(L) - L // 2) // ell
-    return 1.0 + eps * (2.0 * rng.uniform01_np(key, layer, (CELL_COUNTER0 + q)[:, None],
-                                                rid0 + np.arange(B)[None, :]) - 1.0)
+    return rng.draw_np(key, layer, (CELL_COUNTER0 + q)[:, None], rid0 + np.arange(B)[None, :],
+                       *rng.affine_np(1.0 - eps, 2.0 * eps))
 
 
 @njit(inline="always")

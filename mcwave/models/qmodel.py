@@ -72,12 +72,56 @@ def _layer(W, Q, g, buf):
 
 @njit(cache=True)
 def _draw_q(Q, key, n, rid0, lo, hi):
-    kn = rng.layer_key(key, n)
-    w = hi - lo
-    for i in range(Q.shape[0]):
-        ki = rng.site_key(kn, i)
-        for b in range(Q.shape[1]):
-            Q[i, b] = lo + w * rng.uniform01(ki, rid0 + b)
+    a, b = rng.affine(lo, hi - lo)
+    rng.fill(Q, key, n, 0, rid0, a, b)
+
+
+@njit(inline="always")
+def _two_rows(W, i, q1, q2, g, Rc, Rn):
+    """Rows i and i + 1 of one channel in one pass over the realisations: the splits of rows
+    i + 1 and i + 2 (q+ in q1, q2), then the updates of rows i and i + 1, with R of rows
+    i - 1 and i carried in Rc, Rn (left holding R of rows i + 1 and i + 2). Per element the
+    operations of _split_row and _update_row, in their order."""
+    W0, W1, W2 = W[i], W[i + 1], W[i + 2]
+    for b in range(W0.shape[0]):
+        w1 = W1[b]
+        r1 = q1[b] * w1
+        l1 = w1 - r1
+        W0[b] = g + Rc[b] + l1
+        w2 = W2[b]
+        r2 = q2[b] * w2
+        l2 = w2 - r2
+        W1[b] = g + Rn[b] + l2
+        Rc[b] = r1
+        Rn[b] = r2
+
+
+@njit(cache=True)
+def _layer_random(W, kn, rid0, a, b, gravity, Qb, buf):
+    """One layer of every channel with q+ drawn for this layer as the sweep reaches each site
+    pair (one hash per element) into Qb (5, B): rows r & 3 hold q+ of the rows in hand, Qb[4]
+    that of row L - 1 (needed first). The same numbers as _draw_q then _layer, in one sweep
+    that updates two rows per pass over the realisations. buf: scratch (K, 5, B)."""
+    K, L = W.shape[0], W.shape[1]
+    rng.fill_one(Qb[4], rng.pair_key(kn, L - 1), L - 1, rid0, a, b)
+    rng.fill_ring(Qb, kn, 0, L, rid0, a, b)
+    for k in range(K):
+        Rc, Rn, Lnext, Lwrap = buf[k, 0], buf[k, 1], buf[k, 2], buf[k, 3]
+        _split_row(W[k, L - 1], Qb[4], Rc, Lnext)      # R of row L - 1 = R of row -1
+        _split_row(W[k, 0], Qb[0], Rn, Lwrap)          # Lg of row 0 for row L - 1
+    i = 0                                              # next row due; R of rows i - 1, i in Rc, Rn
+    while i + 2 <= L - 1:
+        rng.fill_ring(Qb, kn, i + 2, L, rid0, a, b)
+        for k in range(K):
+            _two_rows(W[k], i, Qb[(i + 1) & 3], Qb[(i + 2) & 3], gravity[k], buf[k, 0], buf[k, 1])
+        i += 2
+    for k in range(K):                                 # the one or two rows left, row L - 1 last
+        Rc, Rn, Lnext, Lwrap = buf[k, 0], buf[k, 1], buf[k, 2], buf[k, 3]
+        if i < L - 1:
+            _split_row(W[k, i + 1], Qb[(i + 1) & 3], buf[k, 4], Lnext)
+            _update_row(W[k, i], Rc, Lnext, gravity[k])
+            Rc = Rn
+        _update_row(W[k, L - 1], Rc, Lwrap, gravity[k])
 
 
 @njit(cache=True)
@@ -85,18 +129,22 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     """Advance W (K, L, B) of state = (W, Q, buf) from layer n_from to n_to; q+ ~
     U[m.q_lo, m.q_hi] per grain.
 
-    Q (L, B) and buf (5, B) are scratch. Gravity adds gravity[k] to every new layer."""
+    Q (L, B) and buf (K, 5, B) are scratch: fixed q+ sits in Q; random q+ is drawn a site
+    pair at a time into Q[:5] as the sweep reaches it (_layer_random). Gravity adds
+    gravity[k] to every new layer."""
     W, Q, buf = state
     K = W.shape[0]
     q_lo, q_hi = m.q_lo, m.q_hi
     random = q_hi > q_lo
+    a, b = rng.affine(q_lo, q_hi - q_lo)
     if not random:
         Q[:, :] = q_lo
     for n in range(n_from, n_to):
         if random:
-            _draw_q(Q, m.key, n, rid0, q_lo, q_hi)
-        for k in range(K):
-            _layer(W[k], Q, gravity[k], buf)
+            _layer_random(W, rng.layer_key(m.key, n), rid0, a, b, gravity, Q, buf)
+        else:
+            for k in range(K):
+                _layer(W[k], Q, gravity[k], buf[k])
 
 
 class QModel(Model):
@@ -125,7 +173,7 @@ class QModel(Model):
         return depth  # no light cone: the stencil's reach
 
     def new_state(self, K, B):
-        return skewed_arrays([(K, self.L, B), (self.L, B), (5, B)])
+        return skewed_arrays([(K, self.L, B), (max(self.L, 5), B), (K, 5, B)])
 
     def baseline_name(self):
         return "the pure q-model at <q+>"

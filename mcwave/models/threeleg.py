@@ -83,12 +83,62 @@ def _layer(F, X, P, g, buf):
 
 @njit(cache=True)
 def _draw_p(P, key, n, rid0, lo, hi):
-    kn = rng.layer_key(key, n)
-    w = hi - lo
-    for i in range(P.shape[0]):
-        ki = rng.site_key(kn, i)
-        for b in range(P.shape[1]):
-            P[i, b] = lo + w * rng.uniform01(ki, rid0 + b)
+    a, b = rng.affine(lo, hi - lo)
+    rng.fill(P, key, n, 0, rid0, a, b)
+
+
+@njit(inline="always")
+def _two_rows(F, X, i, p0, p1, p2, g, Rc, Rn):
+    """Rows i and i + 1 of one channel in one pass over the realisations: the legs of rows
+    i + 1 and i + 2, then the updates of rows i and i + 1 (p of rows i .. i + 2 in p0, p1,
+    p2), with R of rows i - 1 and i carried in Rc, Rn (left holding R of rows i + 1 and
+    i + 2). Per element the operations of _legs_row and _update_row, in their order."""
+    F0, F1, F2, X0, X1, X2 = F[i], F[i + 1], F[i + 2], X[i], X[i + 1], X[i + 2]
+    for b in range(F0.shape[0]):
+        f1, x1, q1 = F1[b], X1[b], p1[b]
+        a1 = (1.0 - q1) * f1
+        r1 = 0.5 * (a1 + x1)
+        l1 = 0.5 * (a1 - x1)
+        rc = Rc[b]
+        F0[b] = g + p0[b] * F0[b] + rc + l1
+        X0[b] = rc - l1
+        f2, x2 = F2[b], X2[b]
+        a2 = (1.0 - p2[b]) * f2
+        r2 = 0.5 * (a2 + x2)
+        l2 = 0.5 * (a2 - x2)
+        rn = Rn[b]
+        F1[b] = g + q1 * f1 + rn + l2
+        X1[b] = rn - l2
+        Rc[b] = r1
+        Rn[b] = r2
+
+
+@njit(cache=True)
+def _layer_random(F, X, kn, rid0, a, b, gravity, Pb, buf):
+    """One layer of every channel with p drawn for this layer as the sweep reaches each site
+    pair (one hash per element) into Pb (5, B): rows r & 3 hold p of the rows in hand, Pb[4]
+    that of row L - 1 (needed first). The same numbers as _draw_p then _layer, in one sweep
+    that updates two rows per pass over the realisations. buf: scratch (K, 5, B)."""
+    K, L = F.shape[0], F.shape[1]
+    rng.fill_one(Pb[4], rng.pair_key(kn, L - 1), L - 1, rid0, a, b)
+    rng.fill_ring(Pb, kn, 0, L, rid0, a, b)
+    for k in range(K):
+        _legs_row(F[k, L - 1], X[k, L - 1], Pb[4], buf[k, 0], buf[k, 2])   # R of row L - 1 = R of row -1
+        _legs_row(F[k, 0], X[k, 0], Pb[0], buf[k, 1], buf[k, 3])           # Lg of row 0 for row L - 1
+    i = 0                                              # next row due; R of rows i - 1, i in buf[k, 0:2]
+    while i + 2 <= L - 1:
+        rng.fill_ring(Pb, kn, i + 2, L, rid0, a, b)
+        for k in range(K):
+            _two_rows(F[k], X[k], i, Pb[i & 3], Pb[(i + 1) & 3], Pb[(i + 2) & 3], gravity[k],
+                      buf[k, 0], buf[k, 1])
+        i += 2
+    for k in range(K):                                 # the one or two rows left, row L - 1 last
+        Rc, Rn, Lnext, Lwrap = buf[k, 0], buf[k, 1], buf[k, 2], buf[k, 3]
+        if i < L - 1:
+            _legs_row(F[k, i + 1], X[k, i + 1], Pb[(i + 1) & 3], buf[k, 4], Lnext)
+            _update_row(F[k, i], X[k, i], Pb[i & 3], Rc, Lnext, gravity[k])
+            Rc = Rn
+        _update_row(F[k, L - 1], X[k, L - 1], Pb[(L - 1) & 3], Rc, Lwrap, gravity[k])
 
 
 @njit(cache=True)
@@ -96,18 +146,22 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     """Advance F, X (K, L, B) of state = (F, X, P, buf) from layer n_from to n_to; p ~
     U[m.p_lo, m.p_hi] per grain.
 
-    P (L, B) and buf (5, B) are scratch. Gravity adds gravity[k] to every new layer."""
+    P (max(L, 5), B) and buf (K, 5, B) are scratch: fixed p sits in P; random p is drawn a
+    site pair at a time into P[:5] as the sweep reaches it (_layer_random). Gravity adds
+    gravity[k] to every new layer."""
     F, X, P, buf = state
     K = F.shape[0]
     p_lo, p_hi = m.p_lo, m.p_hi
     random = p_hi > p_lo
+    a, b = rng.affine(p_lo, p_hi - p_lo)
     if not random:
         P[:, :] = p_lo
     for n in range(n_from, n_to):
         if random:
-            _draw_p(P, m.key, n, rid0, p_lo, p_hi)
-        for k in range(K):
-            _layer(F[k], X[k], P, gravity[k], buf)
+            _layer_random(F, X, rng.layer_key(m.key, n), rid0, a, b, gravity, P, buf)
+        else:
+            for k in range(K):
+                _layer(F[k], X[k], P, gravity[k], buf[k])
 
 
 @njit(cache=True)
@@ -118,14 +172,15 @@ def tensile_levels(F, X, m, rid0, n, i0, i1, cuts):
     B = F.shape[1]
     p_lo, p_hi = m.p_lo, m.p_hi
     kn = rng.layer_key(m.key, n)
+    da, db = rng.affine(p_lo, p_hi - p_lo)
     floor = tension_floor(F, i0, i1)
     out = np.zeros((cuts.shape[0] + 1, B))
     for i in range(i0, i1):
-        ki = rng.site_key(kn, i)
+        ki = rng.pair_key(kn, i)
         for b in range(B):
             p = p_lo
             if p_hi > p_lo:
-                p = p_lo + (p_hi - p_lo) * rng.uniform01(ki, rid0 + b)
+                p = rng.draw(ki, i, rid0 + b, da, db)
             a = (1.0 - p) * F[i, b]
             count_tension(out, b, 0.5 * (a + X[i, b]), floor[b], cuts)
             count_tension(out, b, 0.5 * (a - X[i, b]), floor[b], cuts)
@@ -164,7 +219,7 @@ class ThreeLegModel(Model):
         return max(self.p_hi, 0.05) / 2.0
 
     def new_state(self, K, B):
-        return skewed_arrays([(K, self.L, B), (K, self.L, B), (self.L, B), (5, B)])
+        return skewed_arrays([(K, self.L, B), (K, self.L, B), (max(self.L, 5), B), (K, 5, B)])
 
     def negative_fractions(self, state, rid0, n, k, i0, i1, cuts):
         # a diagonal leg carries (1 - <p>)/2 of its grain's stress on average

@@ -78,13 +78,10 @@ class Medium(NamedTuple):
 
 @njit(cache=True)
 def draw_noise(A, key, layer, rid0, eps, first=0):
-    """A[c, b] = 1 + v for every noise cell c, v ~ U[-eps, eps], drawn with site counter
-    first + c (the pile counts its cells from the axis, models/pile.py)."""
-    kn = rng.layer_key(key, layer)
-    for c in range(A.shape[0]):
-        kc = rng.site_key(kn, first + c)
-        for b in range(A.shape[1]):
-            A[c, b] = 1.0 + eps * (2.0 * rng.uniform01(kc, rid0 + b) - 1.0)
+    """A[c, b] = 1 + v for every noise cell c, v ~ U[-eps, eps] (drawn as 1 - eps + 2 eps u),
+    with site counter first + c (the pile counts its cells from the axis, models/pile.py)."""
+    a, b = rng.affine(1.0 - eps, 2.0 * eps)
+    rng.fill(A, key, layer, first, rid0, a, b)
 
 
 @njit(inline="always")
@@ -108,7 +105,7 @@ def _p_row(P, S, Sm, g):
 @njit(cache=True)
 def _layer_noisy(P, S, A, ell, c, g, U):
     """One layer with u = (1 + v) P. S[i] is updated from u of old rows i and i+1, then
-    P[i] from the new S[i], S[i-1]; P[0] waits for S[L-1]. U: scratch (2, B)."""
+    P[i] from the new S[i], S[i-1]; P[0] waits for S[L-1]. U: scratch (>= 2, B)."""
     L = P.shape[0]
     u0, u1 = U[0], U[1]
     _u_row(u0, P[0], A[0])
@@ -134,23 +131,107 @@ def _layer_clean(P, S, c, g):
     _p_row(P[0], S[0], S[L - 1], g)
 
 
+@njit(inline="always")
+def _first_rows(P, S, N0, N1, c, uf, uc):
+    """Rows 0 and 1 of the white-noise sweep for one channel: u of rows 0 and 1 (uf keeps
+    u of row 0 for the wrap-around, uc carries u of row 1), then S[0]."""
+    P0, P1, S0 = P[0], P[1], S[0]
+    for b in range(P0.shape[0]):
+        u0 = N0[b] * P0[b]
+        u1 = N1[b] * P1[b]
+        uf[b] = u0
+        S0[b] -= c * (u1 - u0)
+        uc[b] = u1
+
+
+@njit(inline="always")
+def _two_rows(P, S, i, N0, N1, c, g, uc):
+    """Rows i and i + 1 of the sweep for one channel in one pass over the realisations, the
+    noise of rows i + 1 and i + 2 in N0, N1 and u of row i in uc (left holding u of row
+    i + 2). Per element the operations of _u_row, _s_row and _p_row, in their order."""
+    Pi, Pj, Pk, Sm, Si, Sj = P[i], P[i + 1], P[i + 2], S[i - 1], S[i], S[i + 1]
+    for b in range(Pi.shape[0]):
+        ui = uc[b]
+        uj = N0[b] * Pj[b]
+        si = Si[b] - c * (uj - ui)
+        Si[b] = si
+        Pi[b] += g - (si - Sm[b])
+        uk = N1[b] * Pk[b]
+        sj = Sj[b] - c * (uk - uj)
+        Sj[b] = sj
+        Pj[b] += g - (sj - si)
+        uc[b] = uk
+
+
+@njit(inline="always")
+def _last_row(P, S, i, uj, c, g, uc):
+    """Row i for one channel, u of row i in uc and of row i + 1 in uj."""
+    Pi, Sm, Si = P[i], S[i - 1], S[i]
+    for b in range(Pi.shape[0]):
+        si = Si[b] - c * (uj[b] - uc[b])
+        Si[b] = si
+        Pi[b] += g - (si - Sm[b])
+
+
+@njit(cache=True)
+def _layer_white(P, S, kn, rid0, a, b, c, gravity, U, N):
+    """One layer of every channel under white noise on single sites (tau = 1, ell = 1),
+    L >= 2: the same numbers as draw_noise then _layer_noisy, but in one sweep that draws
+    the noise of a site pair (one hash per element) into N (2, B) just before the rows that
+    use it, and updates two rows per pass over the realisations, so that the noise never
+    goes through memory beyond L1 and every channel uses the same rows. U: scratch
+    (K, 3, B)."""
+    K, L = P.shape[0], P.shape[1]
+    N0, N1 = N[0], N[1]
+    rng.fill_pair(N0, N1, rng.pair_key(kn, 0), rid0, a, b)
+    for k in range(K):
+        _first_rows(P[k], S[k], N0, N1, c, U[k, 0], U[k, 1])
+    i = 1                                   # next row whose S and P are due; u of row i in U[k, 1]
+    while i + 2 <= L - 1:                   # rows i, i + 1 with the noise of pair (i + 1, i + 2)
+        rng.fill_pair(N0, N1, rng.pair_key(kn, i + 1), rid0, a, b)
+        for k in range(K):
+            _two_rows(P[k], S[k], i, N0, N1, c, gravity[k], U[k, 1])
+        i += 2
+    if i < L - 1:                           # L odd: row L - 2, with the noise of row L - 1 alone
+        rng.fill_one(N0, rng.pair_key(kn, L - 1), L - 1, rid0, a, b)
+        for k in range(K):
+            uj = U[k, 2]
+            Pj = P[k, L - 1]
+            for j in range(uj.shape[0]):
+                uj[j] = N0[j] * Pj[j]
+            _last_row(P[k], S[k], i, uj, c, gravity[k], U[k, 1])
+            U[k, 1, :] = uj
+        i += 1
+    for k in range(K):                      # row L - 1 wraps to row 0 (u kept in U[k, 0]), then P[0]
+        _last_row(P[k], S[k], L - 1, U[k, 0], c, gravity[k], U[k, 1])
+        _p_row(P[k, 0], S[k, 0], S[k, L - 1], gravity[k])
+
+
 @njit(cache=True)
 def advance(state, gravity, m, rid0, n_from, n_to):
-    """Advance P, S (K, L, B) of state = (P, S, A, U) from layer n_from to n_to (S = 0
+    """Advance P, S (K, L, B) of state = (P, S, A, U, N) from layer n_from to n_to (S = 0
     before the first step); m: the Medium.
 
-    A (L // ell, B) holds 1 + v of the current noise layer; U (2, B) is scratch."""
-    P, S, A, U = state
+    The noise is drawn into A (L // ell, B), which then holds 1 + v of the current noise
+    layer, except white noise on single sites (tau = 1, ell = 1), which is drawn a site pair
+    at a time into N (2, B) as the sweep needs it (_layer_white) and leaves A untouched.
+    U (K, 3, B) is scratch."""
+    P, S, A, U, N = state
     K = P.shape[0]
     eps, tau = m.eps, m.tau
     noisy = eps > 0.0
+    white = noisy and tau == 1 and m.ell == 1 and P.shape[1] >= 2
+    a, b = rng.affine(1.0 - eps, 2.0 * eps)
     for n in range(n_from, n_to):
+        c = 0.5 * m.r2 if n == 0 else m.r2
+        if white:
+            _layer_white(P, S, rng.layer_key(m.key, n), rid0, a, b, c, gravity, U, N)
+            continue
         if noisy and (n == n_from or (tau > 0 and n % tau == 0)):
             draw_noise(A, m.key, n // tau if tau > 0 else 0, rid0, eps, 0)
-        c = 0.5 * m.r2 if n == 0 else m.r2
         for k in range(K):
             if noisy:
-                _layer_noisy(P[k], S[k], A, m.ell, c, gravity[k], U)
+                _layer_noisy(P[k], S[k], A, m.ell, c, gravity[k], U[k])
             else:
                 _layer_clean(P[k], S[k], c, gravity[k])
 
@@ -193,8 +274,8 @@ class WaveModel(Model):
     def new_state(self, K, B):
         L = self.L
         P, S = skewed_arrays([(K, L, B), (K, L, B)])
-        A, U = skewed_arrays([(L // self.spec.ell, B), (2, B)], fill=1.0)
-        return (P, S, A, U)
+        A, U, N = skewed_arrays([(L // self.spec.ell, B), (K, 3, B), (2, B)], fill=1.0)
+        return (P, S, A, U, N)
 
     def state_arrays(self, K):
         return 2 * K + 1

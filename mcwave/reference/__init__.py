@@ -13,7 +13,7 @@ numbers with the numpy twin of the counter-based generator, so they see the same
     threeleg   models/threeleg.py: advance, tensile_levels, _draw_p, _legs_row
     qmodel     models/qmodel.py: advance, _draw_q
     wave       models/wave.py: advance, draw_noise
-    helpers    rng.py (mix, layer_key, site_key, uniform01, uniform_block), models/base.py
+    helpers    rng.py (mix, layer_key, pair_key, hash64, affine, uniform01, draw, fill, uniform_block), models/base.py
                (tension_floor, negative_levels, weighted_site_sums), observables/diagnostics.py
                (site_sums), observables/profile.py (negative_cells), tails.py (bin_counts,
                mean_square), plan.py (overload_rows), stats.py (_welford)

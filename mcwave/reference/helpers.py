@@ -30,15 +30,41 @@ def layer_key(stream_key_, layer):
     return rng._mix_np(np.asarray(stream_key_, dtype=_U64) ^ (np.asarray(layer, dtype=_U64) * rng.GAMMA))
 
 
-def site_key(layer_key_, site):
-    """Key of each site within a layer."""
-    return rng._mix_np(np.asarray(layer_key_, dtype=_U64) + np.asarray(site, dtype=_U64))
+def pair_key(layer_key_, site):
+    """Key of the site pair (2m, 2m + 1) holding each site, within a layer."""
+    return rng._mix_np(np.asarray(layer_key_, dtype=_U64) + (np.asarray(site, dtype=_U64) >> _U64(1)))
 
 
-def uniform01(site_key_, rid):
-    """Uniform draws in [0, 1) for realisations `rid` at site keys (top 53 bits of the hash)."""
-    x = rng._mix_np(np.asarray(site_key_, dtype=_U64) + np.asarray(rid, dtype=_U64) * rng.GAMMA)
-    return (x >> rng._S11).astype(np.float64) * rng._TWO_M53
+def hash64(pair_key_, rid):
+    """The 64-bit hash of realisations `rid` at site pairs (even site high, odd site low)."""
+    return rng._mix_np(np.asarray(pair_key_, dtype=_U64) + np.asarray(rid, dtype=_U64) * rng.GAMMA)
+
+
+def _half(h, site):
+    """x of each site from its pair's hash: the high half for an even site, the low for an odd one."""
+    site = np.asarray(site, dtype=_U64)
+    return ((h >> (rng._S32 * (_U64(1) - (site & _U64(1))))) & rng._LOW32).astype(np.float64)
+
+
+def affine(lo, w):
+    """(a, b) with a + b x = lo + w u, u = (x + 1/2) 2^-32 (up to one rounding)."""
+    return rng.affine_np(lo, w)
+
+
+def uniform01(pair_key_, site, rid):
+    """Uniforms (x + 1/2) 2^-32 in (0, 1) of realisations `rid` at sites with pair keys given."""
+    return rng._TWO_M33 + rng._TWO_M32 * _half(hash64(pair_key_, rid), site)
+
+
+def draw(pair_key_, site, rid, a, b):
+    """a + b x of realisations `rid` at sites with pair keys given."""
+    return np.float64(a) + np.float64(b) * _half(hash64(pair_key_, rid), site)
+
+
+def fill(out, key, layer, first, rid0, a, b):
+    """out[c, j] = a + b x of site first + c, realisation rid0 + j, at `layer`."""
+    C, B = out.shape
+    out[...] = rng.draw_np(key, layer, first + np.arange(C)[:, None], rid0 + np.arange(B)[None, :], a, b)
 
 
 def uniform_block(key, layer, n_sites, rid0, n_rids):

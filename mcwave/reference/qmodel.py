@@ -8,26 +8,28 @@ kernel's order, so the twin agrees with it to the bit.
 """
 import numpy as np
 
-from .helpers import uniform_block
+from .. import rng
 
 
 def draw_q(Q, key, n, rid0, lo, hi):
     """Q[i, b] = q+ ~ U[lo, hi] of grain (i, n) in realisation rid0 + b."""
     L, B = Q.shape
-    Q[...] = lo + (hi - lo) * uniform_block(key, n, L, rid0, B)
+    Q[...] = rng.draw_np(key, n, np.arange(L)[:, None], rid0 + np.arange(B)[None, :], *rng.affine_np(lo, hi - lo))
 
 
 def advance(state, gravity, m, rid0, n_from, n_to):
     """Advance W (K, L, B) of state = (W, Q, buf) in place from layer n_from to n_to, with
     m = models.qmodel.Medium(key, q_lo, q_hi): q+ ~ U[q_lo, q_hi] per grain (fixed q_lo if
-    q_hi <= q_lo); channel k gains gravity[k] per grain and layer. Q (L, B) ends holding the
-    last layer's q+, as the kernel's; buf is unused."""
+    q_hi <= q_lo); channel k gains gravity[k] per grain and layer. Fixed q+ is written into Q,
+    as the kernel does; random q+ is drawn into an array of its own (the kernel draws it into
+    Q's first rows as scratch); buf is unused."""
     W, Q, _ = state
     key, q_lo, q_hi = m
     g = np.asarray(gravity, dtype=np.float64)[:, None, None]
     random = q_hi > q_lo
     if not random:
         Q[...] = q_lo
+    Q = np.empty(W.shape[1:]) if random else Q[:W.shape[1]]
     for n in range(n_from, n_to):
         if random:
             draw_q(Q, key, n, rid0, q_lo, q_hi)

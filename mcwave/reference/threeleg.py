@@ -10,7 +10,7 @@ the kernel's operations in the kernel's order, so the twins agree with it to the
 import numpy as np
 
 from .. import rng
-from .helpers import _count_below, tension_floor, uniform_block
+from .helpers import _count_below, tension_floor
 
 
 def _from_left(a):
@@ -34,20 +34,22 @@ def legs_row(F, X, p, R, Lg):
 def draw_p(P, key, n, rid0, lo, hi):
     """P[i, b] = p ~ U[lo, hi] of grain (i, n) in realisation rid0 + b."""
     L, B = P.shape
-    P[...] = lo + (hi - lo) * uniform_block(key, n, L, rid0, B)
+    P[...] = rng.draw_np(key, n, np.arange(L)[:, None], rid0 + np.arange(B)[None, :], *rng.affine_np(lo, hi - lo))
 
 
 def advance(state, gravity, m, rid0, n_from, n_to):
     """Advance F, X (K, L, B) of state = (F, X, P, buf) in place from layer n_from to n_to,
     with m = models.threeleg.Medium(key, p_lo, p_hi): p ~ U[p_lo, p_hi] per grain (fixed p_lo
-    if p_hi <= p_lo); channel k gains gravity[k] per grain and layer. P (L, B) ends holding
-    the last layer's p, as the kernel's; buf is unused."""
+    if p_hi <= p_lo); channel k gains gravity[k] per grain and layer. Fixed p is written into
+    P, as the kernel does; random p is drawn into an array of its own (the kernel draws it into
+    P's first rows as scratch); buf is unused."""
     F, X, P, _ = state
     key, p_lo, p_hi = m
     g = np.asarray(gravity, dtype=np.float64)[:, None, None]
     random = p_hi > p_lo
     if not random:
         P[...] = p_lo
+    P = np.empty(F.shape[1:]) if random else P[:F.shape[1]]
     R, Lg = np.empty_like(F), np.empty_like(F)
     for n in range(n_from, n_to):
         if random:
@@ -64,8 +66,8 @@ def tensile_levels(F, X, m, rid0, n, i0, i1, cuts):
     B = F.shape[1]
     key, p_lo, p_hi = m
     if p_hi > p_lo:
-        u = rng.uniform01_np(key, n, np.arange(i0, i1)[:, None], rid0 + np.arange(B)[None, :])
-        p = p_lo + (p_hi - p_lo) * u
+        p = rng.draw_np(key, n, np.arange(i0, i1)[:, None], rid0 + np.arange(B)[None, :],
+                        *rng.affine_np(p_lo, p_hi - p_lo))
     else:
         p = p_lo
     R, Lg = np.empty((i1 - i0, B)), np.empty((i1 - i0, B))

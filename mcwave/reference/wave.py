@@ -16,28 +16,30 @@ from .. import rng
 
 
 def draw_noise(A, key, layer, rid0, eps, first=0):
-    """A[c, b] = 1 + v of noise cell c in realisation rid0 + b, v ~ U[-eps, eps], drawn with
-    site counter first + c of noise layer `layer`."""
+    """A[c, b] = 1 + v of noise cell c in realisation rid0 + b, v ~ U[-eps, eps] drawn as
+    1 - eps + 2 eps u, with site counter first + c of noise layer `layer`."""
     C, B = A.shape
-    u = rng.uniform01_np(key, layer, first + np.arange(C)[:, None], rid0 + np.arange(B)[None, :])
-    A[...] = 1.0 + eps * (2.0 * u - 1.0)
+    A[...] = rng.draw_np(key, layer, first + np.arange(C)[:, None], rid0 + np.arange(B)[None, :],
+                         *rng.affine_np(1.0 - eps, 2.0 * eps))
 
 
 def advance(state, gravity, m, rid0, n_from, n_to):
-    """Advance P, S (K, L, B) of state = (P, S, A, U) in place from layer n_from to n_to, with
-    m = models.wave.Medium(key, r2 = r^2, eps, ell, tau). The noise is constant on cells of ell
-    sites and redrawn at the layers 0, tau, 2 tau, ... (noise layer n // tau; tau = 0: frozen,
-    noise layer 0); A (L // ell, B) ends holding the last layer's 1 + v, as the kernel's
-    (untouched without noise); U is unused."""
-    P, S, A, _ = state
+    """Advance P, S (K, L, B) of state = (P, S, A, U, N) in place from layer n_from to n_to,
+    with m = models.wave.Medium(key, r2 = r^2, eps, ell, tau). The noise is constant on cells
+    of ell sites and redrawn at the layers 0, tau, 2 tau, ... (noise layer n // tau; tau = 0:
+    frozen, noise layer 0), kept in A (L // ell, B), which ends holding the last layer's 1 + v,
+    as the kernel's; white noise on single sites (tau = 1, ell = 1, the kernel's one-sweep
+    path) and no noise leave A untouched. U and N are unused."""
+    P, S, A = state[:3]
     key, r2, eps, ell, tau = m
     g = np.asarray(gravity, dtype=np.float64)[:, None, None]
     noisy = eps > 0.0
+    cells = np.empty_like(A) if tau == 1 and ell == 1 and P.shape[-2] >= 2 else A
     for n in range(n_from, n_to):
         if noisy and (n == n_from or (tau > 0 and n % tau == 0)):
-            draw_noise(A, key, n // tau if tau > 0 else 0, rid0, eps)
+            draw_noise(cells, key, n // tau if tau > 0 else 0, rid0, eps)
         c = 0.5 * r2 if n == 0 else r2
-        u = np.repeat(A, ell, axis=0) * P if noisy else P
+        u = np.repeat(cells, ell, axis=0) * P if noisy else P
         S -= c * (np.roll(u, -1, axis=-2) - u)          # u[i+1] - u[i] at i + 1/2
         P += g - (S - np.roll(S, 1, axis=-2))           # S[i+1/2] - S[i-1/2] at i
 
