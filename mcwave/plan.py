@@ -37,14 +37,14 @@ def overload_rows(key, rid0, L, B, code, a, b, shift):
     out = np.empty((L, B))
     kn = rng.layer_key(key, 0)
     for i in range(L):
-        ki = rng.site_key(kn, i)
+        ki = rng.pair_key(kn, i)
         for j in range(B):
             if code == 0:
                 v = a
             elif code == 1:
-                v = a + (b - a) * rng.uniform01(ki, rid0 + j)
+                v = a + (b - a) * rng.uniform01(ki, i, rid0 + j)
             else:
-                v = -a * np.log1p(-rng.uniform01(ki, rid0 + j))
+                v = -a * np.log1p(-rng.uniform01(ki, i, rid0 + j))
             out[i, j] = v - shift
     return out
 
@@ -80,11 +80,11 @@ def baseline_scene(scene, model):
 class Batch:
     """The state of B realisations starting at id rid0, as observables see it."""
 
-    def __init__(self, plan, rid0, B):
+    def __init__(self, plan, rid0, B, fresh=False):
         self.plan = plan
         self.rid0 = rid0
         self.B = B
-        self.state = plan.model.new_state(len(plan.channel_names), B)
+        self.state = plan.model.new_state(len(plan.channel_names), B) if fresh else plan.state_for(B)
 
     def channel(self, name):
         return self.plan.channel_index[name]
@@ -112,6 +112,7 @@ class Plan:
         self._check_target()
         check_memory(self.memory_estimate())
         self._baseline = None
+        self._states = {}
 
     def baseline(self):
         """Merged tallies {observable: tally} of the scene without disorder (computed once,
@@ -128,6 +129,16 @@ class Plan:
                 plan.run_batch(tallies, rid0, min(step, n - rid0))
             self._baseline = tallies
         return self._baseline
+
+    def state_for(self, B):
+        """A state for a batch of B realisations, as Model.new_state gives it: the one of the
+        last batch of that size, reset (Model.reset_state), where the model can. Allocating a
+        fresh state per batch cost ~5% of a run (its pages are faulted in anew each time)."""
+        K = len(self.channel_names)
+        state = self._states.get(B)
+        if state is None or not self.model.reset_state(state):
+            state = self._states[B] = self.model.new_state(K, B)
+        return state
 
     def observable(self, name):
         """The scene's Observable called `name` (KeyError if the scene has none)."""
@@ -235,7 +246,7 @@ class Plan:
 
     def first_nonfinite_layer(self, rid, n_max):
         """Re-run one realisation layer by layer to find where it first goes non-finite."""
-        batch = Batch(self, rid, 1)
+        batch = Batch(self, rid, 1, fresh=True)
         self.load_top(batch)
         for n in range(n_max):
             self.model.advance(batch.state, self.gravity, rid, n, n + 1)

@@ -102,6 +102,19 @@ class Model:
     def new_state(self, K, B):
         return skewed_arrays([(K, self.L, B)] * self.n_fields)
 
+    def reset_state(self, state):
+        """Put a state used before back to what new_state gives, in place, and return True;
+        False where the model cannot (the engine then allocates a new one). The kernels write
+        their scratch arrays before reading them (tests/test_twins.py starts them as NaN), so
+        only the fields, state[:n_fields], are set (to zero, as new_state does)."""
+        if not self.reusable_state:
+            return False
+        for a in state[:self.n_fields]:
+            a.fill(0.0)
+        return True
+
+    reusable_state = True    # False: reset_state refuses (a model whose scratch is read before written)
+
     def set_top(self, state, k, top):
         """Load channel k: stress on the top row, shape (L, B)."""
         state[0][k] = top

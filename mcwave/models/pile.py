@@ -463,6 +463,8 @@ class PileModel(Model):
                 np.ones((nq, B)), np.empty((nq, B)), np.empty((nq, B)), np.empty((nq, B)),
                 np.zeros((8, L, B)))
 
+    reusable_state = False   # its state holds running sums and ones, not only fields and scratch
+
     def state_arrays(self, K):
         return 2 * K + 8 + 4
 

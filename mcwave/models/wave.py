@@ -277,6 +277,12 @@ class WaveModel(Model):
         A, U, N = skewed_arrays([(L // self.spec.ell, B), (K, 3, B), (2, B)], fill=1.0)
         return (P, S, A, U, N)
 
+    def reset_state(self, state):
+        # P and S (S = 0 before the first step); A, U and N are scratch
+        state[0].fill(0.0)
+        state[1].fill(0.0)
+        return True
+
     def state_arrays(self, K):
         return 2 * K + 1
 
