@@ -32,6 +32,40 @@ def test_results_do_not_depend_on_batch_size(tmp_path):
     assert_files_identical(files[0], files[2], skip=("scene",))
 
 
+def test_correlation_does_not_depend_on_batch_size(tmp_path):
+    """The correlation observable FFTs a whole batch at once: its tallies, and every number in
+    the file, are the same bits with 64, 7 or 1 realisations per batch (q-model, width 128:
+    even width; wave equation, odd width 97: the other branch of the real FFT)."""
+    cases = (('kind = "qmodel"', "width = 128\ndepth = 20"),
+             ('kind = "wave"\ncourant = 0.5\nnoise = { amplitude = 0.3, ell = 1, tau = 1 }', "width = 97\ndepth = 12"))
+    for model, lattice in cases:
+        files = []
+        for batch in (64, 7, 1):
+            s = parse_scene(scene_text(
+                model, lattice=lattice, load='overload = { dist = "uniform", lo = 0.0, hi = 2.0 }',
+                observables="depths = [6, 12]\ncorrelation = true",
+                ensemble=f"realisations = 128\nblock = 64\nbatch = {batch}\nseed = 5",
+                output=str(tmp_path / f"c{len(files)}.h5")))
+            run_in_process(s)
+            files.append(s.output)
+        with h5py.File(files[0]) as f:
+            assert "groups/correlation" in f and f["correlation/C"].shape[0] == 2
+        assert_files_identical(files[0], files[1], skip=("scene",))
+        assert_files_identical(files[0], files[2], skip=("scene",))
+
+
+def test_circular_autocorrelation_batched_equals_column_by_column():
+    from mcwave.observables.correlation import circular_autocorrelation
+
+    y = np.random.default_rng(3).normal(size=(37, 19))
+    one = np.stack([circular_autocorrelation(y[:, [b]])[:, 0] for b in range(y.shape[1])], axis=1)
+    assert circular_autocorrelation(y).tobytes() == one.tobytes()
+    L = y.shape[0]
+    direct = np.array([[np.dot(y[:, b], np.roll(y[:, b], -d)) / L for b in range(y.shape[1])]
+                       for d in range(-(L // 2), L - L // 2)])
+    np.testing.assert_allclose(circular_autocorrelation(y), direct, rtol=1e-12, atol=1e-13)
+
+
 def test_welford_merge_matches_numpy():
     rs = np.random.default_rng(0)
     x = rs.normal(3.0, 2.0, size=(5, 1000))

@@ -1,8 +1,10 @@
 """Weight-weight correlation C(D) of the response to the zero-mean part of a random
 overload, without gravity (docs/physics.md section 6.7; E11, E12).
 
-Per realisation C(D) = (1/L) sum_i y_i y_{i+D} (periodic), computed by FFT one
-realisation at a time so that the numbers do not depend on the batch size. The dataset
+Per realisation C(D) = (1/L) sum_i y_i y_{i+D} (periodic), computed by FFT along the site
+axis of the whole batch at once: numpy's FFT transforms every column with the same
+operations in the same order, so the numbers do not depend on the batch size (tested to the
+bit in tests/test_ensemble.py), and the batched call is 2.5-3x faster than a loop. The dataset
 holds the response to the zero-mean part of the overload (the mean load is not run
 through the medium), which is what exposes the side peaks at D = +-2 c_R z."""
 import math
@@ -17,12 +19,9 @@ from .base import Moments, Observable, jackknife_groups, key
 
 def circular_autocorrelation(y):
     """(1/L) sum_i y_i y_{i+D} for D = -L//2 .. L - L//2 - 1, for each column of y (L, B)."""
-    L, B = y.shape
-    out = np.empty((L, B))
-    for b in range(B):
-        f = np.fft.rfft(y[:, b])
-        out[:, b] = np.fft.fftshift(np.fft.irfft(f.real**2 + f.imag**2, n=L)) / L
-    return out
+    L = y.shape[0]
+    f = np.fft.rfft(y, axis=0)
+    return np.fft.fftshift(np.fft.irfft(f.real**2 + f.imag**2, n=L, axis=0), axes=0) / L
 
 
 class Correlation(Observable):
