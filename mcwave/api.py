@@ -54,7 +54,8 @@ def load(path):
 
 def _open(path):
     xr = _xarray()
-    tree = xr.open_datatree(path, engine="h5netcdf")
+    # phony_dims: what h5netcdf does anyway, said explicitly (xarray >= 2025 warns when it is not)
+    tree = xr.open_datatree(path, engine="h5netcdf", phony_dims="access")
     try:
         return tree.load().copy()
     finally:

@@ -1,5 +1,7 @@
 """The Python API: mcwave.Scene (read, change, write, check), mcwave.run in this process and
 mcwave.load, against what the command line writes and h5py reads."""
+import pathlib
+
 import h5py
 import numpy as np
 import pytest
@@ -31,7 +33,7 @@ def test_scene_read_change_write(scene_file, tmp_path):
     job = t.check()
     assert job.model.p.b == 0.6 and job.ensemble.seed == 9
     out = t.write(tmp_path / "t.toml")
-    assert api.Scene.read(out).check() == job.replace(text=open(out).read(), source=str(out))
+    assert api.Scene.read(out).check() == job.replace(text=pathlib.Path(out).read_text(), source=str(out))
     with pytest.raises(RunError, match="exists; pass overwrite=True"):
         t.write(out)
     with pytest.raises(KeyError):

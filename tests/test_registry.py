@@ -114,7 +114,8 @@ def test_a_model_is_one_module(kind):
     assert cls.kind == kind and MODELS[kind].startswith(kind + ".")
     module = sys.modules[cls.__module__]
     jobs = pathlib.Path(__file__).parent.parent / "jobs"
-    scenes = [p for p in sorted(jobs.rglob("*.toml")) if f'kind = "{kind}"' in p.read_text()]
+    scenes = [p for p in sorted(jobs.rglob("*.toml"))
+              if f'kind = "{kind}"' in p.read_text() and "[sweep]" not in p.read_text()]   # a sweep is a queue
     assert scenes
     for path in scenes:
         scene = parse_scene(path.read_text(), source=str(path))
