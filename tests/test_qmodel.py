@@ -14,7 +14,7 @@ def kernel(top, n, q_lo, q_hi, gravity=0.0, seed=4, rid0=0):
     L, B = top.shape
     W = top[None].copy()
     key = rng.stream_key(seed, rng.STREAM_MEDIUM)
-    qmodel.advance((W, np.empty((max(L, 5), B)), np.empty((1, 5, B))), np.array([gravity]),
+    qmodel.advance((W, np.empty((max(L, 5), B)), np.empty((5, B))), np.array([gravity]),
                    qmodel.Medium(key, q_lo, q_hi),
                    rid0, 0, n)
     return W[0], key

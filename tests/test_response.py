@@ -37,7 +37,7 @@ def test_wave_moment_identity_per_realisation():
     key = rng.stream_key(6, 0)
     x = np.arange(L) - L // 2
     P, S = top[None].copy(), np.zeros((1, L, B))
-    A, U, N = np.ones((L // ell, B)), np.empty((1, 3, B)), np.empty((2, B))
+    A, U, N = np.ones((L // ell, B)), np.empty((3, B)), np.empty((2, B))
     Pt, St, At = P.copy(), S.copy(), A.copy()          # the twin's state
     medium = wave.Medium(key, r * r, eps, ell, tau)
     m = wave.WaveModel(parse_scene(scene_text(f'kind = "wave"\ncourant = {r}', lattice=f"width = {L}\ndepth = 60")))
@@ -63,7 +63,7 @@ def test_threeleg_moment_identity_per_realisation():
     x = (np.arange(L) - L // 2).astype(float)
     Ft, X = np.zeros((1, L, B)), np.zeros((1, L, B))
     Ft[0, L // 2] = 1.0
-    P, buf = np.empty((L, B)), np.empty((1, 5, B))
+    P, buf = np.empty((L, B)), np.empty((5, B))
     J_prev = 0.0
     for n in range(n_max):
         p = rng.draw_np(key, n, np.arange(L)[:, None], np.arange(B)[None, :], *rng.affine_np(0.1, 0.6))

@@ -16,7 +16,7 @@ def kernel(L, B, K, n, p_lo, p_hi, gravity, tops, seed=3, rid0=0, tan_psi=1.0):
     X = np.zeros((K, L, B))
     for k in range(K):
         F[k] = tops[k]
-    threeleg.advance((F, X, np.empty((max(L, 5), B)), np.empty((K, 5, B))), np.asarray(gravity, float),
+    threeleg.advance((F, X, np.empty((max(L, 5), B)), np.empty((5, B))), np.asarray(gravity, float),
                      threeleg.Medium(key, p_lo, p_hi), rid0, 0, n)
     return F, X * tan_psi, key
 
@@ -36,7 +36,7 @@ def test_segments_equal_one_pass():
     a = [np.zeros((1, L, B)) for _ in range(2)]
     b = [np.zeros((1, L, B)) for _ in range(2)]
     a[0][0, L // 2] = b[0][0, L // 2] = 1.0
-    P, buf = np.empty((L, B)), np.empty((1, 5, B))
+    P, buf = np.empty((L, B)), np.empty((5, B))
     g, m = np.array([0.3]), threeleg.Medium(key, 0.0, 1.0)
     threeleg.advance((*a, P, buf), g, m, 0, 0, 25)
     threeleg.advance((*b, P, buf), g, m, 0, 0, 10)

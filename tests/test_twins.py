@@ -57,12 +57,12 @@ def region(L):
 
 
 def threeleg_args(rs, L, B, p, n_from, n_to, K=2):
-    state = (rs.random((K, L, B)), rs.normal(0.0, 0.3, (K, L, B)), nan(max(L, 5), B), nan(K, 5, B))
+    state = (rs.random((K, L, B)), rs.normal(0.0, 0.3, (K, L, B)), nan(max(L, 5), B), nan(5, B))
     return state, np.array([0.7, 0.0])[:K], threeleg.Medium(MEDIUM, *p), int(rs.integers(1000)), n_from, n_to
 
 
 def qmodel_args(rs, L, B, q, n_from, n_to, K=2):
-    state = (rs.exponential(size=(K, L, B)), nan(max(L, 5), B), nan(K, 5, B))
+    state = (rs.exponential(size=(K, L, B)), nan(max(L, 5), B), nan(5, B))
     return state, np.array([0.6, 0.0])[:K], qmodel.Medium(MEDIUM, *q), int(rs.integers(1000)), n_from, n_to
 
 
@@ -70,7 +70,7 @@ def wave_args(rs, L, B, eps, tau, n_from, n_to, r=0.6, ell=None, channels=2):
     ell = ell_for(L) if ell is None or L % ell else ell
     K = channels
     S = np.zeros((K, L, B)) if n_from == 0 else rs.normal(0.0, 0.1, (K, L, B))
-    state = (rs.random((K, L, B)), S, nan(L // ell, B), nan(K, 3, B), nan(2, B))
+    state = (rs.random((K, L, B)), S, nan(L // ell, B), nan(3, B), nan(2, B))
     return (state, np.array([0.3, 0.0])[:K], wave.Medium(MEDIUM, r * r, eps, ell, tau), int(rs.integers(1000)),
             n_from, n_to)
 
@@ -129,6 +129,9 @@ PAIRS = {
                                outputs=(3, 4)),
     "threeleg.advance, random p": Pair(
         threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, L, B, (0.0, 1.0), 0, 23),
+        outputs=state(0, 1, 2)),
+    "threeleg.advance, random p, one channel": Pair(
+        threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, L, B, (0.0, 1.0), 0, 23, K=1),
         outputs=state(0, 1)),
     "threeleg.advance, random p, one channel, widths 1 to 4": Pair(
         threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, 1 + L % 4, B, (0.2, 0.9), 3, 11, K=1),
@@ -148,7 +151,9 @@ PAIRS = {
     "qmodel._draw_q": Pair(qmodel._draw_q, Q.draw_q,
                            lambda rs, L, B: (nan(L, B), MEDIUM, 3, 11, 0.1, 0.9), outputs=(0,)),
     "qmodel.advance, random q": Pair(qmodel.advance, Q.advance,
-                                     lambda rs, L, B: qmodel_args(rs, L, B, (0.0, 1.0), 0, 33), outputs=state(0)),
+                                     lambda rs, L, B: qmodel_args(rs, L, B, (0.0, 1.0), 0, 33), outputs=state(0, 1)),
+    "qmodel.advance, random q, one channel": Pair(
+        qmodel.advance, Q.advance, lambda rs, L, B: qmodel_args(rs, L, B, (0.0, 1.0), 0, 33, K=1), outputs=state(0)),
     "qmodel.advance, random q, one channel, widths 1 to 4": Pair(
         qmodel.advance, Q.advance, lambda rs, L, B: qmodel_args(rs, 1 + L % 4, B, (0.1, 0.8), 2, 13, K=1),
         outputs=state(0)),
@@ -158,7 +163,11 @@ PAIRS = {
     "wave.draw_noise": Pair(wave.draw_noise, W.draw_noise,
                             lambda rs, L, B: (nan(L, B), MEDIUM, 9, 40, 0.3, 2**32 - 5), outputs=(0,)),
     "wave.advance, white noise": Pair(wave.advance, W.advance,
-                                      lambda rs, L, B: wave_args(rs, L, B, 0.4, 1, 0, 29, ell=1), outputs=state(0, 1)),
+                                      lambda rs, L, B: wave_args(rs, L, B, 0.4, 1, 0, 29, ell=1),
+                                      outputs=state(0, 1, 2)),
+    "wave.advance, white noise, one channel": Pair(
+        wave.advance, W.advance, lambda rs, L, B: wave_args(rs, L, B, 0.4, 1, 0, 29, ell=1, channels=1),
+        outputs=state(0, 1)),
     "wave.advance, white noise on cells, from layer 4": Pair(
         wave.advance, W.advance, lambda rs, L, B: wave_args(rs, L, B, 0.2, 1, 4, 17, ell=3), outputs=state(0, 1, 2)),
     "wave.advance, white noise, one channel, width 2": Pair(

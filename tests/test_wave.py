@@ -14,7 +14,7 @@ def kernel(top, n, r, eps, ell=1, tau=1, gravity=0.0, seed=6, rid0=0, segments=(
     P = top[None].copy()
     S = np.zeros((1, L, B))
     key = rng.stream_key(seed, rng.STREAM_MEDIUM)
-    A, U, N = np.ones((L // ell, B)), np.empty((1, 3, B)), np.empty((2, B))
+    A, U, N = np.ones((L // ell, B)), np.empty((3, B)), np.empty((2, B))
     bounds = list(segments) + [n]
     for a, b in zip(bounds[:-1], bounds[1:]):
         wave.advance((P, S, A, U, N), np.array([gravity]), wave.Medium(key, r * r, eps, ell, tau), rid0, a, b)
@@ -26,7 +26,7 @@ def twin_history(top, key, n_to, r, eps, ell, tau):
     advanced one layer at a time from s[0] = top (zero shear, no gravity)."""
     L, B = top.shape
     P, S = top[None].copy(), np.zeros((1, L, B))
-    A, U, N = np.ones((L // ell, B)), np.empty((1, 3, B)), np.empty((2, B))
+    A, U, N = np.ones((L // ell, B)), np.empty((3, B)), np.empty((2, B))
     s, onev = [top.copy()], []
     for n in range(n_to):
         reference.wave.advance((P, S, A, U, N), np.zeros(1), wave.Medium(key, r * r, eps, ell, tau), 0, n, n + 1)

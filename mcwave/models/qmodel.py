@@ -97,31 +97,28 @@ def _two_rows(W, i, q1, q2, g, Rc, Rn):
 
 
 @njit(cache=True)
-def _layer_random(W, kn, rid0, a, b, gravity, Qb, buf):
-    """One layer of every channel with q+ drawn for this layer as the sweep reaches each site
+def _layer_random(W, kn, rid0, a, b, g, Qb, buf):
+    """One layer of one channel with q+ drawn for this layer as the sweep reaches each site
     pair (one hash per element) into Qb (5, B): rows r & 3 hold q+ of the rows in hand, Qb[4]
     that of row L - 1 (needed first). The same numbers as _draw_q then _layer, in one sweep
-    that updates two rows per pass over the realisations. buf: scratch (K, 5, B)."""
-    K, L = W.shape[0], W.shape[1]
+    that updates two rows per pass over the realisations, the disorder never leaving L1.
+    buf: scratch (5, B)."""
+    L = W.shape[0]
     rng.fill_one(Qb[4], rng.pair_key(kn, L - 1), L - 1, rid0, a, b)
     rng.fill_ring(Qb, kn, 0, L, rid0, a, b)
-    for k in range(K):
-        Rc, Rn, Lnext, Lwrap = buf[k, 0], buf[k, 1], buf[k, 2], buf[k, 3]
-        _split_row(W[k, L - 1], Qb[4], Rc, Lnext)      # R of row L - 1 = R of row -1
-        _split_row(W[k, 0], Qb[0], Rn, Lwrap)          # Lg of row 0 for row L - 1
-    i = 0                                              # next row due; R of rows i - 1, i in Rc, Rn
+    Rc, Rn, Lnext, Lwrap = buf[0], buf[1], buf[2], buf[3]
+    _split_row(W[L - 1], Qb[4], Rc, Lnext)              # R of row L - 1 = R of row -1
+    _split_row(W[0], Qb[0], Rn, Lwrap)                  # Lg of row 0 for row L - 1
+    i = 0                                               # next row due; R of rows i - 1, i in Rc, Rn
     while i + 2 <= L - 1:
         rng.fill_ring(Qb, kn, i + 2, L, rid0, a, b)
-        for k in range(K):
-            _two_rows(W[k], i, Qb[(i + 1) & 3], Qb[(i + 2) & 3], gravity[k], buf[k, 0], buf[k, 1])
+        _two_rows(W, i, Qb[(i + 1) & 3], Qb[(i + 2) & 3], g, Rc, Rn)
         i += 2
-    for k in range(K):                                 # the one or two rows left, row L - 1 last
-        Rc, Rn, Lnext, Lwrap = buf[k, 0], buf[k, 1], buf[k, 2], buf[k, 3]
-        if i < L - 1:
-            _split_row(W[k, i + 1], Qb[(i + 1) & 3], buf[k, 4], Lnext)
-            _update_row(W[k, i], Rc, Lnext, gravity[k])
-            Rc = Rn
-        _update_row(W[k, L - 1], Rc, Lwrap, gravity[k])
+    if i < L - 1:                                       # the one or two rows left, row L - 1 last
+        _split_row(W[i + 1], Qb[(i + 1) & 3], buf[4], Lnext)
+        _update_row(W[i], Rc, Lnext, g)
+        Rc = Rn
+    _update_row(W[L - 1], Rc, Lwrap, g)
 
 
 @njit(cache=True)
@@ -129,9 +126,10 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     """Advance W (K, L, B) of state = (W, Q, buf) from layer n_from to n_to; q+ ~
     U[m.q_lo, m.q_hi] per grain.
 
-    Q (L, B) and buf (K, 5, B) are scratch: fixed q+ sits in Q; random q+ is drawn a site
-    pair at a time into Q[:5] as the sweep reaches it (_layer_random). Gravity adds
-    gravity[k] to every new layer."""
+    Q (max(L, 5), B) and buf (5, B) are scratch. With one channel, random q+ is drawn a site
+    pair at a time into Q[:5] as the sweep reaches it (_layer_random); with several, the
+    layer's q+ is drawn into Q once and every channel's sweep reads it (_layer), as is fixed
+    q+. Gravity adds gravity[k] to every new layer."""
     W, Q, buf = state
     K = W.shape[0]
     q_lo, q_hi = m.q_lo, m.q_hi
@@ -140,11 +138,13 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     if not random:
         Q[:, :] = q_lo
     for n in range(n_from, n_to):
+        if random and K == 1:
+            _layer_random(W[0], rng.layer_key(m.key, n), rid0, a, b, gravity[0], Q, buf)
+            continue
         if random:
-            _layer_random(W, rng.layer_key(m.key, n), rid0, a, b, gravity, Q, buf)
-        else:
-            for k in range(K):
-                _layer(W[k], Q, gravity[k], buf[k])
+            _draw_q(Q[:W.shape[1]], m.key, n, rid0, q_lo, q_hi)
+        for k in range(K):
+            _layer(W[k], Q, gravity[k], buf)
 
 
 class QModel(Model):
@@ -173,7 +173,7 @@ class QModel(Model):
         return depth  # no light cone: the stencil's reach
 
     def new_state(self, K, B):
-        return skewed_arrays([(K, self.L, B), (max(self.L, 5), B), (K, 5, B)])
+        return skewed_arrays([(K, self.L, B), (max(self.L, 5), B), (5, B)])
 
     def baseline_name(self):
         return "the pure q-model at <q+>"

@@ -114,31 +114,28 @@ def _two_rows(F, X, i, p0, p1, p2, g, Rc, Rn):
 
 
 @njit(cache=True)
-def _layer_random(F, X, kn, rid0, a, b, gravity, Pb, buf):
-    """One layer of every channel with p drawn for this layer as the sweep reaches each site
+def _layer_random(F, X, kn, rid0, a, b, g, Pb, buf):
+    """One layer of one channel with p drawn for this layer as the sweep reaches each site
     pair (one hash per element) into Pb (5, B): rows r & 3 hold p of the rows in hand, Pb[4]
     that of row L - 1 (needed first). The same numbers as _draw_p then _layer, in one sweep
-    that updates two rows per pass over the realisations. buf: scratch (K, 5, B)."""
-    K, L = F.shape[0], F.shape[1]
+    that updates two rows per pass over the realisations, the disorder never leaving L1.
+    buf: scratch (5, B)."""
+    L = F.shape[0]
     rng.fill_one(Pb[4], rng.pair_key(kn, L - 1), L - 1, rid0, a, b)
     rng.fill_ring(Pb, kn, 0, L, rid0, a, b)
-    for k in range(K):
-        _legs_row(F[k, L - 1], X[k, L - 1], Pb[4], buf[k, 0], buf[k, 2])   # R of row L - 1 = R of row -1
-        _legs_row(F[k, 0], X[k, 0], Pb[0], buf[k, 1], buf[k, 3])           # Lg of row 0 for row L - 1
-    i = 0                                              # next row due; R of rows i - 1, i in buf[k, 0:2]
+    Rc, Rn, Lnext, Lwrap = buf[0], buf[1], buf[2], buf[3]
+    _legs_row(F[L - 1], X[L - 1], Pb[4], Rc, Lnext)      # R of row L - 1 = R of row -1
+    _legs_row(F[0], X[0], Pb[0], Rn, Lwrap)              # Lg of row 0 for row L - 1
+    i = 0                                                # next row due; R of rows i - 1, i in Rc, Rn
     while i + 2 <= L - 1:
         rng.fill_ring(Pb, kn, i + 2, L, rid0, a, b)
-        for k in range(K):
-            _two_rows(F[k], X[k], i, Pb[i & 3], Pb[(i + 1) & 3], Pb[(i + 2) & 3], gravity[k],
-                      buf[k, 0], buf[k, 1])
+        _two_rows(F, X, i, Pb[i & 3], Pb[(i + 1) & 3], Pb[(i + 2) & 3], g, Rc, Rn)
         i += 2
-    for k in range(K):                                 # the one or two rows left, row L - 1 last
-        Rc, Rn, Lnext, Lwrap = buf[k, 0], buf[k, 1], buf[k, 2], buf[k, 3]
-        if i < L - 1:
-            _legs_row(F[k, i + 1], X[k, i + 1], Pb[(i + 1) & 3], buf[k, 4], Lnext)
-            _update_row(F[k, i], X[k, i], Pb[i & 3], Rc, Lnext, gravity[k])
-            Rc = Rn
-        _update_row(F[k, L - 1], X[k, L - 1], Pb[(L - 1) & 3], Rc, Lwrap, gravity[k])
+    if i < L - 1:                                        # the one or two rows left, row L - 1 last
+        _legs_row(F[i + 1], X[i + 1], Pb[(i + 1) & 3], buf[4], Lnext)
+        _update_row(F[i], X[i], Pb[i & 3], Rc, Lnext, g)
+        Rc = Rn
+    _update_row(F[L - 1], X[L - 1], Pb[(L - 1) & 3], Rc, Lwrap, g)
 
 
 @njit(cache=True)
@@ -146,9 +143,11 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     """Advance F, X (K, L, B) of state = (F, X, P, buf) from layer n_from to n_to; p ~
     U[m.p_lo, m.p_hi] per grain.
 
-    P (max(L, 5), B) and buf (K, 5, B) are scratch: fixed p sits in P; random p is drawn a
-    site pair at a time into P[:5] as the sweep reaches it (_layer_random). Gravity adds
-    gravity[k] to every new layer."""
+    P (max(L, 5), B) and buf (5, B) are scratch. With one channel, random p is drawn a site
+    pair at a time into P[:5] as the sweep reaches it (_layer_random); with several, the
+    layer's p is drawn into P once and every channel's sweep reads it (_layer: a sweep over
+    all channels at once ran 4x slower, their rows colliding in the caches), as is fixed p.
+    Gravity adds gravity[k] to every new layer."""
     F, X, P, buf = state
     K = F.shape[0]
     p_lo, p_hi = m.p_lo, m.p_hi
@@ -157,11 +156,13 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     if not random:
         P[:, :] = p_lo
     for n in range(n_from, n_to):
+        if random and K == 1:
+            _layer_random(F[0], X[0], rng.layer_key(m.key, n), rid0, a, b, gravity[0], P, buf)
+            continue
         if random:
-            _layer_random(F, X, rng.layer_key(m.key, n), rid0, a, b, gravity, P, buf)
-        else:
-            for k in range(K):
-                _layer(F[k], X[k], P, gravity[k], buf[k])
+            _draw_p(P[:F.shape[1]], m.key, n, rid0, p_lo, p_hi)
+        for k in range(K):
+            _layer(F[k], X[k], P, gravity[k], buf)
 
 
 @njit(cache=True)
@@ -219,7 +220,7 @@ class ThreeLegModel(Model):
         return max(self.p_hi, 0.05) / 2.0
 
     def new_state(self, K, B):
-        return skewed_arrays([(K, self.L, B), (K, self.L, B), (max(self.L, 5), B), (K, 5, B)])
+        return skewed_arrays([(K, self.L, B), (K, self.L, B), (max(self.L, 5), B), (5, B)])
 
     def negative_fractions(self, state, rid0, n, k, i0, i1, cuts):
         # a diagonal leg carries (1 - <p>)/2 of its grain's stress on average

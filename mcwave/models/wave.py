@@ -174,37 +174,30 @@ def _last_row(P, S, i, uj, c, g, uc):
 
 
 @njit(cache=True)
-def _layer_white(P, S, kn, rid0, a, b, c, gravity, U, N):
-    """One layer of every channel under white noise on single sites (tau = 1, ell = 1),
-    L >= 2: the same numbers as draw_noise then _layer_noisy, but in one sweep that draws
-    the noise of a site pair (one hash per element) into N (2, B) just before the rows that
-    use it, and updates two rows per pass over the realisations, so that the noise never
-    goes through memory beyond L1 and every channel uses the same rows. U: scratch
-    (K, 3, B)."""
-    K, L = P.shape[0], P.shape[1]
-    N0, N1 = N[0], N[1]
+def _layer_white(P, S, kn, rid0, a, b, c, g, U, N):
+    """One layer of one channel under white noise on single sites (tau = 1, ell = 1), L >= 2:
+    the same numbers as draw_noise then _layer_noisy, but in one sweep that draws the noise of
+    a site pair (one hash per element) into N (2, B) just before the rows that use it and
+    updates two rows per pass over the realisations, so that the noise never leaves L1.
+    U: scratch (3, B)."""
+    L = P.shape[0]
+    N0, N1, uf, uc = N[0], N[1], U[0], U[1]
     rng.fill_pair(N0, N1, rng.pair_key(kn, 0), rid0, a, b)
-    for k in range(K):
-        _first_rows(P[k], S[k], N0, N1, c, U[k, 0], U[k, 1])
-    i = 1                                   # next row whose S and P are due; u of row i in U[k, 1]
+    _first_rows(P, S, N0, N1, c, uf, uc)
+    i = 1                                   # next row whose S and P are due; u of row i in uc
     while i + 2 <= L - 1:                   # rows i, i + 1 with the noise of pair (i + 1, i + 2)
         rng.fill_pair(N0, N1, rng.pair_key(kn, i + 1), rid0, a, b)
-        for k in range(K):
-            _two_rows(P[k], S[k], i, N0, N1, c, gravity[k], U[k, 1])
+        _two_rows(P, S, i, N0, N1, c, g, uc)
         i += 2
     if i < L - 1:                           # L odd: row L - 2, with the noise of row L - 1 alone
         rng.fill_one(N0, rng.pair_key(kn, L - 1), L - 1, rid0, a, b)
-        for k in range(K):
-            uj = U[k, 2]
-            Pj = P[k, L - 1]
-            for j in range(uj.shape[0]):
-                uj[j] = N0[j] * Pj[j]
-            _last_row(P[k], S[k], i, uj, c, gravity[k], U[k, 1])
-            U[k, 1, :] = uj
-        i += 1
-    for k in range(K):                      # row L - 1 wraps to row 0 (u kept in U[k, 0]), then P[0]
-        _last_row(P[k], S[k], L - 1, U[k, 0], c, gravity[k], U[k, 1])
-        _p_row(P[k, 0], S[k, 0], S[k, L - 1], gravity[k])
+        uj, Pj = U[2], P[L - 1]
+        for j in range(uj.shape[0]):
+            uj[j] = N0[j] * Pj[j]
+        _last_row(P, S, L - 2, uj, c, g, uc)
+        uc[:] = uj
+    _last_row(P, S, L - 1, uf, c, g, uc)    # row L - 1 wraps to row 0 (u kept in uf), then P[0]
+    _p_row(P[0], S[0], S[L - 1], g)
 
 
 @njit(cache=True)
@@ -213,25 +206,26 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     before the first step); m: the Medium.
 
     The noise is drawn into A (L // ell, B), which then holds 1 + v of the current noise
-    layer, except white noise on single sites (tau = 1, ell = 1), which is drawn a site pair
-    at a time into N (2, B) as the sweep needs it (_layer_white) and leaves A untouched.
-    U (K, 3, B) is scratch."""
+    layer, and every channel's sweep reads it; except for one channel under white noise on
+    single sites (tau = 1, ell = 1), whose noise is drawn a site pair at a time into N (2, B)
+    as the sweep needs it (_layer_white), leaving A untouched. (A sweep over all channels at
+    once ran 4x slower, their rows colliding in the caches.) U (3, B) is scratch."""
     P, S, A, U, N = state
     K = P.shape[0]
     eps, tau = m.eps, m.tau
     noisy = eps > 0.0
-    white = noisy and tau == 1 and m.ell == 1 and P.shape[1] >= 2
+    white = noisy and tau == 1 and m.ell == 1 and K == 1 and P.shape[1] >= 2
     a, b = rng.affine(1.0 - eps, 2.0 * eps)
     for n in range(n_from, n_to):
         c = 0.5 * m.r2 if n == 0 else m.r2
         if white:
-            _layer_white(P, S, rng.layer_key(m.key, n), rid0, a, b, c, gravity, U, N)
+            _layer_white(P[0], S[0], rng.layer_key(m.key, n), rid0, a, b, c, gravity[0], U, N)
             continue
         if noisy and (n == n_from or (tau > 0 and n % tau == 0)):
             draw_noise(A, m.key, n // tau if tau > 0 else 0, rid0, eps, 0)
         for k in range(K):
             if noisy:
-                _layer_noisy(P[k], S[k], A, m.ell, c, gravity[k], U[k])
+                _layer_noisy(P[k], S[k], A, m.ell, c, gravity[k], U)
             else:
                 _layer_clean(P[k], S[k], c, gravity[k])
 
@@ -274,7 +268,7 @@ class WaveModel(Model):
     def new_state(self, K, B):
         L = self.L
         P, S = skewed_arrays([(K, L, B), (K, L, B)])
-        A, U, N = skewed_arrays([(L // self.spec.ell, B), (K, 3, B), (2, B)], fill=1.0)
+        A, U, N = skewed_arrays([(L // self.spec.ell, B), (3, B), (2, B)], fill=1.0)
         return (P, S, A, U, N)
 
     def reset_state(self, state):

@@ -20,16 +20,16 @@ def draw_q(Q, key, n, rid0, lo, hi):
 def advance(state, gravity, m, rid0, n_from, n_to):
     """Advance W (K, L, B) of state = (W, Q, buf) in place from layer n_from to n_to, with
     m = models.qmodel.Medium(key, q_lo, q_hi): q+ ~ U[q_lo, q_hi] per grain (fixed q_lo if
-    q_hi <= q_lo); channel k gains gravity[k] per grain and layer. Fixed q+ is written into Q,
-    as the kernel does; random q+ is drawn into an array of its own (the kernel draws it into
-    Q's first rows as scratch); buf is unused."""
+    q_hi <= q_lo); channel k gains gravity[k] per grain and layer. Q ends holding the last
+    layer's q+, as the kernel's, except for random q+ in one channel (the kernel's one-sweep
+    path uses Q's first rows as scratch: the twin leaves Q alone); buf is unused."""
     W, Q, _ = state
     key, q_lo, q_hi = m
     g = np.asarray(gravity, dtype=np.float64)[:, None, None]
     random = q_hi > q_lo
     if not random:
         Q[...] = q_lo
-    Q = np.empty(W.shape[1:]) if random else Q[:W.shape[1]]
+    Q = np.empty(W.shape[1:]) if random and W.shape[0] == 1 else Q[:W.shape[1]]
     for n in range(n_from, n_to):
         if random:
             draw_q(Q, key, n, rid0, q_lo, q_hi)

@@ -40,16 +40,16 @@ def draw_p(P, key, n, rid0, lo, hi):
 def advance(state, gravity, m, rid0, n_from, n_to):
     """Advance F, X (K, L, B) of state = (F, X, P, buf) in place from layer n_from to n_to,
     with m = models.threeleg.Medium(key, p_lo, p_hi): p ~ U[p_lo, p_hi] per grain (fixed p_lo
-    if p_hi <= p_lo); channel k gains gravity[k] per grain and layer. Fixed p is written into
-    P, as the kernel does; random p is drawn into an array of its own (the kernel draws it into
-    P's first rows as scratch); buf is unused."""
+    if p_hi <= p_lo); channel k gains gravity[k] per grain and layer. P ends holding the last
+    layer's p, as the kernel's, except for random p in one channel (the kernel's one-sweep
+    path uses P's first rows as scratch: the twin leaves P alone); buf is unused."""
     F, X, P, _ = state
     key, p_lo, p_hi = m
     g = np.asarray(gravity, dtype=np.float64)[:, None, None]
     random = p_hi > p_lo
     if not random:
         P[...] = p_lo
-    P = np.empty(F.shape[1:]) if random else P[:F.shape[1]]
+    P = np.empty(F.shape[1:]) if random and F.shape[0] == 1 else P[:F.shape[1]]
     R, Lg = np.empty_like(F), np.empty_like(F)
     for n in range(n_from, n_to):
         if random:

@@ -28,13 +28,13 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     with m = models.wave.Medium(key, r2 = r^2, eps, ell, tau). The noise is constant on cells
     of ell sites and redrawn at the layers 0, tau, 2 tau, ... (noise layer n // tau; tau = 0:
     frozen, noise layer 0), kept in A (L // ell, B), which ends holding the last layer's 1 + v,
-    as the kernel's; white noise on single sites (tau = 1, ell = 1, the kernel's one-sweep
-    path) and no noise leave A untouched. U and N are unused."""
+    as the kernel's; one channel under white noise on single sites (tau = 1, ell = 1, the
+    kernel's one-sweep path) and no noise leave A untouched. U and N are unused."""
     P, S, A = state[:3]
     key, r2, eps, ell, tau = m
     g = np.asarray(gravity, dtype=np.float64)[:, None, None]
     noisy = eps > 0.0
-    cells = np.empty_like(A) if tau == 1 and ell == 1 and P.shape[-2] >= 2 else A
+    cells = np.empty_like(A) if tau == 1 and ell == 1 and P.shape[0] == 1 and P.shape[-2] >= 2 else A
     for n in range(n_from, n_to):
         if noisy and (n == n_from or (tau > 0 and n % tau == 0)):
             draw_noise(cells, key, n // tau if tau > 0 else 0, rid0, eps)
