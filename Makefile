@@ -7,9 +7,12 @@ STAMP   = $(VENV)/.installed
 MIN_VENV  ?= .venv-min
 MIN_BIN    = $(MIN_VENV)/bin
 MIN_STAMP  = $(MIN_VENV)/.installed
+PDE_VENV  ?= .venv-pde
+PDE_STAMP  = $(PDE_VENV)/.installed
+PDE_VERSION ?= 0.59.0
 NP     ?= 2
 
-.PHONY: install run test test-min lint test-slow test-all bench check check-full coverage cost clean
+.PHONY: install run test test-min lint test-slow test-all bench bench-pde check check-full coverage cost clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -54,9 +57,21 @@ test-slow: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -m "slow or not slow"
 
-# Throughput of every kernel against plain numpy, 1 and 2 ranks (prints the table).
+# Throughput of every kernel against plain numpy, 1 and 2 ranks (prints the table); against
+# py-pde too once `make bench-pde` has built its environment.
 bench: $(STAMP)
 	$(BIN)/mcwave bench
+
+# py-pde (WavePDE, the bench's off-the-shelf baseline) in an environment of its own, $(PDE_VENV):
+# its numba and numpy are not mcwave's, and mcwave never imports it (the bench runs
+# mcwave/bench/pde_wave.py with $(PDE_VENV)/bin/python).
+$(PDE_STAMP):
+	$(PYTHON) -m venv $(PDE_VENV)
+	$(PDE_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(PDE_VENV)/bin/python -m pip install --quiet "py-pde==$(PDE_VERSION)"
+	touch $(PDE_STAMP)
+
+bench-pde: $(PDE_STAMP)
 
 # Simulation against theory (overwrites its check file; CHECK_ARGS adds options, e.g. --only cR_frozen).
 # The quick suite (~30 s on 2 cores) -> results/check.h5:
@@ -78,5 +93,5 @@ cost: $(STAMP)
 	$(BIN)/python analysis/plot_cost.py results/cost-$(basename $(notdir $(SCENE))).h5
 
 clean:
-	rm -rf $(VENV) $(MIN_VENV) results build *.egg-info .pytest_cache .hypothesis
+	rm -rf $(VENV) $(MIN_VENV) $(PDE_VENV) results build *.egg-info .pytest_cache .hypothesis
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -8,11 +8,16 @@ several repetitions after a warm-up call (the median is kept in the JSON).
 
 Sections, in order:
 
-1. kernels    each model's numba kernel on one core, through `Model.advance`, and the
-              same update in plain vectorised numpy (`mcwave.reference`), with the ratio
-2. limits     the random numbers alone, the stencil alone (fixed disorder), batch size
-              against cache, copy bandwidth, and (full run) the kernels compiled for
-              256-bit against 512-bit vectors and the per-core rate with both cores busy
+1. kernels    each model's numba kernel on one core, through `Model.advance`, against the
+              same update in plain numpy twice: as a user would write it (numpy's own
+              Generator, np.roll: baselines.py), and mcwave's numpy twin
+              (`mcwave.reference`, the counter hash in numpy); and (full run, if `make
+              bench-pde` built it) py-pde's WavePDE on the same grid, in a subprocess
+2. limits     the counter-based generators measured against each other (candidates.py:
+              draws/s alone and inside each noisy kernel), the stencil alone (fixed
+              disorder), what bounds each noisy kernel (roofline), batch size against
+              cache, copy bandwidth, and (full run) the kernels compiled for 256-bit
+              against 512-bit vectors and the per-core rate with both cores busy
 3. only what is asked  through the engine (`plan.Plan`), time per realisation of the
               same scene with disorder off or zero-width, with and without each
               observable, and with two loads in one pass against two scenes

@@ -12,12 +12,14 @@ import numpy as np
 
 # ----------------------------------------------------------------- what is measured
 
-TARGETS = {  # site updates / s / core on this 2-core machine, float64, noise on
-    "wave_noise": 4e8,
-    "threeleg": 3e8,
-    "qmodel": 3e8,
+TARGETS = {  # site updates / s / core through the engine (`mpirun -n 1 mcwave run`), float64, noise on
+    "wave_noise": 1.2e9,
+    "threeleg": 1.2e9,
+    "qmodel": 1.2e9,
 }
-WAVE_NUMPY_RATIO_TARGET = 8.0
+NOISE_OVER_CLEAN_TARGET = 0.5   # white-noise wave through the engine against the same engine without noise
+USER_NUMPY_RATIO_TARGET = 12.0  # every noisy kernel against the plain numpy a user would write (baselines.py)
+NOISY = ("wave_noise", "threeleg", "qmodel")
 EFFICIENCY_TARGET = 0.90
 
 # name: (label, [model] table body). The first four are the models of the issue; the
@@ -65,7 +67,8 @@ class Sizes:
     mpi_models: tuple
     mpi_repeats: int
     copy_big_mib: int     # copy-bandwidth array beyond the caches
-    full: bool            # cold-cache start, 512-bit and two-cores probes
+    full: bool            # cold-cache start, 512-bit and two-cores probes, py-pde
+    pde_steps: int = 4096  # steps of py-pde's WavePDE per timing
 
 
 FULL = Sizes(width=1024, batch=64, layers=256, numpy_layers=16, repeats=7,
@@ -307,9 +310,13 @@ def warm_allocator(nbytes=8 * 2**20):
 
 
 def numpy_rates(cases, width, batch, layers, repeats):
-    """{case: {per_s, median_per_s}} of the numpy twins."""
+    """{case: {per_s, median_per_s}} of the numpy twins, and {"user:" + case: ...} of the
+    numpy a user would write (baselines.py), all interleaved."""
+    from . import baselines
+
     warm_allocator()
     timers = {c: numpy_timer(c, width, batch, layers) for c in cases}
+    timers.update({"user:" + c: baselines.timer(c, width, batch, layers) for c in cases})
     n = float(width) * batch * layers
     return {c: {"per_s": n / best, "median_per_s": n / median}
             for c, (best, median) in interleaved(timers, repeats).items()}

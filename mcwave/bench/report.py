@@ -1,7 +1,16 @@
 """The targets, why a missed one is missed (from the measurements), and the README table."""
 
 
-from .common import EFFICIENCY_TARGET, MODELS, SHORT, TARGETS, WAVE_NUMPY_RATIO_TARGET, _e
+from .common import (
+    EFFICIENCY_TARGET,
+    MODELS,
+    NOISE_OVER_CLEAN_TARGET,
+    NOISY,
+    SHORT,
+    TARGETS,
+    USER_NUMPY_RATIO_TARGET,
+    _e,
+)
 from .ensemble import CHECKPOINT_SHARE, EFFICIENCY_TARGET_SHORT
 from .mpi import BIG_BLOCK
 
@@ -11,12 +20,16 @@ from .mpi import BIG_BLOCK
 def targets(report):
     """Every target with its measurement and verdict."""
     k, ranks = report["kernels"], report["ranks"]
-    rows = [{"name": f"{k[c]['label']}: site updates/s/core", "measured": k[c]["per_s"], "target": TARGETS[c]}
-            for c in ("wave_noise", "threeleg", "qmodel")]
-    rows.append({"name": "wave equation with noise: numba / numpy", "measured": k["wave_noise"]["ratio"],
-                 "target": WAVE_NUMPY_RATIO_TARGET})
+    rows = [{"name": f"{k[c]['label']}: engine, 1 rank (site updates/s)", "case": c,
+             "measured": ranks[c]["rank1_per_s"], "target": TARGETS[c]} for c in NOISY if c in ranks]
+    if "wave_noise" in ranks and "wave_clean" in ranks:
+        rows.append({"name": "wave equation: engine with white noise / without noise", "case": "wave_noise",
+                     "measured": ranks["wave_noise"]["rank1_per_s"] / ranks["wave_clean"]["rank1_per_s"],
+                     "target": NOISE_OVER_CLEAN_TARGET})
+    rows += [{"name": f"{k[c]['label']}: numba / user-written numpy", "case": c, "measured": k[c]["user_ratio"],
+              "target": USER_NUMPY_RATIO_TARGET} for c in NOISY]
     for c, r in ranks.items():
-        rows.append({"name": f"{k[c]['label']}: 2-rank efficiency", "measured": r["efficiency"],
+        rows.append({"name": f"{k[c]['label']}: 2-rank efficiency", "case": c, "measured": r["efficiency"],
                      "target": EFFICIENCY_TARGET})
     e = report.get("ensemble")
     if e:
@@ -31,13 +44,12 @@ def targets(report):
     return rows
 
 
-
 def _fmt_target(x, name):
     if "share" in name:
         return f"{100 * x:.2f}%"
     if "efficiency" in name:
         return f"{100 * x:.0f}%"
-    if "numpy" in name:
+    if "numpy" in name or "without noise" in name:
         return f"{x:.1f}x"
     return _e(x)
 
@@ -58,43 +70,51 @@ def _why(t, report):
                 f"(clock, shared cache, hypervisor, other load); the rest is the ranks' imbalance (each computes its "
                 f"own groups, so the slower one sets the end) and the engine's own work per block (section 6): "
                 f"{big} (section 4)")
+    case = t.get("case")
+    k, r = report["kernels"][case], lim[case]
     if "numpy" in t["name"]:
-        k = report["kernels"]
-        wide = lim.get("vector512", {}).get("wave_noise")
-        return (f"  why {t['name']} misses: numpy computes the same counter hash, vectorised over whole arrays, "
-                f"and the hash is half of the numba kernel's time: RNG alone numba/numpy "
-                f"{lim['rng_per_s'] / lim['numpy_rng_per_s']:.1f}x, noise-free stencil numba/numpy "
-                f"{k['wave_clean']['ratio']:.1f}x, the noisy kernel {k['wave_noise']['ratio']:.1f}x. The kernel "
-                f"draws the noise into an array and then runs the stencil (two passes)"
-                + (f"; 512-bit vectors make it {wide['speedup']:.2f}x faster than 256-bit (section 2)" if wide
-                   else ""))
-    case = next(c for c in MODELS if report["kernels"][c]["label"] in t["name"])
-    return (f"  why {t['name']} misses: {100 * lim[case]['rng_share']:.0f}% of its time is the random "
-            f"numbers (RNG alone {_e(lim['rng_per_s'])}/s, stencil alone "
-            f"{_e(lim[case]['stencil_alone_per_s'])}/s); see the batch scan and 512-bit rows in section 2")
+        return (f"  why {t['name']} misses: the user-written numpy runs at {_e(k['user_numpy_per_s'])}/s, so 12x "
+                f"needs {_e(USER_NUMPY_RATIO_TARGET * k['user_numpy_per_s'])}/s of the kernel, which is at "
+                f"{_e(k['per_s'])}/s, {100 * r['of_bound']:.0f}% of its parts' bound (roofline, section 2: draws "
+                f"alone {_e(lim['rng_per_s'])}/s, stencil alone {_e(r['stencil_alone_per_s'])}/s)")
+    engine = report["ranks"].get(case, {}).get("rank1_per_s", float("nan"))
+    return (f"  why {t['name']} misses: the kernel alone runs at {_e(k['per_s'])}/s (engine {_e(engine)}/s, "
+            f"{100 * engine / k['per_s']:.0f}% of it), {100 * r['of_bound']:.0f}% of the faster of its parts "
+            f"(draws alone {_e(lim['rng_per_s'])}/s, stencil alone {_e(r['stencil_alone_per_s'])}/s; no-overlap "
+            f"sum {_e(r['sum_of_parts_per_s'])}/s; L2 bound {_e(r['l2_bound_per_s'])}/s at "
+            f"{r['bytes_per_update']} B per update): roofline in section 2")
 
 
 def readme_rows(report):
     """A markdown table of the headline numbers."""
     k, ranks, s = report["kernels"], report["ranks"], report["sizes"]
+    pde = k.get("py_pde", {})
     caption = (f"Measured on this machine ({report['machine']['cpu']}, {report['machine']['cores']} cores), "
                f"float64, `mcwave bench{' --quick' if report['quick'] else ''}`: site updates per second per "
-               f"core, kernels at width {s['width']}, batch {s['batch']}; `mpirun` runs: width "
-               f"{s['engine_width']}, depth {s['engine_depth']}, batch 64, response at 4 depths.")
-    head = ("| model | numba, 1 core | numpy, 1 core | numba / numpy | `mpirun -n 1` | `mpirun -n 2` (per rank) "
-            "| efficiency | target |")
-    rows = [caption, "", head, "|---|---|---|---|---|---|---|---|"]
+               f"core, kernels at width {s['width']}, batch {s['batch']}; user numpy: `default_rng().random((L, "
+               f"B))` per layer and `np.roll` (mcwave/bench/baselines.py); py-pde: "
+               + (f"{pde['py_pde']} `WavePDE`, {pde['solver']}, one realisation, no noise" if pde.get("per_s")
+                  else pde.get("note", "-"))
+               + f"; `mpirun` runs: width {s['engine_width']}, depth {s['engine_depth']}, batch 64, response at "
+               f"4 depths.")
+    head = ("| model | numba, 1 core | user numpy | numba / user numpy | numpy twin | py-pde | numba / py-pde "
+            "| `mpirun -n 1` | `mpirun -n 2` (per rank) | efficiency | target |")
+    rows = [caption, "", head, "|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in MODELS:
         r = ranks.get(c)
         eng1 = _e(r["rank1_per_s"]) if r else "-"
         eng2 = f"{_e(r['rank2_per_s'])} ({_e(r['rank2_per_rank_per_s'])})" if r else "-"
         eff = f"{100 * r['efficiency']:.0f}%" if r else "-"
-        goal = [f">= {_e(TARGETS[c])}/core" if c in TARGETS else "", ">= 8x numpy" if c == "wave_noise" else "",
-                ">= 90% eff." if r else ""]
-        rows.append(f"| {k[c]['label']} | {_e(k[c]['per_s'])} | {_e(k[c]['numpy_per_s'])} | "
-                    f"{k[c]['ratio']:.1f}x | {eng1} | {eng2} | {eff} | {', '.join(g for g in goal if g)} |")
+        wave = c.startswith("wave") and pde.get("per_s")
+        goal = [f">= {_e(TARGETS[c])} engine" if c in TARGETS else "",
+                f">= {NOISE_OVER_CLEAN_TARGET:g}x no noise" if c == "wave_noise" else "",
+                f">= {USER_NUMPY_RATIO_TARGET:.0f}x user numpy" if c in NOISY else "", ">= 90% eff." if r else ""]
+        vs_pde = f"{k[c]['per_s'] / pde['per_s']:.0f}x" if wave else "-"
+        rows.append(f"| {k[c]['label']} | {_e(k[c]['per_s'])} | {_e(k[c]['user_numpy_per_s'])} | "
+                    f"{k[c]['user_ratio']:.1f}x | {_e(k[c]['numpy_per_s'])} | {_e(pde['per_s']) if wave else '-'} | "
+                    f"{vs_pde} | {eng1} | {eng2} | {eff} | {', '.join(g for g in goal if g)} |")
     st = report["startup"]
-    comp = sum(v["first_call_s"] for v in k.values())
+    comp = sum(v["first_call_s"] for c, v in k.items() if c != "py_pde")
     first = st["starts"].get("first (empty numba cache)")
     rows.append("")
     last = list(st["starts"].values())[-1]
