@@ -1,5 +1,6 @@
 """The Python API: mcwave.Scene (read, change, write, check), mcwave.run in this process and
 mcwave.load, against what the command line writes and h5py reads."""
+
 import h5py
 import numpy as np
 import pytest

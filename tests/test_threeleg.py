@@ -16,7 +16,7 @@ def kernel(L, B, K, n, p_lo, p_hi, gravity, tops, seed=3, rid0=0, tan_psi=1.0):
     X = np.zeros((K, L, B))
     for k in range(K):
         F[k] = tops[k]
-    threeleg.advance((F, X, np.empty((L, B)), np.empty((5, B))), np.asarray(gravity, float),
+    threeleg.advance((F, X, np.empty((max(L, 5), B)), np.empty((5, B))), np.asarray(gravity, float),
                      threeleg.Medium(key, p_lo, p_hi), rid0, 0, n)
     return F, X * tan_psi, key
 
