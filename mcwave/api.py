@@ -13,7 +13,7 @@
 import os
 
 from . import tomlw
-from .errors import RunError, SceneError
+from .errors import RunError
 
 ANALYSIS = "pip install 'mcwave[analysis]' (xarray and h5netcdf)"
 
@@ -26,16 +26,6 @@ def _xarray():
     return xarray
 
 
-def _format(path):
-    import h5py
-
-    try:
-        with h5py.File(path, "r") as f:
-            return f.attrs.get("format")
-    except (OSError, ValueError) as e:
-        raise RunError(f"{path}: not a readable HDF5 file ({e})") from None
-
-
 def load(path):
     """Any file mcwave writes as an `xarray.DataTree` read into memory (the file is closed):
     one node per group (`tree["response"]` etc.), estimates with `<name>_stderr` beside them,
@@ -43,11 +33,12 @@ def load(path):
     gives its point files stacked along the dimension `point`, with the swept parameters,
     seeds and statuses as coordinates of `point` (points without a result yet are left out)."""
     from . import sweep
+    from .store import file_format
 
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise RunError(f"{path}: no such file")
-    if _format(path) == sweep.FORMAT:
+    if file_format(path) == sweep.FORMAT:
         return _load_sweep(path)
     return _open(path)
 
@@ -114,16 +105,13 @@ class Scene:
     (`s["model.noise.amplitude"] = 0.2`), validated by `check()` as `mcwave run` would."""
 
     def __init__(self, text_or_dict="", source="<string>"):
-        import tomllib
+        from .scene import read_toml
 
         self._text = None          # the text read, kept (comments and all) while nothing changes
         if isinstance(text_or_dict, dict):
             self.data = tomlw._copy(text_or_dict)
         else:
-            try:
-                self.data = tomllib.loads(text_or_dict)
-            except tomllib.TOMLDecodeError as e:
-                raise SceneError(f"{source}: TOML syntax error: {e}") from None
+            self.data = read_toml(text_or_dict, source)
             self._text = (text_or_dict, tomlw._copy(self.data))
         self.source = source
 

@@ -168,7 +168,7 @@ def _show(path):
     quietly."""
     import stat
 
-    from .store import FILE_FORMATS, open_result
+    from .store import FILE_FORMATS, file_format, open_result
     from .summary import describe_file
 
     try:
@@ -183,7 +183,7 @@ def _show(path):
     from .sweep import FORMAT as SWEEP
     from .sweep import describe_index
 
-    if _format(path) == SWEEP:
+    if file_format(path) == SWEEP:
         text = describe_index(path)
     else:
         with open_result(path, FILE_FORMATS) as f:
@@ -193,17 +193,6 @@ def _show(path):
         sys.stdout.flush()
     except BrokenPipeError:
         _discard_stdout()
-
-
-def _format(path):
-    """The `format` attribute of an HDF5 file (None for anything else)."""
-    import h5py
-
-    try:
-        with h5py.File(path, "r") as f:
-            return f.attrs.get("format")
-    except (OSError, ValueError):
-        return None
 
 
 def _discard_stdout():

@@ -355,6 +355,16 @@ def _write_groups(g, state, dims):
 FILE_FORMATS = (FORMAT, "mcwave-check", "mcwave-coverage", "mcwave-cost")   # every file mcwave writes
 
 
+def file_format(path):
+    """The `format` attribute of an HDF5 file (None when it has none); RunError naming the
+    path when it is not a readable HDF5 file."""
+    try:
+        with h5py.File(path, "r") as f:
+            return f.attrs.get("format")
+    except (OSError, ValueError) as e:
+        raise RunError(f"{path}: not a readable HDF5 file ({e})") from None
+
+
 def open_result(path, formats=(FORMAT,)):
     """Open a result file for reading, checking that it is one (or of one of `formats`)."""
     try:

@@ -37,14 +37,10 @@ def pyplot():
 def figures(path):
     """[(name, Figure, data)] for the file at `path`: data maps each drawn curve's name to
     its (x, y[, error]) arrays."""
-    import h5py
-
-    try:
-        with h5py.File(path, "r") as f:
-            fmt = str(f.attrs.get("format", ""))
-    except (OSError, ValueError) as e:
-        raise RunError(f"{path}: not a readable HDF5 file ({e})") from None
+    from ..store import file_format
     from . import check, cost, run, sweep
+
+    fmt = str(file_format(path) or "")
 
     makers = {"mcwave-result": run.figures, "mcwave-sweep": sweep.figures, "mcwave-check": check.figures,
               "mcwave-coverage": check.coverage_figures, "mcwave-cost": cost.figures}

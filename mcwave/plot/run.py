@@ -55,6 +55,13 @@ def _extent(x, ys, keep=1e-3):
     return max(x[0], lo - pad), min(x[-1], hi + pad)
 
 
+def _band(ax, x, y, e, label):
+    """A curve with its one-standard-error band; returns the line."""
+    line, = ax.plot(x, y, lw=1.1, label=label)
+    ax.fill_between(x, y - e, y + e, color=line.get_color(), alpha=BAND, lw=0)
+    return line
+
+
 def response(tree):
     r = _node(tree, "response")
     if r is None or "G" not in r:
@@ -66,8 +73,7 @@ def response(tree):
     data = {}
     for di in range(G.shape[0]):
         lab = _depth_label(r, di)
-        line, = ax.plot(x, G[di], lw=1.2, label=lab)
-        ax.fill_between(x, G[di] - err[di], G[di] + err[di], color=line.get_color(), alpha=BAND, lw=0)
+        line = _band(ax, x, G[di], err[di], lab)
         data[f"G {di}"] = (x, G[di], err[di])
         if "G_clean" in r:
             ax.plot(x, r["G_clean"].values[di], "--", lw=0.8, color=line.get_color())
@@ -170,8 +176,7 @@ def correlation(tree):
     fig, ax = plt.subplots(figsize=(8, 4.5))
     data = {}
     for di in range(C.shape[0]):
-        line, = ax.plot(D, C[di], lw=1.0, label=_depth_label(c, di))
-        ax.fill_between(D, C[di] - err[di], C[di] + err[di], color=line.get_color(), alpha=BAND, lw=0)
+        line = _band(ax, D, C[di], err[di], _depth_label(c, di))
         data[f"C {di}"] = (D, C[di], err[di])
         if "side_position" in c and math.isfinite(float(c["side_position"].values[di])):
             p, pe = float(c["side_position"].values[di]), float(c["side_position_stderr"].values[di])
@@ -225,8 +230,7 @@ def profile(tree):
     for ax, name, sym in zip(axes, ("szz", "sxz"), (r"\sigma_{zz}", r"\sigma_{xz}")):
         y, e = p[name].values, p[f"{name}_stderr"].values
         for di in range(y.shape[0]):
-            line, = ax.plot(x, y[di], lw=1.1, label=_depth_label(p, di))
-            ax.fill_between(x, y[di] - e[di], y[di] + e[di], color=line.get_color(), alpha=BAND, lw=0)
+            _band(ax, x, y[di], e[di], _depth_label(p, di))
             data[f"{name} {di}"] = (x, y[di], e[di])
             if f"{name}_exact" in p:
                 ax.plot(x, p[f"{name}_exact"].values[di], "--", color="k", lw=0.7,
