@@ -76,3 +76,15 @@ def tail_fit(centres, counts, total, width, lo, hi, prefactor=0.0, p0=None):
     except (RuntimeError, ValueError):
         return None
     return tuple(float(x) for x in popt)
+
+
+def richardson(x1, x4, x16):
+    """Richardson extrapolation of x(j) = x_inf + A j^-1/2 + B j^-1 + O(j^-3/2), known at
+    depths j, 4j and 16j, with the estimate of what it leaves out.
+
+    R(j, 4j) = 2 x(4j) - x(j) = x_inf - B/(2j) + O(j^-3/2) removes the j^-1/2 term, and
+    R(4j, 16j) = x_inf - B/(8j) + O(j^-3/2), so (R(j, 4j) - R(4j, 16j))/3 = -B/(8j) estimates
+    the residual R(4j, 16j) - x_inf. Returns (R(4j, 16j), residual)."""
+    shallow = 2.0 * np.asarray(x4) - np.asarray(x1)
+    deep = 2.0 * np.asarray(x16) - np.asarray(x4)
+    return deep, (shallow - deep) / 3.0

@@ -262,6 +262,9 @@ def test_end_to_end_qmodel(tmp_path):
     # the P(v) row tests enough bins, and says how many of them it left out and why
     (p,) = [r for (q, t), r in rows.items() if q.startswith("P(v) Richardson")]
     assert p["verdict"] == C.AGREES, p
+    # beta of P/v, the run's own depth extrapolation: E1's 1, unless its residual refuses it
+    (b,) = [r for (q, t), r in rows.items() if q.startswith("beta of P(v)/v")]
+    assert b["verdict"] == C.AGREES or (b["verdict"] == C.OUTSIDE and "residual" in b["reason"]), b
     used, total = (int(x) for x in p["quantity"].split("over ")[1].split(" bins")[0].split(" of "))
     assert C.MIN_BINS <= used <= total and f"< {C.MIN_BIN_COUNT} counts" in p["quantity"]
     with h5py.File(out) as f:
@@ -296,3 +299,32 @@ def test_quick_suite_under_mpirun_agrees(tmp_path):
     rows = C.read_table(str(tmp_path / "check.h5"))
     assert not [r for r in rows if r["role"] == "check" and r["verdict"] == C.DISAGREES]
     assert sum(r["verdict"] == C.AGREES for r in rows) >= 20
+
+
+def test_end_to_end_tails(tmp_path):
+    """The three-leg tails check: beta extrapolated per p_M and prefactor, measurements
+    beside the seed's claims; a larger assumed prefactor lowers beta (the fit trades the
+    power law against the stretched exponential); the figure draws."""
+    code, out = _run_check(tmp_path, "tails", 1 / 4)
+    rows = C.read_table(out)
+    assert code == 0 and len(rows) == 2 * 3 and all(r["verdict"] == C.MEASURED for r in rows), rows
+    with h5py.File(out) as f:
+        d = f["checks/tails"]
+        beta, se, pM = d["beta"][()], d["beta_se"][()], d["p_M"][()]
+        assert list(d["prefactor"][()]) == [0.0, 1.0, 2.0] and list(pM) == [0.5, 1.0]
+    ok = np.isfinite(beta)
+    assert ok[1].all(), beta     # p_M = 1 has tail counts enough at 1/4 of the quick statistics
+    assert (np.diff(beta[1]) < -3 * np.hypot(se[1, 1:], se[1, :-1])).all(), (beta, se)
+    written = _plots(out, tmp_path)
+    assert [os.path.basename(w) for w in written] == ["check-tails.png"]
+
+
+def test_beta_extrapolated_is_refused_without_depths_j_4j_16j(tmp_path):
+    from mcwave.observables.histogram import Histogram
+    from mcwave.plan import prepare
+
+    plan = prepare(C.make_scene("threeleg_tails.toml", "x", str(tmp_path), {"observables.depths": [100, 400, 1200]}))
+    hist = next(o for o in plan.observables if isinstance(o, Histogram))
+    assert hist.extrapolation_depths() is None
+    b, se, res, note = hist.beta_extrapolated(None, None)
+    assert math.isnan(b) and math.isnan(se) and note.startswith("REFUSED: needs depths j, 4j, 16j")

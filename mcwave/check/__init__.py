@@ -36,7 +36,7 @@ delete-a-group jackknife over groups, and to the theory's profiles through fake 
 * correlation side peak: Correlation.side_peaks, likewise on the predicted C(D);
 * q-model: <v^2> from the field (histogram/v2) against the exact recursion; P(v) and beta
   of P(v)/v (Histogram.betas) at depths j, 4j, 16j, Richardson-extrapolated from 4j and 16j
-  to E1, with the residual estimated from j (lattice.richardson). P(v) is compared bin by
+  to E1, with the residual estimated from j (tails.richardson). P(v) is compared bin by
   bin (max |z|, look-elsewhere) over the bins with >= MIN_BIN_COUNT counts at every depth
   whose estimated residual, from the neighbouring bins, is <= TRUNCATION_FRACTION x their
   error; the error of a bin is never below its Poisson floor (as in histogram/P_stderr);
@@ -49,6 +49,7 @@ import traceback
 
 from .. import progress
 from ..errors import McwaveError, RunError
+from ..tails import richardson  # noqa: F401
 
 # the public names of the submodules, for scripts and tests: mcwave.check.Row, ...
 from .core import (  # noqa: F401
@@ -80,18 +81,20 @@ from .lattice import (  # noqa: F401
     MIN_BINS,
     NEGATIVE_DIMS,
     QMODEL_DIMS,
+    TAILS_DIMS,
     THREELEG_DIMS,
     _analyse_correlation,
     _analyse_negative,
     _analyse_qmodel,
+    _analyse_tails,
     _analyse_threeleg,
     _binned_E1,
     _scenes_correlation,
     _scenes_negative,
     _scenes_qmodel,
+    _scenes_tails,
     _scenes_threeleg,
     neighbour_mean,
-    richardson,
 )
 from .report import read_table, report, write_check  # noqa: F401
 from .wave import (
@@ -125,6 +128,8 @@ SUITE = [
           _scenes_correlation, _analyse_correlation, CORRELATION_DIMS),
     Check("qmodel", "q-model P(v), <v^2>, beta, response (E1, E3, E4)", _scenes_qmodel, _analyse_qmodel,
           QMODEL_DIMS),
+    Check("tails", "three-leg stress-histogram tails against disorder: beta extrapolated in depth (no theory)",
+          _scenes_tails, _analyse_tails, TAILS_DIMS, ("p_M",)),
     Check("negative", "negative-force frequency against disorder (no theory)", _scenes_negative, _analyse_negative,
           NEGATIVE_DIMS, ("p_M",)),
 ]

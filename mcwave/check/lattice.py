@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 
+from .. import tails
 from ..errors import RunError
 from ..observables.base import key
 from .core import (
@@ -14,6 +15,7 @@ from .core import (
     _common_validity,
     _eps_label,
     _fake,
+    _groups,
     _obs,
     _section,
     dims_table,
@@ -32,6 +34,9 @@ QMODEL_DIMS = dims_table({("depth",): "depth v2 v2_se v2_exact beta beta_se", ("
                           ("depth", "bin"): "P P_se",
                           ("bin",): "P_richardson P_richardson_se P_residual P_limit_binned P_limit bins_used",
                           ("curve_depth",): "curve_depth curve_v2"})
+TAILS_DIMS = dims_table({("point",): "p_M", ("prefactor",): "prefactor",
+                         ("point", "prefactor"): "beta beta_se beta_residual",
+                         ("point", "depth"): "beta_depth beta_depth_se", ("depth",): "depth"})
 NEGATIVE_DIMS = dims_table({("point",): "p_M point_legs point_legs_se body_legs body_legs_se body_stress "
                                         "body_stress_se"})
 
@@ -168,18 +173,6 @@ def _scenes_qmodel(mode):
             ("qmodel_response", "qmodel_response.toml", {})]
 
 
-def richardson(x1, x4, x16):
-    """Richardson extrapolation of x(j) = x_inf + A j^-1/2 + B j^-1 + O(j^-3/2), known at
-    depths j, 4j and 16j, with the estimate of what it leaves out.
-
-    R(j, 4j) = 2 x(4j) - x(j) = x_inf - B/(2j) + O(j^-3/2) removes the j^-1/2 term, and
-    R(4j, 16j) = x_inf - B/(8j) + O(j^-3/2), so (R(j, 4j) - R(4j, 16j))/3 = -B/(8j) estimates
-    the residual R(4j, 16j) - x_inf. Returns (R(4j, 16j), residual)."""
-    shallow = 2.0 * np.asarray(x4) - np.asarray(x1)
-    deep = 2.0 * np.asarray(x16) - np.asarray(x4)
-    return deep, (shallow - deep) / 3.0
-
-
 def neighbour_mean(x, h):
     """Per bin k, the mean of x over the bins k-h .. k+h other than k itself (those that
     exist). A bin's estimated residual comes from its neighbours so that the gate does not
@@ -221,6 +214,16 @@ def _v2_rows(run, name, q, tag):
     return rows, {"v2": v2, "v2_se": v2e, "v2_exact": exact}
 
 
+def _beta_extrapolated(run, prefactor=None):
+    """(beta at infinite depth, error, residual, reason it is refused or "") of a run whose
+    depths are j, 4j, 16j, by the histogram's own estimator, for the scene's prefactor or
+    another."""
+    hist = _obs(run.plan, "histogram")
+    b, se, res, note = hist.beta_extrapolated(run.result.merged()["histogram"], _groups(run.result, "histogram"),
+                                              prefactor)
+    return float(b), float(se), float(res), note[len("REFUSED: "):]
+
+
 def _richardson_rows(run, name):
     """P(v) and beta of P(v)/v at depths j, 4j, 16j, Richardson-extrapolated to E1, each
     gated by its estimated residual (TRUNCATION_FRACTION of its standard error)."""
@@ -234,25 +237,19 @@ def _richardson_rows(run, name):
         raise RunError(f"check: {name} needs depths j, 4j, 16j for the Richardson extrapolation (has {depths})")
     hist = _obs(plan, "histogram")
     total = run.result.merged()["histogram"]
-    starts = hist.tail_fits(total)
 
     def est(t):
-        P = [t[key("P", di)].mean[1:-1] for di in range(3)]
-        R, res = richardson(*P)
-        Rb, resb = richardson(*hist.betas(t, starts))
-        return {"P": R, "P_residual": res, "beta": np.array([Rb, resb])}
+        R, res = tails.richardson(*[t[key("P", di)].mean[1:-1] for di in range(3)])
+        return {"P": R, "P_residual": res}
     val, err = jackknife(run.result, "histogram", est)
     h = plan.scene.observables.histogram
     tf = TRUNCATION_FRACTION
     rows = []
-    # beta: a single number, so its residual is its own (a fluctuation can make it outside range)
-    b, res_b = val["beta"]
-    b_se = err["beta"][0]
-    inb = ok and abs(res_b) <= tf * b_se
+    # beta: the run's own extrapolation (Histogram.beta_extrapolated), refused by its residual
+    b, b_se, res_b, b_note = _beta_extrapolated(run)
     rows.append(Row("qmodel", f"beta of P(v)/v on [{h.tail_lo:g}, {h.tail_hi:g}], Richardson {4 * j}->{16 * j}",
-                    float(b), float(b_se), 1.0, "E1 (E3 at q_M = 1): P/v ~ exp(-2v)", valid=inb, scene=name,
-                    reason=why or ("" if inb else f"estimated residual {res_b:+.2g} (from n={j}) exceeds "
-                                   f"{tf:g} x the error")))
+                    b, b_se, 1.0, "E1 (E3 at q_M = 1): P/v ~ exp(-2v)", valid=ok and not b_note, scene=name,
+                    reason=why or b_note))
     # P(v), bin by bin
     edges = hist.edges
     counts = np.stack([total[key("counts", di)].counts for di in range(3)])
@@ -352,4 +349,43 @@ def _analyse_negative(runs, mode):
                             ("body_stress", "body_stress")):
             data[short].append(float(q[name].data[-1]))
             data[short + "_se"].append(float(q[name].stderr[-1]))
+    return rows, data
+
+
+# ---- three-leg stress histograms against the seed's claims (no derivation)
+
+TAILS_PM = {"quick": [0.5, 1.0], "full": [0.25, 0.5, 0.75, 1.0]}
+TAILS_PREFACTORS = (0.0, 1.0, 2.0)   # a in log(P / v^a) = c - b v^beta
+
+
+def _scenes_tails(mode):
+    return [(f"tails_pM{_eps_label(p)}", "threeleg_tails.toml",
+             {"model.p": {"dist": "uniform", "lo": 0.0, "hi": p}, "ensemble.seed": 1170 + k})
+            for k, p in enumerate(TAILS_PM[mode])]
+
+
+def _analyse_tails(runs, mode):
+    """beta at infinite depth per p_M and prefactor, measurement rows beside the seed's
+    claims (beta ~ 1 at p_M = 1, beta > 1 below), which no derivation backs."""
+    rows, data = [], {"p_M": [], "prefactor": np.array(TAILS_PREFACTORS), "beta": [], "beta_se": [],
+                      "beta_residual": [], "beta_depth": [], "beta_depth_se": []}
+    for label, run in runs.items():
+        ok, why = _common_validity(run)
+        pM = run.plan.scene.model.p.b
+        h = run.plan.scene.observables.histogram
+        depths = run.plan.depths
+        sec = _section(run.sections, "histogram").quantities
+        per = [_beta_extrapolated(run, a) for a in TAILS_PREFACTORS]
+        for a, (b, se, _res, note) in zip(TAILS_PREFACTORS, per):
+            what = (f"beta of P(v)/v^{a:g} on [{h.tail_lo:g}, {h.tail_hi:g}], p_M={pM:g}, "
+                    f"Richardson {depths[-2]}->{depths[-1]}")
+            claim = "seed: beta ~ 1 at p_M = 1" if pM == 1.0 else "seed: beta > 1 for p_M < 1"
+            rows.append(Row("tails", what, b, se, theory=claim, role="measurement", valid=ok and not note,
+                            reason=why or note, scene=label))
+        data["p_M"].append(pM)
+        for k, name in enumerate(("beta", "beta_se", "beta_residual")):
+            data[name].append([x[k] for x in per])
+        data["beta_depth"].append(sec["beta"].data)
+        data["beta_depth_se"].append(sec["beta"].stderr)
+        data["depth"] = np.asarray(depths)
     return rows, data

@@ -19,6 +19,7 @@ from .. import tails
 from ..errors import SceneError
 from ..results import Quantity, Row
 from ..schema import Table
+from ..theory.rays import TRUNCATION_FRACTION
 from .base import Counts, Moments, Observable, jackknife_groups, key
 
 
@@ -98,20 +99,50 @@ class Histogram(Observable):
         c[1:-1] /= self.width
         tally[key("P", di)].add(c)
 
-    def tail_fits(self, tally, starts=None):
+    def tail_fits(self, tally, starts=None, prefactor=None):
         """Per depth, the tail fit (c, a, beta) of tails.tail_fit (None where impossible),
-        each started from `starts[di]` if given."""
+        each started from `starts[di]` if given; `prefactor` overrides the scene's."""
         centres = 0.5 * (self.edges[1:] + self.edges[:-1])
+        pre = self.h.prefactor if prefactor is None else prefactor
         out = []
         for di in range(len(self.depths)):
             c = tally[key("counts", di)].counts
             p0 = starts[di] if starts is not None else None
-            out.append(tails.tail_fit(centres, c[1:-1], c.sum(), self.width, self.h.tail_lo, self.h.tail_hi,
-                                      self.h.prefactor, p0))
+            out.append(tails.tail_fit(centres, c[1:-1], c.sum(), self.width, self.h.tail_lo, self.h.tail_hi, pre, p0))
         return out
 
-    def betas(self, tally, starts=None):
-        return np.array([math.nan if f is None else f[2] for f in self.tail_fits(tally, starts)])
+    def betas(self, tally, starts=None, prefactor=None):
+        return np.array([math.nan if f is None else f[2] for f in self.tail_fits(tally, starts, prefactor)])
+
+    def extrapolation_depths(self):
+        """Indices of the depths j, 4j, 16j with 16j the deepest recorded, or None."""
+        d = self.depths[-1]
+        if d % 16 or d // 16 not in self.depths or d // 4 not in self.depths:
+            return None
+        return [self.depths.index(d // 16), self.depths.index(d // 4), len(self.depths) - 1]
+
+    def beta_extrapolated(self, total, blocks, prefactor=None):
+        """beta at infinite depth, from the fits at depths j, 4j, 16j by tails.richardson,
+        which assumes corrections in powers of j^-1/2 (derived for the q-model's P(v),
+        docs/physics.md 10.6; assumed for the others, the residual being its self-check).
+        Returns (value, jackknife error, estimated residual, note): value and error nan and
+        the note "REFUSED: ..." unless the three fits exist and the residual is at most
+        TRUNCATION_FRACTION of the error, so that it moves a z-score by at most that much."""
+        idx = self.extrapolation_depths()
+        if idx is None:
+            return (math.nan, math.nan, math.nan,
+                    f"REFUSED: needs depths j, 4j, 16j with 16j = {self.depths[-1]} the deepest recorded")
+        starts = self.tail_fits(total, prefactor=prefactor)
+        val, err = jackknife_groups(
+            blocks, lambda t: np.array(tails.richardson(*self.betas(t, starts, prefactor)[idx])))
+        (b, res), se = val, err[0]
+        j = self.depths[idx[0]]
+        if not (math.isfinite(b) and math.isfinite(se)):
+            return math.nan, math.nan, res, f"REFUSED: the tail fit failed at one of the depths {j}, {4 * j}, {16 * j}"
+        if abs(res) > TRUNCATION_FRACTION * se:
+            return (math.nan, math.nan, res, f"REFUSED: estimated residual {res:+.2g} (from depth {j}) exceeds "
+                    f"{TRUNCATION_FRACTION:g} x the error {se:.2g}: the j^-1/2 approach has not set in")
+        return b, se, res, ""
 
     def finalize(self, total, blocks):
         n, mean, err = self.moments(total, "P")
@@ -123,6 +154,7 @@ class Histogram(Observable):
         v2_exact = self.model.exact_v2(self.depths)
         starts = self.tail_fits(total)      # every jackknife replicate starts from the full fit
         beta, beta_err = jackknife_groups(blocks, lambda t: self.betas(t, starts))
+        b_inf, b_inf_err, b_res, b_note = self.beta_extrapolated(total, blocks)
         d, se = ("depth",), "standard error over realisations"
         q = {
             "depth": self.depth_quantity(),
@@ -145,6 +177,18 @@ class Histogram(Observable):
         pre = f" of P/v^{self.h.prefactor:g}" if self.h.prefactor else ""
         rows = [Row(f"tail exponent beta n={self.depths[-1]}", beta[-1], beta_err[-1],
                     note=f"fit{pre} on v in [{self.h.tail_lo:g}, {self.h.tail_hi:g}]")]
+        attrs = {"channel": "body", "tail_range": [self.h.tail_lo, self.h.tail_hi], "tail_prefactor": self.h.prefactor,
+                 "min_tail_count": tails.MIN_TAIL_COUNT}
+        if self.extrapolation_depths() is not None:
+            j = self.depths[self.extrapolation_depths()[0]]
+            q["beta_extrapolated"] = Quantity(b_inf, "1", f"beta extrapolated to infinite depth from depths {j}, "
+                                              f"{4 * j}, {16 * j} (Richardson in j^-1/2: 2 beta(16j) - beta(4j))",
+                                              b_inf_err, n, "jackknife over groups")
+            attrs["beta_extrapolated_residual"] = b_res
+            if b_note:
+                attrs["beta_extrapolated_note"] = b_note
+            rows.append(Row(f"beta extrapolated from n={j}, {4 * j}, {16 * j}", b_inf, b_inf_err,
+                            note=b_note[len("REFUSED: "):] if b_note else f"residual {b_res:+.2g} from n={j}"))
         if v2_exact is not None:
             q["v2_exact"] = Quantity(np.asarray(v2_exact), "1", "<v^2> of the exact two-point recursion "
                                      "(theory.qmodel_two_point)", dims=d)
@@ -152,8 +196,6 @@ class Histogram(Observable):
                         math.nan if v2_exact is None else float(v2_exact[-1]),
                         "reference: exact two-point recursion" if v2_exact is not None else "",
                         v2_exact is not None))
-        attrs = {"channel": "body", "tail_range": [self.h.tail_lo, self.h.tail_hi], "tail_prefactor": self.h.prefactor,
-                 "min_tail_count": tails.MIN_TAIL_COUNT}
         return self.section(q, attrs, rows)
 
     def headline(self, section):

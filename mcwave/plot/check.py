@@ -11,6 +11,8 @@
     qmodel         P(v) at three depths with 4 v exp(-2v) and the Richardson extrapolation
                    (the bins the check tests, and those it leaves out); <v^2> against
                    depth, exact curve
+    tails          three-leg beta against disorder, extrapolated in depth, per assumed
+                   prefactor of the fit, and beta per depth at the fit's own prefactor
     negative       negative-force frequencies against disorder
     coverage       per estimate, the scatter over seeds over the mean quoted error, with the
                    range the coverage test accepts
@@ -176,10 +178,33 @@ def plot_negative(g):
     return fig
 
 
+def plot_tails(g):
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    d = g["tails"]
+    pM, beta, se = _g(d, "p_M"), _g(d, "beta"), _g(d, "beta_se")
+    for k, a in enumerate(_g(d, "prefactor")):
+        axes[0].errorbar(pM, beta[:, k], se[:, k], fmt="o-", label=f"fit of P/v^{a:g}")
+    axes[0].axhline(1.0, color="k", lw=0.6)
+    axes[0].set_xlabel("p_M (p ~ U[0, p_M])")
+    axes[0].set_ylabel("beta extrapolated to infinite depth")
+    axes[0].set_title("three-leg lattice (the seed: beta ~ 1 at p_M = 1, > 1 below)", fontsize=9)
+    axes[0].legend(fontsize=8)
+    depth = _g(d, "depth")
+    for i, p in enumerate(pM):
+        axes[1].errorbar(depth, _g(d, "beta_depth")[i], _g(d, "beta_depth_se")[i], fmt="o-", label=f"p_M={p:g}")
+    axes[1].set_xscale("log")
+    axes[1].set_xlabel("depth j")
+    axes[1].set_ylabel("beta at depth j (the scene's prefactor)")
+    axes[1].legend(fontsize=8)
+    return fig
+
+
 def figures(path):
     """[(name, Figure, data)] of every check the file has data for."""
     todo = [("cR_sweep", plot_cR, ("cR_frozen", "cR_block")), ("broadening", plot_broadening, ("peaks",)),
             ("correlation", plot_correlation, ("correlation",)), ("qmodel", plot_qmodel, ("qmodel",)),
+            ("tails", plot_tails, ("tails",)),
             ("negative", plot_negative, ("negative", "cR_frozen"))]
     with h5py.File(path, "r") as f:
         g = f["checks"]
