@@ -5,7 +5,7 @@ channel, and all channels travel through the same medium realisation in one pass
 stacked along the kernels' first axis:
 
     point  the point load F at x = 0 on the top row, no gravity (response, negative)
-    body   gravity plus the full random overload, if any (histogram, negative)
+    body   gravity plus the full random overload, if any (histogram, negative, correlation)
     fluct  the zero-mean part of the random overload, no gravity (correlation)
 
 The kernels run only down to the deepest recorded depth.

@@ -121,6 +121,20 @@ class Table:
             _check_range(self.key(name), v, lo, hi)
         return list(value)
 
+    def string_list(self, name, default=_MISSING, choices=()):
+        """A non-empty list of distinct strings, each one of `choices`."""
+        value = self.raw(name, default)
+        if not isinstance(value, list) or not value:
+            got = "an empty list" if value == [] else _describe(value)
+            raise SceneError(f"{self.key(name)}: expected a non-empty list of strings, got {got}")
+        for v in value:
+            if not isinstance(v, str) or v not in choices:
+                raise SceneError(f"{self.key(name)}: {_describe(v)} is not one of {', '.join(map(repr, choices))}")
+        twice = next((v for k, v in enumerate(value) if v in value[:k]), None)
+        if twice is not None:
+            raise SceneError(f"{self.key(name)}: lists {_describe(twice)} twice")
+        return list(value)
+
     def number_pair(self, name, default=_MISSING):
         value = self.raw(name, default)
         if (not isinstance(value, list) or len(value) != 2

@@ -20,7 +20,8 @@ THREELEG = scene_text('kind = "threeleg"\np = {dist = "uniform", lo = 0.0, hi = 
 QMODEL = scene_text('kind = "qmodel"\nq = {dist = "uniform", lo = 0.1, hi = 0.9}',
                     lattice="width = 128\ndepth = 50",
                     load="point = 1.0\ngravity = 1.0\noverload = {dist = \"exponential\", mean = 1.0}",
-                    observables="depths = [25, 50]\nresponse = true\nnegative = true\ncorrelation = true\n"
+                    observables="depths = [25, 50]\nresponse = true\nnegative = true\n"
+                                "correlation = {channels = [\"fluct\", \"body\"]}\n"
                                 "histogram = {bins = 30, range = [0.0, 6.0]}",
                     ensemble="realisations = 200\nblock = 20\nbatch = 8\nseed = 78",
                     output="result.h5")
@@ -29,7 +30,8 @@ WAVE = scene_text('kind = "wave"\ncourant = 0.6\nnoise = {amplitude = 0.4, ell =
                   lattice="width = 260\ndepth = 60",
                   load="point = 1.0\npoint_width = 1.5\ngravity = 0.5\n"
                        "overload = {dist = \"uniform\", lo = 0.0, hi = 2.0}",
-                  observables="depths = [30, 60]\nresponse = true\nnegative = true\ncorrelation = true\n"
+                  observables="depths = [30, 60]\nresponse = true\nnegative = true\n"
+                              "correlation = {channels = [\"fluct\", \"body\"]}\n"
                               "histogram = {bins = 30, range = [-2.0, 6.0]}",
                   ensemble="realisations = 130\nblock = 10\nbatch = 4\nseed = 79",
                   output="result.h5")
@@ -51,7 +53,8 @@ def run_on(tmp_path, text, nps):
 @pytest.mark.parametrize("text", [THREELEG, QMODEL, WAVE], ids=["threeleg", "qmodel", "wave"])
 def test_rank_invariance(tmp_path, text):
     """n = 1, 2, 3 ranks (uneven last rounds) give identical datasets, bit for bit, for
-    every model with every observable and all three load channels."""
+    every model with every observable and all three load channels (the correlation of
+    both the fluct and the body channel for the q-model and the wave)."""
     f1, f2, f3 = run_on(tmp_path, text, (1, 2, 3))
     assert_files_identical(f1, f2)
     assert_files_identical(f1, f3)

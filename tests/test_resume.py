@@ -156,11 +156,21 @@ def test_sigterm_stops_cleanly_with_a_checkpoint(tmp_path, to):
     assert_files_identical(ref, d / "out.h5")
 
 
-def test_max_time_then_resume(tmp_path):
-    ref = reference_file(tmp_path)
+# the full correlation C_total (body channel) beside C (fluct), with gravity and an overload
+CORRELATION_SCENE = scene_text('kind = "threeleg"\np = {dist = "uniform", lo = 0.0, hi = 0.5}',
+                               lattice="width = 384\ndepth = 80",
+                               load="gravity = 1.0\noverload = {dist = \"uniform\", lo = 0.0, hi = 2.0}",
+                               observables="depths = [40, 80]\ncorrelation = {channels = [\"fluct\", \"body\"]}",
+                               ensemble="realisations = 12000\nblock = 250\nbatch = 50\nseed = 5",
+                               output="out.h5")
+
+
+@pytest.mark.parametrize("text", [SLOW_SCENE, CORRELATION_SCENE], ids=["threeleg", "correlation"])
+def test_max_time_then_resume(tmp_path, text):
+    ref = reference_file(tmp_path, text)
     d = tmp_path / "maxtime"
     d.mkdir()
-    (d / "scene.toml").write_text(SLOW_SCENE)
+    (d / "scene.toml").write_text(text)
     r = mcwave(["run", "--quiet", "--max-time", "0.5", "scene.toml"], cwd=d, np_=2)
     assert r.returncode == 3 and "max_time" in r.stderr
     assert status(d / "out.h5")[0] == "partial"
