@@ -33,7 +33,9 @@ delete-a-group jackknife over groups, and to the theory's profiles through fake 
 * peaks: Response.peak_table and peak_speed (refitted in every replicate) over the depths
   where the response finds the peaks resolved, against the baseline it stores (the same
   scheme without disorder) and the theory's mean response through the same estimator;
-* correlation side peak: Correlation.side_peaks, likewise on the predicted C(D);
+* correlation side peak: Correlation.side_peaks (position, and the width where the data
+  resolve the peak), likewise on the predicted C(D); the q-model's full correlation C_total
+  against the exact recursion with gravity and a mean load;
 * q-model: <v^2> from the field (histogram/v2) against the exact recursion; P(v) and beta
   of P(v)/v (Histogram.betas) at depths j, 4j, 16j, Richardson-extrapolated from 4j and 16j
   to E1, with the residual estimated from j (lattice.richardson). P(v) is compared bin by
@@ -121,7 +123,8 @@ SUITE = [
           THREELEG_DIMS),
     Check("peaks", "ray peaks and their broadening against the same scheme without noise",
           _scenes_peaks, _analyse_peaks, PEAKS_DIMS),
-    Check("correlation", "correlation side peak; none in the q-model (E11, E12)",
+    Check("correlation", "correlation side peak and its width; none in the q-model, whose C_total is exact "
+          "(E11, E12)",
           _scenes_correlation, _analyse_correlation, CORRELATION_DIMS),
     Check("qmodel", "q-model P(v), <v^2>, beta, response (E1, E3, E4)", _scenes_qmodel, _analyse_qmodel,
           QMODEL_DIMS),

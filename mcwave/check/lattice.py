@@ -1,10 +1,12 @@
 """Checks of the lattice models and of correlations: the three-leg lattice's c_R (E5,
-E6), correlation side peaks and the q-model's absence of one (E11, E12), the q-model's
+E6), correlation side peaks, their widths and the q-model's absence of one (E11, E12), the
+q-model's full correlation C_total under gravity (docs/physics.md 9.6), the q-model's
 P(v), <v^2>, beta and response (E1, E3, E4), and negative forces against disorder."""
 import math
 
 import numpy as np
 
+from .. import peaks
 from ..errors import RunError
 from ..observables.base import key
 from .core import (
@@ -27,7 +29,8 @@ from .wave import WINDOWS
 THREELEG_DIMS = dims_table({("depth",): "depth", ("x",): "x G G_se G_pure", ("window",): "window_c window_c_se",
                             **WINDOWS})
 CORRELATION_DIMS = dims_table({("D",): "D", ("depth", "D"): "C C_se C_pred",
-                               ("depth",): "depth side side_se side_pred side_bare"})
+                               ("depth",): "depth side side_se side_pred side_bare width2 width2_se width2_pred "
+                                           "width2_rays"})
 QMODEL_DIMS = dims_table({("depth",): "depth v2 v2_se v2_exact beta beta_se", ("edge",): "edges",
                           ("depth", "bin"): "P P_se",
                           ("bin",): "P_richardson P_richardson_se P_residual P_limit_binned P_limit bins_used",
@@ -80,7 +83,7 @@ def _analyse_threeleg(runs, mode):
 
 def _scenes_correlation(mode):
     return [("corr_wave", "wave_correlation.toml", {}), ("corr_threeleg", "threeleg_correlation.toml", {}),
-            ("corr_qmodel", "qmodel_correlation.toml", {})]
+            ("corr_qmodel", "qmodel_correlation.toml", {}), ("corr_qmodel_total", "qmodel_total_correlation.toml", {})]
 
 
 def _autocorr(G):
@@ -124,9 +127,11 @@ def _analyse_correlation(runs, mode):
                         reason=why or ("" if inr else f"next order (k->0 resummation moves it by {trunc:.2g}) "
                                        f"exceeds half the error")))
         sec = _section(run.sections, "correlation").quantities
+        new, width = _side_width_rows(run, obs, sec, G, C, Ch, theory, ok, why)
+        rows += new
         data[name] = {"D": sec["D"].data, "C": sec["C"].data, "C_se": sec["C"].stderr, "C_pred": C,
                       "depth": np.asarray(plan.depths), "side": tab[:, 0], "side_se": err[:, 0],
-                      "side_pred": pred[:, 0], "side_bare": sec["side_bare"].data}
+                      "side_pred": pred[:, 0], "side_bare": sec["side_bare"].data, **width}
     # q-model: exact C(D) at every depth, no side peak
     run = runs["corr_qmodel"]
     ok, why = _common_validity(run)
@@ -153,7 +158,70 @@ def _analyse_correlation(runs, mode):
                     valid=ok, reason=why))
     data["corr_qmodel"] = {"D": sec["D"].data, "C": Cm, "C_se": Ce, "C_pred": C_exact,
                            "depth": np.asarray(plan.depths), "side_lo": lo}
-    return rows, data
+    new, data["corr_qmodel_total"] = _qmodel_total_rows(runs["corr_qmodel_total"])
+    return rows + new, data
+
+
+def _side_width_rows(run, obs, sec, G, C, Ch, theory, ok, why):
+    """The side peak's width^2 at the deepest depth against the sum of the two rays' variances
+    (width_right^2 + width_left^2 of the predicted <G>, the same Gaussian fit), valid where the
+    fit on the predicted C = s2 <G>*<G> agrees with that sum (Gaussian rays); and against the
+    fit on the predicted C itself, valid where the next order moves it by less than the error."""
+    plan, m = run.plan, run.plan.model
+    n, di = plan.depths[-1], len(plan.depths) - 1
+    every = np.ones(len(plan.depths), bool)
+    w, w_se = sec["side_width"].data, sec["side_width"].stderr
+    w2, w2_se = w**2, 2 * w * w_se
+    fit2 = obs.side_peaks(_fake("C", C), "C", every)[:, 3] ** 2
+    fit2_h = obs.side_peaks(_fake("C", Ch), "C", every)[:, 3] ** 2
+    rays2 = np.array([wr**2 + wl**2 for _, _, wr, wl in (peaks.two_peaks(g, m.centre) for g in G)]) * m.dx**2
+    resolved = bool(sec["side_resolved"].data[di])
+    reason = why or ("" if resolved else _section(run.sections, "correlation").attrs["side_note"])
+    tf, se = TRUNCATION_FRACTION, float(w2_se[di])
+    gauss = abs(fit2[di] - rays2[di])
+    in_rays = ok and resolved and gauss <= tf * se
+    rows = [Row("correlation", f"{m.kind} side peak width^2, n={n}", float(w2[di]), se, float(rays2[di]),
+                "w_R^2 + w_L^2 of the rays of " + theory.split(", ", 1)[1], valid=in_rays,
+                reason=reason or ("" if in_rays else f"the rays are not Gaussian: on the predicted C the side "
+                                  f"peak's fitted width^2 differs from the sum by {gauss:.2g} (> {tf:g} x the error)"))]
+    trunc = abs(fit2_h[di] - fit2[di])
+    in_fit = ok and resolved and trunc <= tf * se
+    rows.append(Row("correlation", f"{m.kind} side peak width^2 on {theory.split(', ', 1)[0]}, n={n}", float(w2[di]),
+                    se, float(fit2[di]), theory + ", same fit", valid=in_fit,
+                    reason=reason or ("" if in_fit else f"next order (k->0 resummation moves it by {trunc:.2g}) "
+                                      f"exceeds {tf:g} x the error")))
+    return rows, {"width2": w2, "width2_se": w2_se, "width2_pred": fit2, "width2_rays": rays2}
+
+
+def _qmodel_total_rows(run):
+    """q-model under gravity and a mean load: C_total(0) and every C_total(D) against the exact
+    two-point recursion with the mean load, W_n(D) - <w>^2."""
+    from .. import theory as T
+
+    ok, why = _common_validity(run)
+    plan, m = run.plan, run.plan.model
+    load = plan.scene.load
+    o = load.overload
+    init = np.full(m.L, o.mean**2)
+    init[0] += o.variance
+    W = T.qmodel_two_point(plan.depths[-1], m.L, plan.scene.model.q.variance, w_g=load.gravity, initial=init,
+                           mean0=o.mean)
+    idx = (np.arange(m.L) - m.centre) % m.L
+    exact = np.stack([W[n][idx] - m.mean_body_stress(n) ** 2 for n in plan.depths])
+    sec = _section(run.sections, "correlation").quantities
+    Cm, Ce = sec["C_total"].data, sec["C_total"].stderr
+    n, di = plan.depths[-1], len(plan.depths) - 1
+    tag = f"gravity {load.gravity:g}, overload mean {o.mean:g}"
+    rows = [Row("correlation", f"qmodel C_total(0), {tag}, n={n}", float(Cm[di, m.centre]), float(Ce[di, m.centre]),
+                float(exact[di, m.centre]), "exact two-point recursion with the mean load", valid=ok, reason=why,
+                scene="corr_qmodel_total")]
+    zs = ((Cm - exact) / Ce).ravel()
+    zmax = float(np.nanmax(np.abs(zs)))
+    rows.append(Row("correlation", f"qmodel C_total(D), {tag}: max |C_total - exact|/se over {zs.size} values "
+                    f"(every D, depths {', '.join(map(str, plan.depths))})", zmax, math.nan, 0.0,
+                    "exact two-point recursion (look-elsewhere z)", z=look_elsewhere_z(zmax, zs.size), valid=ok,
+                    reason=why, scene="corr_qmodel_total"))
+    return rows, {"D": sec["D"].data, "C": Cm, "C_se": Ce, "C_pred": exact, "depth": np.asarray(plan.depths)}
 
 
 # ---- q-model histograms and response
