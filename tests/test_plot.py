@@ -16,6 +16,7 @@ pytest.importorskip("xarray")
 
 LOADS = 'point = 1.0\ngravity = 1.0\noverload = {dist = "uniform", lo = 0.0, hi = 2.0}'
 EVERY = "depths = [16, 32]\nresponse = true\nnegative = true\nhistogram = true\ncorrelation = true"
+ALL = EVERY.replace("correlation = true", 'correlation = {channels = ["fluct", "body"]}')
 PILE = scene_text('kind = "pile"\nphi = 30.0\nclosure = "fpa"\ncourant = 0.8', lattice="width = 96\ndepth = 40",
                   load="gravity = 1.0", observables="depths = [20, 40]\nprofile = true\nnegative = true",
                   ensemble="realisations = 8\nblock = 4\nseed = 45", output="pile.h5")
@@ -25,7 +26,7 @@ PILE = scene_text('kind = "pile"\nphi = 30.0\nclosure = "fpa"\ncourant = 0.8', l
 def run_file(tmp_path_factory):
     d = tmp_path_factory.mktemp("plot")
     s = parse_scene(scene_text('kind = "threeleg"\np = {dist = "uniform", lo = 0.0, hi = 1.0}',
-                               lattice="width = 192\ndepth = 32", load=LOADS, observables=EVERY,
+                               lattice="width = 192\ndepth = 32", load=LOADS, observables=ALL,
                                ensemble="realisations = 256\nblock = 16\nseed = 3", output=str(d / "run.h5")))
     run_in_process(s)
     return s.output
@@ -37,7 +38,7 @@ def drawn(path):
 
 def test_every_family_of_a_run_is_drawn_from_the_file(run_file):
     figs = drawn(run_file)
-    assert list(figs) == ["response", "peaks", "histogram", "correlation", "negative"]
+    assert list(figs) == ["response", "peaks", "histogram", "correlation", "correlation_total", "negative"]
     with h5py.File(run_file, "r") as f:
         r, h, c, n = f["response"], f["histogram"], f["correlation"], f["negative"]
         for di in range(2):
@@ -51,6 +52,8 @@ def test_every_family_of_a_run_is_drawn_from_the_file(run_file):
             # to the optimiser's tolerance (the stored one restarts from it), far inside its error bar
             assert abs(figs["histogram"][f"fit {di}"][2] - h["beta"][di]) < 1e-3 * h["beta_stderr"][di]
             assert np.array_equal(figs["correlation"][f"C {di}"][1], c["C"][di])
+            assert np.array_equal(figs["correlation_total"][f"C_total {di}"][1], c["C_total"][di])
+            assert np.array_equal(figs["correlation_total"][f"C_total {di}"][2], c["C_total_stderr"][di])
         z, y, e = figs["peaks"]["peak_right"]
         assert np.array_equal(y, r["peak_right"][()]) and np.array_equal(z, r["z"][()])
         zz, line = figs["peaks"]["c_R"]
@@ -104,4 +107,4 @@ def test_refused_in_one_line(tmp_path, run_file):
     r = mcwave(["plot", "other.h5"], cwd=tmp_path)
     assert r.returncode == 2 and "not a file mcwave plots (format '')" in r.stderr and r.stderr.count("\n") == 1
     r = mcwave(["plot", run_file, "-o", "png"], cwd=tmp_path)
-    assert r.returncode == 0 and len(r.stdout.split()) == 5
+    assert r.returncode == 0 and len(r.stdout.split()) == 6

@@ -14,7 +14,7 @@ def figures(path):
     from ..api import load
 
     tree = load(path)
-    made = [f(tree) for f in (response, peaks, histogram, correlation, negative, profile)]
+    made = [f(tree) for f in (response, peaks, histogram, correlation, correlation_total, negative, profile)]
     return [m for m in made if m is not None]
 
 
@@ -167,30 +167,41 @@ def histogram(tree):
 
 
 def correlation(tree):
+    return _correlation(tree, "C", "", "correlation", "$C(D)$", "weight-weight correlation of the overload's response")
+
+
+def correlation_total(tree):
+    return _correlation(tree, "C_total", "total_", "correlation_total", r"$C_\mathrm{total}(D)$",
+                        "full correlation of the weights (gravity plus the whole overload), about the exact mean")
+
+
+def _correlation(tree, name, prefix, figure, ylabel, title):
+    """C(D) (or C_total) per depth with its band, and the side peak where it is resolved."""
     c = _node(tree, "correlation")
-    if c is None or "C" not in c:
+    if c is None or name not in c:
         return None
     plt = pyplot()
     D = c["D"].values
-    C, err = c["C"].values, c["C_stderr"].values
+    C, err = c[name].values, c[name + "_stderr"].values
     fig, ax = plt.subplots(figsize=(8, 4.5))
     data = {}
+    pos, height = prefix + "side_position", prefix + "side_height"
     for di in range(C.shape[0]):
         line = _band(ax, D, C[di], err[di], _depth_label(c, di))
-        data[f"C {di}"] = (D, C[di], err[di])
-        if "side_position" in c and math.isfinite(float(c["side_position"].values[di])):
-            p, pe = float(c["side_position"].values[di]), float(c["side_position_stderr"].values[di])
+        data[f"{name} {di}"] = (D, C[di], err[di])
+        if pos in c and math.isfinite(float(c[pos].values[di])):
+            p, pe = float(c[pos].values[di]), float(c[pos + "_stderr"].values[di])
             ax.axvspan(p - pe, p + pe, color=line.get_color(), alpha=0.3)
-            ax.plot([p], [float(c["side_height"].values[di])], "v", color=line.get_color(),
+            ax.plot([p], [float(c[height].values[di])], "v", color=line.get_color(),
                     label=rf"side peak $D = {p:.5g} \pm {pe:.2g}$")
-            data[f"side {di}"] = (np.array([p]), np.array([float(c["side_height"].values[di])]), np.array([pe]))
+            data[f"side {di}"] = (np.array([p]), np.array([float(c[height].values[di])]), np.array([pe]))
     ax.axhline(0.0, color="0.6", lw=0.5)
     ax.set_xlim(0.0, D[-1])
     ax.set_xlabel(axis("$D$", c["D"]))
-    ax.set_ylabel(axis("$C(D)$", c["C"]))
-    ax.set_title("weight-weight correlation of the overload's response", fontsize=9)
+    ax.set_ylabel(axis(ylabel, c[name]))
+    ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7)
-    return "correlation", fig, data
+    return figure, fig, data
 
 
 def negative(tree):
