@@ -103,7 +103,8 @@ valid_scenes = st.fixed_dictionaries({
                                   optional={"gravity": st.floats(0.0, 2.0), "point_width": st.floats(0.0, 3.0),
                                             "overload": st.just({"dist": "uniform", "lo": 0.0, "hi": 2.0})}),
     "observables": st.fixed_dictionaries({"response": st.just(True)},
-                                         optional={"negative": st.booleans(), "correlation": st.booleans()}),
+                                         optional={"negative": st.booleans(), "correlation": st.one_of(
+                                             st.booleans(), st.just({"channels": ["fluct", "body"]}))}),
     "ensemble": st.fixed_dictionaries({"realisations": st.integers(1, 6), "block": st.integers(1, 4),
                                        "seed": st.integers(0, 2**63 - 1)})})
 size = st.one_of(st.integers(100, 400), st.integers(100, 400), st.integers(-3, 120), junk)
@@ -117,7 +118,9 @@ scene_dicts = st.fixed_dictionaries(
      "observables": st.fixed_dictionaries({}, optional={
          "response": st.one_of(st.booleans(), junk), "negative": st.booleans(),
          "histogram": st.one_of(st.booleans(), st.fixed_dictionaries({}, optional={"bins": small_int})),
-         "correlation": st.booleans(), "depths": st.lists(st.integers(-2, 70), max_size=3)}),
+         "correlation": st.one_of(st.booleans(), st.fixed_dictionaries({}, optional={
+             "channels": st.one_of(st.lists(st.sampled_from(["fluct", "body", "point"]), max_size=3), junk)})),
+         "depths": st.lists(st.integers(-2, 70), max_size=3)}),
      "ensemble": st.fixed_dictionaries({}, optional={"realisations": st.integers(-2, 6),
                                                     "block": st.integers(-1, 4), "seed": small_int})},
     optional={"extra": junk, "run": st.fixed_dictionaries({}, optional={"checkpoint_every": unit})})

@@ -58,6 +58,9 @@ def test_qmodel_total_correlation_is_the_exact_two_point_function(tmp_path, over
     for name in ("total_side_position", "total_side_height", "total_side_width"):
         assert np.isnan(q[name].data).all()
     assert "no rays" in c.attrs["total_side_note"] and not q["total_side_resolved"].data.any()
+    # the headline's exact expectation (what `mcwave check --coverage` tests the error bar against)
+    (name, _, expected), = plan.observable("correlation").headline(c)
+    assert name == "total_central_height" and expected == pytest.approx(exact[-1, L // 2], rel=1e-12)
 
 
 def test_pure_threeleg_total_equals_fluct_and_s2_G_star_G(tmp_path):

@@ -284,5 +284,8 @@ class Correlation(Observable):
             out += [("side_position", -1, math.nan)] if self.model.has_rays else []
             out += [("central_height", -1, math.nan)]
         if "body" in self.chosen:
-            out += [("total_central_height", -1, math.nan)]
+            v2 = self.model.exact_v2(self.depths)      # C_total(0) = (<v^2> - 1) <w>^2 where it is exact
+            m = self.mean_stress[-1]
+            exact = float((v2[-1] - 1.0) * m * m) if v2 is not None and m > 0 else math.nan
+            out += [("total_central_height", -1, exact)]
         return out
