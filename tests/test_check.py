@@ -240,6 +240,9 @@ def test_end_to_end_small_check_and_plots(tmp_path, capsys, monkeypatch):
     # exact theories at 1/16 of the quick statistics: these must agree
     exact = [r for r in rows if r["theory"].startswith(("E5", "E6", "E9", "exact"))]
     assert len(exact) == 8 and all(r["verdict"] == C.AGREES for r in exact), exact
+    # the side-peak width^2: the rays' sum is refused for the leapfrog's dispersive rays, with the reason
+    (w,) = [r for r in rows if r["quantity"].startswith("wave side peak width^2, n=")]
+    assert w["verdict"] == C.OUTSIDE and "not Gaussian" in w["reason"], w
     assert code == (C.EXIT_DISAGREES if any(r["verdict"] == C.DISAGREES and r["role"] == "check" for r in rows) else 0)
     with h5py.File(out) as f:
         assert f.attrs["format"] == C.FORMAT and f.attrs["mode"] == "quick"
