@@ -44,6 +44,7 @@ BITS = 32      # resolution of one uniform
 # Streams: one per independent source of randomness in a scene.
 STREAM_MEDIUM = 0      # p of the three-leg lattice, q of the q-model, v of the wave equation
 STREAM_OVERLOAD = 1    # random overload at the top
+STREAM_TREE = 2        # the q-model's mean-field tree: which grain each half-edge feeds
 
 
 @njit(inline="always")

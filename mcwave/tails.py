@@ -1,5 +1,6 @@
 """Stress histograms: binning in the kernels' layout, and the tail exponent beta of
 log P(v) ~ -a v^beta (docs/physics.md E3)."""
+import math
 import warnings
 
 import numpy as np
@@ -76,3 +77,41 @@ def tail_fit(centres, counts, total, width, lo, hi, prefactor=0.0, p0=None):
     except (RuntimeError, ValueError):
         return None
     return tuple(float(x) for x in popt)
+
+
+# ---- the local exponent of the tail (docs/physics.md section 2.5)
+
+MIN_LOCAL_COUNT = 100    # samples at or above the upper point of a local exponent (10% error on S)
+LOCAL_DLOGV = 0.1        # the local exponent's grid: successive points at least this far apart in log v
+
+
+def local_grid(edges, lo):
+    """Indices of the bin edges the local exponent uses: from the first edge >= max(lo, > 0)
+    on, each the first edge at least LOCAL_DLOGV past the previous one in log v."""
+    idx = []
+    for k, e in enumerate(np.asarray(edges, dtype=np.float64)):
+        if e >= lo and e > 0 and (not idx or math.log(e / edges[idx[-1]]) >= LOCAL_DLOGV - 1e-12):
+            idx.append(k)
+    return np.array(idx, dtype=np.int64)
+
+
+def local_exponent(counts, edges, grid):
+    """beta_loc = d log(-log S(v)) / d log v of the survival function S(v) = P(V >= v), by
+    differences between successive grid edges (indices `grid`), at their geometric means.
+
+    counts: raw counts in the histogram's slots (underflow, the bins, overflow), so the number
+    of samples at or above edge k is counts[k + 1:].sum() and S is exact at every edge (the
+    overflow included; no binning error). For log S = -a v^beta + b log v + c, beta_loc ->
+    beta as v -> inf. Refused (nan) where fewer than MIN_LOCAL_COUNT samples lie at or above
+    the upper point, or none below the lower one. Returns (v, beta_loc)."""
+    counts = np.asarray(counts, dtype=np.float64)
+    edges = np.asarray(edges, dtype=np.float64)
+    above = np.cumsum(counts[::-1])[::-1][1:]       # above[k]: samples with v >= edges[k], k = 0 .. nbins
+    total = counts.sum()
+    n = above[grid]
+    v = edges[grid]
+    ok = (n[1:] >= MIN_LOCAL_COUNT) & (n[:-1] < total)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        y = np.log(-np.log(n / total)) if total > 0 else np.full(n.shape, np.nan)
+        beta = np.where(ok, np.diff(y) / np.diff(np.log(v)), np.nan)
+    return np.sqrt(v[1:] * v[:-1]), beta

@@ -25,6 +25,14 @@ QMODEL = scene_text('kind = "qmodel"\nq = {dist = "uniform", lo = 0.1, hi = 0.9}
                     ensemble="realisations = 200\nblock = 20\nbatch = 8\nseed = 78",
                     output="result.h5")
 
+MEAN_FIELD = scene_text('kind = "qmodel"\nq = {dist = "uniform", lo = 0.2, hi = 0.8}\nmean_field = true',
+                        lattice="width = 96\ndepth = 40",
+                        load="gravity = 1.0\noverload = {dist = \"exponential\", mean = 1.0}",
+                        observables="depths = [20, 40]\nnegative = true\n"
+                                    "histogram = {bins = 30, range = [0.0, 4.0], tail = [1.2, 4.0]}",
+                        ensemble="realisations = 200\nblock = 20\nbatch = 8\nseed = 80",
+                        output="result.h5")
+
 WAVE = scene_text('kind = "wave"\ncourant = 0.6\nnoise = {amplitude = 0.4, ell = 2, tau = 3}',
                   lattice="width = 260\ndepth = 60",
                   load="point = 1.0\npoint_width = 1.5\ngravity = 0.5\n"
@@ -48,7 +56,7 @@ def run_on(tmp_path, text, nps):
     return files
 
 
-@pytest.mark.parametrize("text", [THREELEG, QMODEL, WAVE], ids=["threeleg", "qmodel", "wave"])
+@pytest.mark.parametrize("text", [THREELEG, QMODEL, MEAN_FIELD, WAVE], ids=["threeleg", "qmodel", "mean_field", "wave"])
 def test_rank_invariance(tmp_path, text):
     """n = 1, 2, 3 ranks (uneven last rounds) give identical datasets, bit for bit, for
     every model with every observable and all three load channels."""

@@ -19,6 +19,12 @@ SLOW_SCENE = scene_text('kind = "threeleg"\np = {dist = "uniform", lo = 0.0, hi 
                         ensemble="realisations = 24000\nblock = 500\nbatch = 50\nseed = 4",
                         output="out.h5", extra="")
 
+MEAN_FIELD_SCENE = scene_text('kind = "qmodel"\nq = {dist = "uniform", lo = 0.2, hi = 0.8}\nmean_field = true',
+                              lattice="width = 256\ndepth = 200", load="gravity = 1.0",
+                              observables="depths = [100, 200]\nnegative = true\nhistogram = true",
+                              ensemble="realisations = 4000\nblock = 100\nbatch = 20\nseed = 5",
+                              output="out.h5", extra="")
+
 
 def reference_file(tmp_path, text=SLOW_SCENE):
     d = tmp_path / "reference"
@@ -156,11 +162,12 @@ def test_sigterm_stops_cleanly_with_a_checkpoint(tmp_path, to):
     assert_files_identical(ref, d / "out.h5")
 
 
-def test_max_time_then_resume(tmp_path):
-    ref = reference_file(tmp_path)
+@pytest.mark.parametrize("text", [SLOW_SCENE, MEAN_FIELD_SCENE], ids=["threeleg", "qmodel_mean_field"])
+def test_max_time_then_resume(tmp_path, text):
+    ref = reference_file(tmp_path, text)
     d = tmp_path / "maxtime"
     d.mkdir()
-    (d / "scene.toml").write_text(SLOW_SCENE)
+    (d / "scene.toml").write_text(text)
     r = mcwave(["run", "--quiet", "--max-time", "0.5", "scene.toml"], cwd=d, np_=2)
     assert r.returncode == 3 and "max_time" in r.stderr
     assert status(d / "out.h5")[0] == "partial"

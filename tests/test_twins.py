@@ -66,6 +66,15 @@ def qmodel_args(rs, L, B, q, n_from, n_to, K=2):
     return state, np.array([0.6, 0.0])[:K], qmodel.Medium(MEDIUM, *q), int(rs.integers(1000)), n_from, n_to
 
 
+TREE = rng.stream_key(2024, rng.STREAM_TREE)
+
+
+def mean_field_args(rs, L, B, q, n_from, n_to, K=2):
+    """The mean-field kernel's arguments: the lattice's state plus Wn, P, U (scratch, NaN)."""
+    state, g, m, rid0, a, b = qmodel_args(rs, L, B, q, n_from, n_to, K)
+    return (*state[:3], nan(L, B), nan(2 * L, B), nan(2, B)), g, qmodel.MeanFieldMedium(m, TREE), rid0, a, b
+
+
 def wave_args(rs, L, B, eps, tau, n_from, n_to, r=0.6, ell=None, channels=2):
     ell = ell_for(L) if ell is None or L % ell else ell
     K = channels
@@ -159,6 +168,17 @@ PAIRS = {
         outputs=state(0)),
     "qmodel.advance, fixed q, from layer 4": Pair(
         qmodel.advance, Q.advance, lambda rs, L, B: qmodel_args(rs, L, B, (0.5, 0.5), 4, 21), outputs=state(0, 1)),
+    "qmodel._deal": Pair(qmodel._deal, Q.deal, lambda rs, L, B: (nan(2 * L, B), nan(2, B), TREE, 7,
+                                                                int(rs.integers(1000))), outputs=(0,)),
+    "qmodel.advance_mean_field, random q": Pair(
+        qmodel.advance_mean_field, Q.advance_mean_field, lambda rs, L, B: mean_field_args(rs, L, B, (0.2, 0.8), 0, 17),
+        outputs=state(0, 1, 3, 4)),
+    "qmodel.advance_mean_field, random q, one channel, widths 1 to 4": Pair(
+        qmodel.advance_mean_field, Q.advance_mean_field,
+        lambda rs, L, B: mean_field_args(rs, 1 + L % 4, B, (0.0, 1.0), 3, 12, K=1), outputs=state(0, 3, 4)),
+    "qmodel.advance_mean_field, fixed q, from layer 4": Pair(
+        qmodel.advance_mean_field, Q.advance_mean_field,
+        lambda rs, L, B: mean_field_args(rs, L, B, (0.5, 0.5), 4, 15), outputs=state(0, 1, 3, 4)),
     # ---- models/wave.py
     "wave.draw_noise": Pair(wave.draw_noise, W.draw_noise,
                             lambda rs, L, B: (nan(L, B), MEDIUM, 9, 40, 0.3, 2**32 - 5), outputs=(0,)),

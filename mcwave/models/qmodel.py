@@ -6,6 +6,11 @@ q+ belongs to the emitting grain, i.i.d. per grain, so sum_i w is conserved row 
 (plus w_g per grain). Both sublattices (parities of i + n) are simulated; a point load
 lives on one of them. There are no rays: the averaged response is the unbiased
 binomial walk of variance n when <q+> = 1/2 (E4).
+
+`mean_field = true` replaces the lattice by the random tree of the mean-field argument
+(docs/physics.md section 2.5): every layer, each realisation's 2L half-edges (the q+ share and
+the q- share of every grain) are dealt to the grains of the next layer by a uniform random
+permutation, two per grain (advance_mean_field).
 """
 import dataclasses
 from dataclasses import dataclass
@@ -15,6 +20,7 @@ import numpy as np
 from numba import njit
 
 from .. import rng
+from ..errors import SceneError
 from ..schema import Dist, dist
 from .base import Model, skewed_arrays
 
@@ -25,11 +31,13 @@ class QModelSpec:
 
     kind: ClassVar[str] = "qmodel"
     q: Dist
+    mean_field: bool = False
 
 
 def parse_spec(t):
     """The [model] table of kind = "qmodel"."""
-    return QModelSpec(q=dist(t.sub("q", {"dist": "uniform", "lo": 0.0, "hi": 1.0}), 0.0, 1.0))
+    return QModelSpec(q=dist(t.sub("q", {"dist": "uniform", "lo": 0.0, "hi": 1.0}), 0.0, 1.0),
+                      mean_field=t.boolean("mean_field", False))
 
 
 class Medium(NamedTuple):
@@ -147,6 +155,89 @@ def advance(state, gravity, m, rid0, n_from, n_to):
             _layer(W[k], Q, gravity[k], buf)
 
 
+# ---------------------------------------------------------------- the mean-field tree
+
+
+class MeanFieldMedium(NamedTuple):
+    """The mean-field kernel's parameters: the q+ draws of the lattice (`q`, the same numbers
+    grain by grain) and the key of the stream that deals the half-edges (rng.STREAM_TREE)."""
+
+    q: Medium
+    tree_key: np.uint64
+
+
+@njit(cache=True)
+def _deal(P, U, key, n, rid0):
+    """P (2L, B) <- per realisation rid0 + b a uniform random permutation of the 2L half-edges
+    (edge 2i: the q+ share of grain i, edge 2i + 1 its q- share), by Fisher-Yates from the top:
+    for e = 2L - 1 .. 1, swap slots e and j = floor(u_e (e + 1)), u_e the uniform of site e at
+    layer n of the stream with key `key` (one hash for the pair 2m, 2m + 1). Slots 2r and 2r + 1 feed grain r of
+    the next layer. P holds the edge numbers as float64 (exact integers). U: scratch (2, B)."""
+    N, B = P.shape
+    for e in range(N):
+        for b in range(B):
+            P[e, b] = e
+    a, bb = rng.affine(0.0, 1.0)
+    kt = rng.layer_key(key, n)
+    e = N - 1
+    while e >= 1:
+        rng.fill_pair(U[0], U[1], rng.pair_key(kt, e), rid0, a, bb)     # sites e - 1 (even), e (odd)
+        for h in range(2):
+            if e < 1:
+                break
+            u = U[1 - h]
+            for b in range(B):
+                j = int(u[b] * (e + 1))
+                if j > e:
+                    j = e
+                t = P[e, b]
+                P[e, b] = P[j, b]
+                P[j, b] = t
+            e -= 1
+
+
+@njit(inline="always")
+def _share(W, Q, e, b):
+    """What half-edge e carries: q+ w of grain e // 2 for even e, w - q+ w for odd e (the
+    lattice's split, _split_row)."""
+    i = e >> 1
+    w = W[i, b]
+    r = Q[i, b] * w
+    return w - r if e & 1 else r
+
+
+@njit(cache=True)
+def _gather(W, Q, P, g, Wn):
+    """One mean-field layer of one channel: Wn[r] = g + share(P[2r]) + share(P[2r + 1]),
+    then W <- Wn."""
+    L, B = W.shape
+    for r in range(L):
+        for b in range(B):
+            Wn[r, b] = g + _share(W, Q, int(P[2 * r, b]), b) + _share(W, Q, int(P[2 * r + 1, b]), b)
+    W[:, :] = Wn
+
+
+@njit(cache=True)
+def advance_mean_field(state, gravity, m, rid0, n_from, n_to):
+    """Advance W (K, L, B) of state = (W, Q, buf, Wn, P, U) on the mean-field tree from layer
+    n_from to n_to: per layer, q+ of every grain drawn as the lattice draws it (_draw_q, into
+    Q[:L]), the half-edges dealt by _deal (stream m.tree_key, the layer's key), and every
+    channel gathered by _gather. Wn (L, B), P (2L, B), U (2, B) and buf are scratch (buf
+    unused: the lattice's state shape, kept)."""
+    W, Q, _, Wn, P, U = state
+    K, L = W.shape[0], W.shape[1]
+    q_lo, q_hi = m.q.q_lo, m.q.q_hi
+    random = q_hi > q_lo
+    if not random:
+        Q[:, :] = q_lo
+    for n in range(n_from, n_to):
+        if random:
+            _draw_q(Q[:L], m.q.key, n, rid0, q_lo, q_hi)
+        _deal(P, U, m.tree_key, n, rid0)
+        for k in range(K):
+            _gather(W[k], Q, P, gravity[k], Wn)
+
+
 class QModel(Model):
     """The scalar q-model on a periodic strip."""
 
@@ -161,6 +252,35 @@ class QModel(Model):
         q = self.spec.q
         self.q_lo, self.q_hi = (q.a, q.a) if q.kind == "fixed" else (q.a, q.b)
         self.medium = Medium(self.medium_key, float(self.q_lo), float(self.q_hi))
+        self.mean_field = self.spec.mean_field
+        if self.mean_field:
+            self.medium = MeanFieldMedium(self.medium, rng.stream_key(scene.ensemble.seed, rng.STREAM_TREE))
+
+    def advance(self, state, gravity, rid0, n_from, n_to):
+        kernel = advance_mean_field if self.mean_field else advance
+        kernel(state, np.asarray(gravity, dtype=np.float64), self.medium, rid0, n_from, n_to)
+
+    SPATIAL = ("response", "correlation")    # observables that need positions, which a tree has not
+
+    def check_observables(self):
+        self._check_mean_field()
+        super().check_observables()
+
+    def _check_mean_field(self):
+        """Refuse what needs positions on the mean-field tree: the spatial observables, a point load."""
+        if not self.mean_field:
+            return
+        for name in self.SPATIAL:
+            if name in self.scene.observables.names:
+                raise SceneError(f"observables.{name}: needs positions, which model.mean_field = true has not "
+                                 "(histogram, negative and the diagnostics are available)")
+        if self.scene.load.point != 0.0:
+            raise SceneError("load.point: a point load needs positions, which model.mean_field = true has not "
+                             "(use gravity or load.overload)")
+
+    def check(self):
+        self._check_mean_field()
+        super().check()
 
     @property
     def c0_cells(self):
@@ -173,7 +293,13 @@ class QModel(Model):
         return depth  # no light cone: the stencil's reach
 
     def new_state(self, K, B):
-        return skewed_arrays([(K, self.L, B), (max(self.L, 5), B), (5, B)])
+        shapes = [(K, self.L, B), (max(self.L, 5), B), (5, B)]
+        if self.mean_field:
+            shapes += [(self.L, B), (2 * self.L, B), (2, B)]
+        return skewed_arrays(shapes)
+
+    def state_arrays(self, K):
+        return super().state_arrays(K) + (4 if self.mean_field else 0)
 
     def baseline_name(self):
         return "the pure q-model at <q+>"
@@ -187,10 +313,15 @@ class QModel(Model):
 
     def exact_v2(self, depths):
         """<v^2> from the exact two-point recursion (derived for <q+> = 1/2, i.i.d. q+ and an
-        i.i.d. overload; theory.qmodel_two_point)."""
-        from ..theory import qmodel_two_point
+        i.i.d. overload; theory.qmodel_two_point); on the mean-field tree, from its exact
+        recursion (any <q+>; theory.mean_field_v2)."""
+        from ..theory import mean_field_v2, qmodel_two_point
 
         q, load = self.spec.q, self.scene.load
+        if self.mean_field:
+            m0 = load.overload.mean if load.overload is not None else 0.0
+            s2 = load.overload.variance if load.overload is not None else 0.0
+            return mean_field_v2(depths, self.L, q.mean, q.variance, load.gravity, m0, s2)
         if abs(q.mean - 0.5) > 1e-12 or not depths or depths[-1] < 1:
             return None
         m0 = load.overload.mean if load.overload is not None else 0.0

@@ -72,7 +72,7 @@ class Histogram(Observable):
         self.width = (self.h.hi - self.h.lo) / self.h.bins
         self.mean_stress = np.array([self.model.mean_body_stress(n) for n in self.depths])
 
-    estimates = ("P", "below", "above", "v2", "beta")
+    estimates = ("P", "below", "above", "v2", "beta", "beta_local")
     tally_dims = {"P": ("slot",), "counts": ("slot",), "v2": ("scalar",)}
 
     def tally_bytes(self):
@@ -113,6 +113,13 @@ class Histogram(Observable):
     def betas(self, tally, starts=None):
         return np.array([math.nan if f is None else f[2] for f in self.tail_fits(tally, starts)])
 
+    def local_exponents(self, tally):
+        """(depth, point): the local exponent d log(-log S) / d log v of the survival function
+        (tails.local_exponent) on the grid tails.local_grid(edges, tail_lo)."""
+        grid = tails.local_grid(self.edges, self.h.tail_lo)
+        return np.stack([tails.local_exponent(tally[key("counts", di)].counts, self.edges, grid)[1]
+                         for di in range(len(self.depths))])
+
     def finalize(self, total, blocks):
         n, mean, err = self.moments(total, "P")
         counts = np.stack([total[key("counts", di)].counts for di in range(len(self.depths))])
@@ -123,6 +130,13 @@ class Histogram(Observable):
         v2_exact = self.model.exact_v2(self.depths)
         starts = self.tail_fits(total)      # every jackknife replicate starts from the full fit
         beta, beta_err = jackknife_groups(blocks, lambda t: self.betas(t, starts))
+        grid = tails.local_grid(self.edges, self.h.tail_lo)
+        v_local = tails.local_exponent(counts[0], self.edges, grid)[0] if grid.size > 1 else np.zeros(0)
+        if grid.size > 1:
+            b_loc, b_loc_err = jackknife_groups(blocks, self.local_exponents)
+            b_loc_err = np.where(np.isfinite(b_loc), b_loc_err, np.nan)
+        else:
+            b_loc = b_loc_err = np.zeros((len(self.depths), 0))
         d, se = ("depth",), "standard error over realisations"
         q = {
             "depth": self.depth_quantity(),
@@ -141,6 +155,13 @@ class Histogram(Observable):
                            se, d),
             "beta": Quantity(beta, "1", "tail exponent of log(P(v) / v^prefactor) ~ -a v^beta fitted on the tail range",
                              beta_err, n, "jackknife over groups", d),
+            "v_local": Quantity(v_local, "1", "where beta_local is taken: geometric mean of two successive points "
+                                "of its grid (bin edges >= the tail range's start, log-spaced by at least "
+                                f"{tails.LOCAL_DLOGV:g})", dims=("local",)),
+            "beta_local": Quantity(b_loc, "1", "local tail exponent d log(-log S) / d log v of the survival function "
+                                   f"S(v) = P(w/<w> >= v); nan where fewer than {tails.MIN_LOCAL_COUNT} samples lie "
+                                   "at or above the upper point", b_loc_err, n, "jackknife over groups",
+                                   ("depth", "local")),
         }
         pre = f" of P/v^{self.h.prefactor:g}" if self.h.prefactor else ""
         rows = [Row(f"tail exponent beta n={self.depths[-1]}", beta[-1], beta_err[-1],
@@ -153,7 +174,8 @@ class Histogram(Observable):
                         "reference: exact two-point recursion" if v2_exact is not None else "",
                         v2_exact is not None))
         attrs = {"channel": "body", "tail_range": [self.h.tail_lo, self.h.tail_hi], "tail_prefactor": self.h.prefactor,
-                 "min_tail_count": tails.MIN_TAIL_COUNT}
+                 "min_tail_count": tails.MIN_TAIL_COUNT, "min_local_count": tails.MIN_LOCAL_COUNT,
+                 "local_dlogv": tails.LOCAL_DLOGV}
         return self.section(q, attrs, rows)
 
     def headline(self, section):

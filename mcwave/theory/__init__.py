@@ -82,6 +82,7 @@ from .grid import (  # noqa: F401
     e10_window,
     leapfrog_kick_response,
 )
+from .meanfield import mean_field_share2, mean_field_v2, mean_field_v2_limit  # noqa: F401
 from .pile import (  # noqa: F401
     LIMITERS,
     base_load,
