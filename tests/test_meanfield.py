@@ -106,3 +106,25 @@ def test_local_exponent_in_the_result_and_refusals():
     assert b.data.shape == (4, h["v_local"].data.size)
     assert np.all(np.isnan(b.stderr[np.isnan(b.data)]))
     assert np.isfinite(b.data[-1]).any() and np.isnan(b.data[-1]).any()
+
+
+def test_limit_law_moments_uniform_q_are_E1():
+    """For uniform q the tree's limit law is E1's 4 v e^-2v: E[V^k] = (k + 1)! / 2^k exactly, and
+    the moment growth gives beta = 1 (E3 at q_M = 1)."""
+    from scipy.special import gammaln
+
+    lm = theory.mean_field_log_moments(400, 0.0, 1.0)
+    k = np.arange(401)
+    np.testing.assert_allclose(lm, gammaln(k + 2) - k * np.log(2.0), rtol=1e-10, atol=1e-10)
+    assert abs(theory.moment_beta(lm, 300) - 1.0) < 1e-4
+
+
+@pytest.mark.parametrize("q_M", [0.8, 0.65])
+def test_limit_law_moments_give_E3(q_M):
+    """Bounded q: m_2 is the recursion's deep limit, and the moments grow as k^(k/beta) with E3's
+    beta = log 2 / log(2 q_M) (to 1e-4 by order 1500; the estimate converges towards it)."""
+    lm = theory.mean_field_log_moments(1520, 1 - q_M, q_M)
+    assert np.exp(lm[2]) == pytest.approx(theory.mean_field_v2_limit(0.5, (2 * q_M - 1) ** 2 / 12), rel=1e-12)
+    e3 = float(theory.qmodel_beta(q_M))
+    b = [theory.moment_beta(lm, k) for k in (300, 1500)]
+    assert abs(b[1] - e3) < 1e-4 * e3 and abs(b[1] - e3) < abs(b[0] - e3)

@@ -5,8 +5,10 @@ import math
 
 import numpy as np
 
+from .. import tails
 from ..errors import RunError
 from ..observables.base import key
+from ..stats import merge_all
 from .core import (
     TRUNCATION_FRACTION,
     Z_AGREE,
@@ -14,6 +16,7 @@ from .core import (
     _common_validity,
     _eps_label,
     _fake,
+    _groups,
     _obs,
     _section,
     dims_table,
@@ -321,6 +324,120 @@ def _analyse_qmodel(runs, mode):
     n = run.plan.depths[-1]
     rows.append(Row("qmodel", f"response variance, n={n}", float(w[-1] ** 2), float(2 * w[-1] * we[-1]), float(n),
                     "E4: binomial walk, variance n", valid=ok, reason=why, scene="qmodel_response"))
+    return rows, data
+
+
+# ---- q-model on the mean-field tree (docs/physics.md section 2.5)
+
+MEAN_FIELD_DIMS = dims_table({("depth",): "depth v2 v2_se v2_exact beta_tree beta_tree_se beta_lattice "
+                                          "beta_lattice_se",
+                              ("local",): "v_local",
+                              ("depth", "local"): "local_tree local_tree_se local_lattice local_lattice_se"})
+MOMENT_ORDER = 1020  # the exact moments of the tree's limit law used for its exponent
+FLAT_RATIO = 2.0     # E3's row needs the tree's local exponent flat over a factor FLAT_RATIO in v
+
+
+def _scenes_mean_field(mode):
+    return [("tree", "qmodel_mean_field.toml", {}),
+            ("tree_lattice", "qmodel_mean_field.toml", {"model.mean_field": False, "ensemble.seed": 118})]
+
+
+def _tails(run):
+    """(fitted beta, its se, local exponents, their se) of a run: the estimators histogram stores,
+    by the jackknife over groups."""
+    h = _obs(run.plan, "histogram")
+    starts = h.tail_fits(merge_all(_groups(run.result, "histogram")))
+    b, be = jackknife(run.result, "histogram", lambda t: h.betas(t, starts))
+    loc, loce = jackknife(run.result, "histogram", h.local_exponents)
+    return b, be, loc, np.where(np.isfinite(loc), loce, np.nan)
+
+
+def e3_convergence(run):
+    """Whether the tree's local exponent has converged, in v and in depth, and where: (ok, index
+    of the largest v with a local exponent at the two deepest depths, why not). Converged means:
+    at the deepest depth every valid point from v_k / FLAT_RATIO to v_k (the largest such v)
+    agrees with the one at v_k within Z_AGREE jackknife s.e. of their difference, over a range
+    that does reach down to v_k / FLAT_RATIO (flat in v: a criterion that a few noisy points at
+    the end of the range cannot pass), and the point at v_k agrees with the next shallower
+    depth's within Z_AGREE s.e. of the difference (converged in depth)."""
+    h = _obs(run.plan, "histogram")
+    v = _section(run.sections, "histogram").quantities["v_local"].data
+    loc = jackknife(run.result, "histogram", h.local_exponents)[0]
+    both = np.flatnonzero(np.isfinite(loc[-1]) & np.isfinite(loc[-2]))
+    if both.size < 2:
+        return False, (both[-1] if both.size else None), "fewer than 2 local exponents in the tail range"
+    k = both[-1]
+    pts = both[v[both] >= v[k] / FLAT_RATIO * (1 - 1e-9)]
+    if v[k] / v[pts[0]] < FLAT_RATIO / (1.0 + tails.LOCAL_DLOGV * 2):
+        return False, k, (f"local exponents span only v = {v[pts[0]]:.2f} to {v[k]:.2f}, less than a factor "
+                          f"{FLAT_RATIO:g}")
+
+    def est(t):
+        loc = h.local_exponents(t)
+        return np.concatenate([loc[-1, pts] - loc[-1, k], [loc[-1, k] - loc[-2, k]]])
+
+    d, de = jackknife(run.result, "histogram", est)
+    flat = np.abs(d[:-1]) <= Z_AGREE * np.where(de[:-1] > 0, de[:-1], np.inf)   # the last point: 0 <= inf
+    deep = abs(d[-1]) <= Z_AGREE * de[-1]
+    why = []
+    if not flat.all():
+        j = pts[np.flatnonzero(~flat)[0]]
+        why.append(f"still changing with v: {loc[-1, j]:.3f} at v={v[j]:.2f}, {loc[-1, k]:.3f} at v={v[k]:.2f}")
+    if not deep:
+        why.append(f"still changing with depth at v={v[k]:.2f}: {loc[-2, k]:.3f} -> {loc[-1, k]:.3f}")
+    return not why, k, "; ".join(why)
+
+
+def _analyse_mean_field(runs, mode):
+    from .. import theory as T
+
+    tree, lat = runs["tree"], runs["tree_lattice"]
+    ok, why = _common_validity(tree)
+    ok_l, why_l = _common_validity(lat)
+    plan, q = tree.plan, tree.plan.scene.model.q
+    depths, n = plan.depths, plan.depths[-1]
+    h = _section(tree.sections, "histogram").quantities
+    v2, v2e = h["v2"].data, h["v2"].stderr
+    exact = plan.model.exact_v2(depths)
+    tag = f"q ~ U[{q.a:g}, {q.b:g}]"
+    rows = [Row("mean_field", f"tree <v^2>, {tag}, n={n}", float(v2[-1]), float(v2e[-1]), float(exact[-1]),
+                "exact mean-field recursion (2.5)", valid=ok, reason=why, scene="tree")]
+    bt, bte, lt, lte = _tails(tree)
+    bl, ble, ll, lle = _tails(lat)
+    hopt = _obs(plan, "histogram").h
+    win = f"[{hopt.tail_lo:g}, {hopt.tail_hi:g}]"
+    for name, b, be, r, sc in (("tree", bt, bte, ok, "tree"), ("lattice", bl, ble, ok_l, "tree_lattice")):
+        rows.append(Row("mean_field", f"{name} beta fitted on {win}, n={n}", float(b[-1]), float(be[-1]),
+                        role="measurement", valid=r, reason=why if sc == "tree" else why_l, scene=sc))
+    rows.append(Row("mean_field", f"lattice - tree, beta fitted on {win}, n={n}", float(bl[-1] - bt[-1]),
+                    float(math.hypot(ble[-1], bte[-1])), role="measurement", valid=ok and ok_l,
+                    reason=why or why_l))
+    v = h["v_local"].data
+    common = np.flatnonzero(np.isfinite(lt[-1]) & np.isfinite(ll[-1]))
+    if common.size:
+        k = common[-1]
+        rows.append(Row("mean_field", f"lattice - tree, local exponent at v={v[k]:.2f}, n={n}",
+                        float(ll[-1, k] - lt[-1, k]), float(math.hypot(lle[-1, k], lte[-1, k])), role="measurement",
+                        valid=ok and ok_l, reason=why or why_l))
+    conv, k, note = e3_convergence(tree)
+    qM = max(q.b, 1.0 - q.a)
+    symmetric = q.kind == "uniform" and abs(q.a + q.b - 1.0) < 1e-12 and qM < 1.0
+    if k is not None:
+        reason = why or ("" if symmetric else "E3 is for q ~ U[1 - q_M, q_M], q_M < 1") or (
+            "" if conv else f"not converged: {note}")
+        rows.append(Row("mean_field", f"tree local exponent at v={v[k]:.2f}, n={n}", float(lt[-1, k]),
+                        float(lte[-1, k]), float(T.qmodel_beta(qM)) if symmetric else math.nan,
+                        "E3: log 2 / log(2 q_M) (asymptotic)", valid=ok and symmetric and conv, reason=reason,
+                        scene="tree"))
+    if symmetric:       # the tree's limit law: the exponent its exact moments grow with (2.5)
+        lm = T.mean_field_log_moments(MOMENT_ORDER, 1.0 - qM, qM)
+        b_hi, b_lo = T.moment_beta(lm, MOMENT_ORDER - 20), T.moment_beta(lm, (MOMENT_ORDER - 20) // 2)
+        rows.append(Row("mean_field", f"tree limit law: beta from the moments' growth at order {MOMENT_ORDER - 20}",
+                        float(b_hi), abs(b_hi - b_lo), float(T.qmodel_beta(qM)),
+                        "E3 (se: the change from half the order)", scene="tree"))
+    data = {"depth": np.asarray(depths), "v2": v2, "v2_se": v2e, "v2_exact": exact, "beta_tree": bt,
+            "beta_tree_se": bte, "beta_lattice": bl, "beta_lattice_se": ble, "v_local": v, "local_tree": lt,
+            "local_tree_se": lte, "local_lattice": ll, "local_lattice_se": lle}
     return rows, data
 
 

@@ -82,7 +82,13 @@ from .grid import (  # noqa: F401
     e10_window,
     leapfrog_kick_response,
 )
-from .meanfield import mean_field_share2, mean_field_v2, mean_field_v2_limit  # noqa: F401
+from .meanfield import (  # noqa: F401
+    mean_field_log_moments,
+    mean_field_share2,
+    mean_field_v2,
+    mean_field_v2_limit,
+    moment_beta,
+)
 from .pile import (  # noqa: F401
     LIMITERS,
     base_load,

@@ -42,3 +42,34 @@ def mean_field_v2_limit(q_mean=0.5, q_var=1.0 / 12.0):
     1 / (1 - 4 q_var) at q_mean = 1/2 (3/2 for uniform q, as E1); inf where 2 <s^2> >= 1."""
     a = 2.0 * mean_field_share2(q_mean, q_var)
     return 0.5 / (1.0 - a) if a < 1.0 else np.inf
+
+
+def mean_field_log_moments(k_max, q_lo, q_hi):
+    """log E[V^k], k = 0 .. k_max, of the deep limit law of v = w/<w> on the infinite tree under
+    gravity, for q+ ~ U[q_lo, q_hi] with q_lo + q_hi = 1 (so each share s, q+ or 1 - q+, is
+    U[q_lo, q_hi] too). Gravity and the top load drop out of the limit, which is the fixed point
+    of V = s1 V1 + s2 V2 (V1, V2, s1, s2 independent, E[V] = 1), so
+        m_k (1 - 2 E[s^k]) = sum_{j=1}^{k-1} C(k, j) E[s^j] E[s^(k-j)] m_j m_(k-j),
+    summed in logs (the moments grow like k^(k/beta))."""
+    from scipy.special import gammaln, logsumexp
+
+    if abs(q_lo + q_hi - 1.0) > 1e-12 or not 0.0 <= q_lo < q_hi <= 1.0:
+        raise ValueError(f"needs q+ ~ U[1 - q_M, q_M], got U[{q_lo!r}, {q_hi!r}]")
+    j = np.arange(k_max + 1, dtype=np.float64)
+    log_es = (np.log(q_hi) * (j + 1) + np.log1p(-(q_lo / q_hi) ** (j + 1)) if q_lo > 0 else np.log(q_hi) * (j + 1)) \
+        - np.log((j + 1) * (q_hi - q_lo))
+    lm = np.zeros(k_max + 1)
+    for k in range(2, k_max + 1):
+        i = np.arange(1, k)
+        terms = gammaln(k + 1) - gammaln(i + 1) - gammaln(k - i + 1) + log_es[i] + log_es[k - i] + lm[i] + lm[k - i]
+        lm[k] = logsumexp(terms) - np.log1p(-2.0 * np.exp(log_es[k]))
+    return lm
+
+
+def moment_beta(log_m, k):
+    """The tail exponent beta implied by the growth of the moments around order k: a fit of
+    log m_j = (j / beta) log j + c j + d log j + e over j = k - 20 .. k + 20 (log P ~ -a v^beta
+    makes log m_j = (j / beta) log j + O(j))."""
+    js = np.arange(k - 20, k + 21, dtype=np.float64)
+    A = np.stack([js * np.log(js), js, np.log(js), np.ones_like(js)], axis=1)
+    return 1.0 / np.linalg.lstsq(A, log_m[k - 20:k + 21], rcond=None)[0][0]
