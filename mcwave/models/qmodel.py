@@ -253,12 +253,13 @@ class QModel(Model):
         self.q_lo, self.q_hi = (q.a, q.a) if q.kind == "fixed" else (q.a, q.b)
         self.medium = Medium(self.medium_key, float(self.q_lo), float(self.q_hi))
         self.mean_field = self.spec.mean_field
-        if self.mean_field:
-            self.medium = MeanFieldMedium(self.medium, rng.stream_key(scene.ensemble.seed, rng.STREAM_TREE))
+        if self.mean_field:     # `medium` stays the lattice's record (the q draws); the tree's adds its key
+            self.tree_medium = MeanFieldMedium(self.medium, rng.stream_key(scene.ensemble.seed, rng.STREAM_TREE))
 
     def advance(self, state, gravity, rid0, n_from, n_to):
-        kernel = advance_mean_field if self.mean_field else advance
-        kernel(state, np.asarray(gravity, dtype=np.float64), self.medium, rid0, n_from, n_to)
+        if not self.mean_field:
+            return super().advance(state, gravity, rid0, n_from, n_to)
+        advance_mean_field(state, np.asarray(gravity, dtype=np.float64), self.tree_medium, rid0, n_from, n_to)
 
     SPATIAL = ("response", "correlation")    # observables that need positions, which a tree has not
 
