@@ -9,7 +9,11 @@ counts plus one (for an empty bin, the Poisson bound ~1 / (samples x bin width))
 
 <v^2> is the mean over sites and realisations of v^2, from the field itself (not the
 bins, so nothing outside the range is lost): the quantity the exact q-model recursion
-(theory.qmodel_two_point) and the limit law E1 (3/2) are written in."""
+(theory.qmodel_two_point) and the limit law E1 (3/2) are written in.
+
+beta_local is the local exponent d log(-log S) / d log v of the survival function S(v), exact at
+the bin edges from the raw counts (tails.local_exponent; docs/physics.md section 2.5): flat in v
+where the tail has converged to log S ~ -a v^beta."""
 import math
 from dataclasses import dataclass
 
@@ -134,7 +138,9 @@ class Histogram(Observable):
         v_local = tails.local_exponent(counts[0], self.edges, grid)[0] if grid.size > 1 else np.zeros(0)
         if grid.size > 1:
             b_loc, b_loc_err = jackknife_groups(blocks, self.local_exponents)
-            b_loc_err = np.where(np.isfinite(b_loc), b_loc_err, np.nan)
+            # too few counts in the full run, or (with groups to compare) in a jackknife replicate
+            refused = ~np.isfinite(b_loc) | ((len(blocks) > 1) & ~np.isfinite(b_loc_err))
+            b_loc, b_loc_err = np.where(refused, np.nan, b_loc), np.where(refused, np.nan, b_loc_err)
         else:
             b_loc = b_loc_err = np.zeros((len(self.depths), 0))
         d, se = ("depth",), "standard error over realisations"
@@ -160,8 +166,8 @@ class Histogram(Observable):
                                 f"{tails.LOCAL_DLOGV:g})", dims=("local",)),
             "beta_local": Quantity(b_loc, "1", "local tail exponent d log(-log S) / d log v of the survival function "
                                    f"S(v) = P(w/<w> >= v); nan where fewer than {tails.MIN_LOCAL_COUNT} samples lie "
-                                   "at or above the upper point", b_loc_err, n, "jackknife over groups",
-                                   ("depth", "local")),
+                                   "at or above the upper point (in the full run or a jackknife replicate)", b_loc_err,
+                                   n, "jackknife over groups", ("depth", "local")),
         }
         pre = f" of P/v^{self.h.prefactor:g}" if self.h.prefactor else ""
         rows = [Row(f"tail exponent beta n={self.depths[-1]}", beta[-1], beta_err[-1],
