@@ -299,15 +299,17 @@ def test_quick_suite_under_mpirun_agrees(tmp_path):
 
 
 def test_end_to_end_mean_field(tmp_path):
-    """The mean-field check: the exact tree <v^2> agrees, the moments' exponent agrees with E3,
+    """The mean-field check: the exact tree <v^2> agrees, the moments' exponent agrees with E3, the
+    depth-extrapolated local exponents agree with the deep limit law's,
     the simulated local exponent is refused as not converged (it still falls with v), and the
     lattice and the tree are set side by side in the same window as measurements."""
     code, out = _run_check(tmp_path, "mean_field", 1 / 2)
     rows = {r["quantity"]: r for r in C.read_table(out)}
     (v2,) = [r for q, r in rows.items() if q.startswith("tree <v^2>")]
     (mom,) = [r for q, r in rows.items() if q.startswith("tree limit law")]
-    (loc,) = [r for q, r in rows.items() if q.startswith("tree local exponent")]
-    assert v2["verdict"] == C.AGREES and mom["verdict"] == C.AGREES, (v2, mom)
+    (loc,) = [r for q, r in rows.items() if q.startswith("tree local exponent at")]
+    (law,) = [r for q, r in rows.items() if q.startswith("tree local exponent, 1/n-extrapolated")]
+    assert v2["verdict"] == C.AGREES and mom["verdict"] == C.AGREES and law["verdict"] == C.AGREES, (v2, mom, law)
     assert loc["verdict"] == C.OUTSIDE and "not converged" in loc["reason"], loc
     assert sum(r["verdict"] == C.MEASURED for r in rows.values()) == 4
     with h5py.File(out) as f:

@@ -128,3 +128,16 @@ def test_limit_law_moments_give_E3(q_M):
     e3 = float(theory.qmodel_beta(q_M))
     b = [theory.moment_beta(lm, k) for k in (300, 1500)]
     assert abs(b[1] - e3) < 1e-4 * e3 and abs(b[1] - e3) < abs(b[0] - e3)
+
+
+@pytest.mark.parametrize("q_M", [0.8, 0.65])
+def test_limit_density_has_the_exact_moments(q_M):
+    """The numerical fixed point of V = s1 V1 + s2 V2 has the exact moments m_1 .. m_4 of the
+    moment recursion to 1e-4 (so its survival function, and the local exponents drawn from it,
+    can serve as the tree's deep limit)."""
+    v, f = theory.mean_field_limit_density(1 - q_M, q_M)
+    h = v[1] - v[0]
+    m = np.array([(f * v**k).sum() * h for k in range(5)])
+    np.testing.assert_allclose(m, np.exp(theory.mean_field_log_moments(4, 1 - q_M, q_M)), rtol=1e-4)
+    S = theory.mean_field_limit_survival(np.array([0.0, 1.0, 3.0]), 1 - q_M, q_M)
+    assert S[0] == pytest.approx(1.0, abs=1e-3) and 1 > S[1] > S[2] > 0

@@ -331,7 +331,7 @@ def _analyse_qmodel(runs, mode):
 
 MEAN_FIELD_DIMS = dims_table({("depth",): "depth v2 v2_se v2_exact beta_tree beta_tree_se beta_lattice "
                                           "beta_lattice_se",
-                              ("local",): "v_local",
+                              ("local",): "v_local local_limit",
                               ("depth", "local"): "local_tree local_tree_se local_lattice local_lattice_se"})
 MOMENT_ORDER = 1020  # the exact moments of the tree's limit law used for its exponent
 FLAT_RATIO = 2.0     # E3's row needs the tree's local exponent flat over a factor FLAT_RATIO in v
@@ -388,6 +388,48 @@ def e3_convergence(run):
     return not why, k, "; ".join(why)
 
 
+def limit_law_local_exponents(obs, q_M):
+    """The local exponents of the tree's deep limit law (theory.mean_field_limit_survival) on the
+    histogram's grid, through the estimator's own differences (tails.local_exponent)."""
+    from .. import theory as T
+
+    grid = tails.local_grid(obs.edges, obs.h.tail_lo)
+    v = obs.edges[grid]
+    S = T.mean_field_limit_survival(v, 1.0 - q_M, q_M)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.diff(np.log(-np.log(S))) / np.diff(np.log(v))
+
+
+def _limit_law_row(run, q_M, ok, why):
+    """The tree's local exponents, extrapolated in depth as b + A/n + B/n^2 (R = 2 b(n) - b(n/2),
+    residual (R(n/2) - R(n))/3 from n/4), against the deep limit law's on the same grid: max |z|
+    over the points with a residual <= TRUNCATION_FRACTION x their error (look-elsewhere z)."""
+    obs = _obs(run.plan, "histogram")
+
+    def est(t):
+        loc = obs.local_exponents(t)
+        r_hi, r_lo = 2 * loc[-1] - loc[-2], 2 * loc[-2] - loc[-3]
+        return {"R": r_hi, "residual": (r_lo - r_hi) / 3.0}
+
+    val, err = jackknife(run.result, "histogram", est)
+    pred = limit_law_local_exponents(obs, q_M)
+    se = err["R"]
+    use = np.isfinite(val["R"]) & (se > 0) & (np.abs(val["residual"]) <= TRUNCATION_FRACTION * se)
+    n_total = int(np.isfinite(val["R"]).sum())
+    v = _section(run.sections, "histogram").quantities["v_local"].data
+    label = f"tree local exponent, 1/n-extrapolated, against the limit law: max |z| over {int(use.sum())} of " \
+            f"{n_total} points"
+    if use.sum() < 2:
+        return Row("mean_field", label, math.nan, math.nan, 0.0, "deep limit law (2.5), look-elsewhere z",
+                   valid=False, reason=why or "fewer than 2 points with a small enough extrapolation residual",
+                   scene="tree")
+    zs = (val["R"][use] - pred[use]) / se[use]
+    zmax = float(np.max(np.abs(zs)))
+    return Row("mean_field", label + f" (v={v[use][0]:.2f}-{v[use][-1]:.2f})", zmax, math.nan, 0.0,
+               "deep limit law (2.5), look-elsewhere z", z=look_elsewhere_z(zmax, zs.size), valid=ok, reason=why,
+               scene="tree")
+
+
 def _analyse_mean_field(runs, mode):
     from .. import theory as T
 
@@ -429,13 +471,19 @@ def _analyse_mean_field(runs, mode):
                         float(lte[-1, k]), float(T.qmodel_beta(qM)) if symmetric else math.nan,
                         "E3: log 2 / log(2 q_M) (asymptotic)", valid=ok and symmetric and conv, reason=reason,
                         scene="tree"))
+    if symmetric and len(depths) >= 3 and depths[-1] == 2 * depths[-2] == 4 * depths[-3]:
+        rows.append(_limit_law_row(tree, qM, ok, why))
     if symmetric:       # the tree's limit law: the exponent its exact moments grow with (2.5)
         lm = T.mean_field_log_moments(MOMENT_ORDER, 1.0 - qM, qM)
         b_hi, b_lo = T.moment_beta(lm, MOMENT_ORDER - 20), T.moment_beta(lm, (MOMENT_ORDER - 20) // 2)
         rows.append(Row("mean_field", f"tree limit law: beta from the moments' growth at order {MOMENT_ORDER - 20}",
                         float(b_hi), abs(b_hi - b_lo), float(T.qmodel_beta(qM)),
                         "E3 (se: the change from half the order)", scene="tree"))
-    data = {"depth": np.asarray(depths), "v2": v2, "v2_se": v2e, "v2_exact": exact, "beta_tree": bt,
+    if symmetric:
+        data_local = {"local_limit": limit_law_local_exponents(_obs(plan, "histogram"), qM)}
+    else:
+        data_local = {"local_limit": np.full(v.shape, np.nan)}
+    data = {**data_local, "depth": np.asarray(depths), "v2": v2, "v2_se": v2e, "v2_exact": exact, "beta_tree": bt,
             "beta_tree_se": bte, "beta_lattice": bl, "beta_lattice_se": ble, "v_local": v, "local_tree": lt,
             "local_tree_se": lte, "local_lattice": ll, "local_lattice_se": lle}
     return rows, data

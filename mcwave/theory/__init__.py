@@ -83,6 +83,8 @@ from .grid import (  # noqa: F401
     leapfrog_kick_response,
 )
 from .meanfield import (  # noqa: F401
+    mean_field_limit_density,
+    mean_field_limit_survival,
     mean_field_log_moments,
     mean_field_share2,
     mean_field_v2,

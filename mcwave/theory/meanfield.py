@@ -73,3 +73,39 @@ def moment_beta(log_m, k):
     js = np.arange(k - 20, k + 21, dtype=np.float64)
     A = np.stack([js * np.log(js), js, np.log(js), np.ones_like(js)], axis=1)
     return 1.0 / np.linalg.lstsq(A, log_m[k - 20:k + 21], rcond=None)[0][0]
+
+
+def mean_field_limit_density(q_lo, q_hi, h=0.004, v_max=14.0, iterations=80, nodes=200):
+    """The density of the tree's deep limit law on the grid v = 0, h, 2h, .. <= v_max, by
+    iterating V <- s1 V1 + s2 V2 from E1's 4 v e^-2v: the density of s V (s ~ U[q_lo, q_hi],
+    the share of q+ ~ U[q_lo, q_hi] with q_lo + q_hi = 1) by Gauss-Legendre quadrature over s
+    with log-linear interpolation, then its self-convolution summed directly (positive terms,
+    so the far tail keeps its relative accuracy). The map contracts every mode but the scale
+    (E[s1 + s2] = 1), so the result is rescaled to mean 1 at the end. Discretisation errors are
+    O(h^2) (theory.mean_field_log_moments gives the exact moments to compare). Needs q_lo >= 0.05:
+    nearer 0 the quadrature of f(v/s)/s over s is poor (at q_lo = 0 the law is E1's). Returns (v, f)."""
+    from numpy.polynomial.legendre import leggauss
+
+    if abs(q_lo + q_hi - 1.0) > 1e-12 or not 0.05 <= q_lo < q_hi <= 0.95:
+        raise ValueError(f"needs q+ ~ U[1 - q_M, q_M] with 0.05 <= 1 - q_M, got U[{q_lo!r}, {q_hi!r}]")
+    v = np.arange(int(round(v_max / h)) + 1) * h
+    f = 4.0 * v * np.exp(-2.0 * v)
+    x, w = leggauss(nodes)
+    s, w = 0.5 * (q_hi - q_lo) * x + 0.5 * (q_lo + q_hi), 0.5 * w
+    for _ in range(iterations):
+        logf = np.log(np.maximum(f, 1e-300))
+        g = np.zeros_like(v)
+        for sj, wj in zip(s, w):
+            g += wj * np.exp(np.interp(v / sj, v, logf, right=-690.0)) / sj
+        f = np.convolve(g, g)[:v.size] * h
+        f /= f.sum() * h
+    mean = (f * v).sum() * h
+    return v, np.exp(np.interp(v * mean, v, np.log(np.maximum(f, 1e-300)), right=-690.0)) * mean
+
+
+def mean_field_limit_survival(points, q_lo, q_hi, **kw):
+    """S(v) = P(V >= v) of the tree's deep limit law at `points` (mean_field_limit_density)."""
+    v, f = mean_field_limit_density(q_lo, q_hi, **kw)
+    h = v[1] - v[0]
+    S = np.cumsum((f * h)[::-1])[::-1] - 0.5 * f * h           # trapezoid from v to the grid's end
+    return np.exp(np.interp(points, v, np.log(np.maximum(S, 1e-300))))
