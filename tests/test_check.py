@@ -331,3 +331,22 @@ def test_beta_extrapolated_is_refused_without_depths_j_4j_16j(tmp_path):
     assert hist.extrapolation_depths() is None
     b, se, res, note = hist.beta_extrapolated(None, None)
     assert math.isnan(b) and math.isnan(se) and note.startswith("REFUSED: needs depths j, 4j, 16j")
+
+
+def test_end_to_end_mean_field(tmp_path):
+    """The mean-field check: the exact tree <v^2> agrees, the moments' exponent agrees with E3, the
+    depth-extrapolated local exponents agree with the deep limit law's,
+    the simulated local exponent is refused as not converged (it still falls with v), and the
+    lattice and the tree are set side by side in the same window as measurements."""
+    code, out = _run_check(tmp_path, "mean_field", 1 / 2)
+    rows = {r["quantity"]: r for r in C.read_table(out)}
+    (v2,) = [r for q, r in rows.items() if q.startswith("tree <v^2>")]
+    (mom,) = [r for q, r in rows.items() if q.startswith("tree limit law")]
+    (loc,) = [r for q, r in rows.items() if q.startswith("tree local exponent at")]
+    (law,) = [r for q, r in rows.items() if q.startswith("tree local exponent, 1/n-extrapolated")]
+    assert v2["verdict"] == C.AGREES and mom["verdict"] == C.AGREES and law["verdict"] == C.AGREES, (v2, mom, law)
+    assert loc["verdict"] == C.OUTSIDE and "not converged" in loc["reason"], loc
+    assert sum(r["verdict"] == C.MEASURED for r in rows.values()) == 4
+    with h5py.File(out) as f:
+        d = f["checks/mean_field"]
+        assert d["local_tree"].shape == d["local_lattice"].shape == (3, d["v_local"].shape[0])

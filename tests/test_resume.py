@@ -19,6 +19,12 @@ SLOW_SCENE = scene_text('kind = "threeleg"\np = {dist = "uniform", lo = 0.0, hi 
                         ensemble="realisations = 24000\nblock = 500\nbatch = 50\nseed = 4",
                         output="out.h5", extra="")
 
+MEAN_FIELD_SCENE = scene_text('kind = "qmodel"\nq = {dist = "uniform", lo = 0.2, hi = 0.8}\nmean_field = true',
+                              lattice="width = 256\ndepth = 200", load="gravity = 1.0",
+                              observables="depths = [100, 200]\nnegative = true\nhistogram = true",
+                              ensemble="realisations = 4000\nblock = 100\nbatch = 20\nseed = 5",
+                              output="out.h5", extra="")
+
 
 def reference_file(tmp_path, text=SLOW_SCENE):
     d = tmp_path / "reference"
@@ -165,7 +171,8 @@ CORRELATION_SCENE = scene_text('kind = "threeleg"\np = {dist = "uniform", lo = 0
                                output="out.h5")
 
 
-@pytest.mark.parametrize("text", [SLOW_SCENE, CORRELATION_SCENE], ids=["threeleg", "correlation"])
+@pytest.mark.parametrize("text", [SLOW_SCENE, CORRELATION_SCENE, MEAN_FIELD_SCENE],
+                         ids=["threeleg", "correlation", "qmodel_mean_field"])
 def test_max_time_then_resume(tmp_path, text):
     ref = reference_file(tmp_path, text)
     d = tmp_path / "maxtime"

@@ -79,6 +79,7 @@ from .core import (  # noqa: F401
 )
 from .lattice import (  # noqa: F401
     CORRELATION_DIMS,
+    MEAN_FIELD_DIMS,
     MIN_BIN_COUNT,
     MIN_BINS,
     NEGATIVE_DIMS,
@@ -86,12 +87,14 @@ from .lattice import (  # noqa: F401
     TAILS_DIMS,
     THREELEG_DIMS,
     _analyse_correlation,
+    _analyse_mean_field,
     _analyse_negative,
     _analyse_qmodel,
     _analyse_tails,
     _analyse_threeleg,
     _binned_E1,
     _scenes_correlation,
+    _scenes_mean_field,
     _scenes_negative,
     _scenes_qmodel,
     _scenes_tails,
@@ -133,6 +136,8 @@ SUITE = [
           QMODEL_DIMS),
     Check("tails", "three-leg stress-histogram tails against disorder: beta extrapolated in depth (no theory)",
           _scenes_tails, _analyse_tails, TAILS_DIMS, ("p_M",)),
+    Check("mean_field", "q-model on the mean-field tree: exact <v^2>, tail exponents of tree and lattice, E3",
+          _scenes_mean_field, _analyse_mean_field, MEAN_FIELD_DIMS),
     Check("negative", "negative-force frequency against disorder (no theory)", _scenes_negative, _analyse_negative,
           NEGATIVE_DIMS, ("p_M",)),
 ]

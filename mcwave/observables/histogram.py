@@ -9,7 +9,11 @@ counts plus one (for an empty bin, the Poisson bound ~1 / (samples x bin width))
 
 <v^2> is the mean over sites and realisations of v^2, from the field itself (not the
 bins, so nothing outside the range is lost): the quantity the exact q-model recursion
-(theory.qmodel_two_point) and the limit law E1 (3/2) are written in."""
+(theory.qmodel_two_point) and the limit law E1 (3/2) are written in.
+
+beta_local is the local exponent d log(-log S) / d log v of the survival function S(v), exact at
+the bin edges from the raw counts (tails.local_exponent; docs/physics.md section 2.5): flat in v
+where the tail has converged to log S ~ -a v^beta."""
 import math
 from dataclasses import dataclass
 
@@ -73,7 +77,7 @@ class Histogram(Observable):
         self.width = (self.h.hi - self.h.lo) / self.h.bins
         self.mean_stress = np.array([self.model.mean_body_stress(n) for n in self.depths])
 
-    estimates = ("P", "below", "above", "v2", "beta")
+    estimates = ("P", "below", "above", "v2", "beta", "beta_local")
     tally_dims = {"P": ("slot",), "counts": ("slot",), "v2": ("scalar",)}
 
     def tally_bytes(self):
@@ -144,6 +148,13 @@ class Histogram(Observable):
                     f"{TRUNCATION_FRACTION:g} x the error {se:.2g}: the j^-1/2 approach has not set in")
         return b, se, res, ""
 
+    def local_exponents(self, tally):
+        """(depth, point): the local exponent d log(-log S) / d log v of the survival function
+        (tails.local_exponent) on the grid tails.local_grid(edges, tail_lo)."""
+        grid = tails.local_grid(self.edges, self.h.tail_lo)
+        return np.stack([tails.local_exponent(tally[key("counts", di)].counts, self.edges, grid)[1]
+                         for di in range(len(self.depths))])
+
     def finalize(self, total, blocks):
         n, mean, err = self.moments(total, "P")
         counts = np.stack([total[key("counts", di)].counts for di in range(len(self.depths))])
@@ -155,6 +166,15 @@ class Histogram(Observable):
         starts = self.tail_fits(total)      # every jackknife replicate starts from the full fit
         beta, beta_err = jackknife_groups(blocks, lambda t: self.betas(t, starts))
         b_inf, b_inf_err, b_res, b_note = self.beta_extrapolated(total, blocks)
+        grid = tails.local_grid(self.edges, self.h.tail_lo)
+        v_local = tails.local_exponent(counts[0], self.edges, grid)[0] if grid.size > 1 else np.zeros(0)
+        if grid.size > 1:
+            b_loc, b_loc_err = jackknife_groups(blocks, self.local_exponents)
+            # too few counts in the full run, or (with groups to compare) in a jackknife replicate
+            refused = ~np.isfinite(b_loc) | ((len(blocks) > 1) & ~np.isfinite(b_loc_err))
+            b_loc, b_loc_err = np.where(refused, np.nan, b_loc), np.where(refused, np.nan, b_loc_err)
+        else:
+            b_loc = b_loc_err = np.zeros((len(self.depths), 0))
         d, se = ("depth",), "standard error over realisations"
         q = {
             "depth": self.depth_quantity(),
@@ -173,12 +193,20 @@ class Histogram(Observable):
                            se, d),
             "beta": Quantity(beta, "1", "tail exponent of log(P(v) / v^prefactor) ~ -a v^beta fitted on the tail range",
                              beta_err, n, "jackknife over groups", d),
+            "v_local": Quantity(v_local, "1", "where beta_local is taken: geometric mean of two successive points "
+                                "of its grid (bin edges >= the tail range's start, log-spaced by at least "
+                                f"{tails.LOCAL_DLOGV:g})", dims=("local",)),
+            "beta_local": Quantity(b_loc, "1", "local tail exponent d log(-log S) / d log v of the survival function "
+                                   f"S(v) = P(w/<w> >= v); nan where fewer than {tails.MIN_LOCAL_COUNT} samples lie "
+                                   "at or above the upper point (in the full run or a jackknife replicate)", b_loc_err,
+                                   n, "jackknife over groups", ("depth", "local")),
         }
         pre = f" of P/v^{self.h.prefactor:g}" if self.h.prefactor else ""
         rows = [Row(f"tail exponent beta n={self.depths[-1]}", beta[-1], beta_err[-1],
                     note=f"fit{pre} on v in [{self.h.tail_lo:g}, {self.h.tail_hi:g}]")]
         attrs = {"channel": "body", "tail_range": [self.h.tail_lo, self.h.tail_hi], "tail_prefactor": self.h.prefactor,
-                 "min_tail_count": tails.MIN_TAIL_COUNT}
+                 "min_tail_count": tails.MIN_TAIL_COUNT, "min_local_count": tails.MIN_LOCAL_COUNT,
+                 "local_dlogv": tails.LOCAL_DLOGV}
         if self.extrapolation_depths() is not None:
             j = self.depths[self.extrapolation_depths()[0]]
             q["beta_extrapolated"] = Quantity(b_inf, "1", f"beta extrapolated to infinite depth from depths {j}, "

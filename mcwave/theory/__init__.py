@@ -82,6 +82,15 @@ from .grid import (  # noqa: F401
     e10_window,
     leapfrog_kick_response,
 )
+from .meanfield import (  # noqa: F401
+    mean_field_limit_density,
+    mean_field_limit_survival,
+    mean_field_log_moments,
+    mean_field_share2,
+    mean_field_v2,
+    mean_field_v2_limit,
+    moment_beta,
+)
 from .pile import (  # noqa: F401
     LIMITERS,
     base_load,
