@@ -75,7 +75,9 @@ dist = st.one_of(st.fixed_dictionaries({"dist": st.sampled_from(["uniform", "fix
                                         "lo": unit, "hi": unit}),
                  st.fixed_dictionaries({"dist": st.just("fixed"), "value": unit}), junk)
 model = st.one_of(
-    st.fixed_dictionaries({"kind": st.just("threeleg")}, optional={"p": dist, "tan_psi": unit}),
+    st.fixed_dictionaries({"kind": st.just("threeleg")},
+                          optional={"p": dist, "tan_psi": unit,
+                                    "rearrange": st.one_of(st.sampled_from(["none", "drop_tensile"]), junk)}),
     st.fixed_dictionaries({"kind": st.just("qmodel")}, optional={"q": dist}),
     st.fixed_dictionaries({"kind": st.just("wave")},
                           optional={"courant": unit, "c0": unit, "noise": st.one_of(
@@ -87,7 +89,8 @@ valid_model = st.one_of(
     st.fixed_dictionaries({"kind": st.just("threeleg")},
                           optional={"p": st.tuples(unit_interval, unit_interval).map(
                               lambda t: {"dist": "uniform", "lo": min(t), "hi": max(t)}),
-                              "tan_psi": st.floats(0.2, 3.0)}),
+                              "tan_psi": st.floats(0.2, 3.0),
+                              "rearrange": st.sampled_from(["none", "drop_tensile"])}),
     st.fixed_dictionaries({"kind": st.just("qmodel")},
                           optional={"q": st.tuples(unit_interval, unit_interval).map(
                               lambda t: {"dist": "uniform", "lo": min(t), "hi": max(t)})}),

@@ -48,7 +48,11 @@ def run_on(tmp_path, text, nps):
     return files
 
 
-@pytest.mark.parametrize("text", [THREELEG, QMODEL, WAVE], ids=["threeleg", "qmodel", "wave"])
+THREELEG_DROP = THREELEG.replace('hi = 1.0}\n', 'hi = 1.0}\nrearrange = "drop_tensile"\n', 1)
+
+
+@pytest.mark.parametrize("text", [THREELEG, THREELEG_DROP, QMODEL, WAVE],
+                         ids=["threeleg", "threeleg-drop_tensile", "qmodel", "wave"])
 def test_rank_invariance(tmp_path, text):
     """n = 1, 2, 3 ranks (uneven last rounds) give identical datasets, bit for bit, for
     every model with every observable and all three load channels."""

@@ -156,11 +156,13 @@ def test_sigterm_stops_cleanly_with_a_checkpoint(tmp_path, to):
     assert_files_identical(ref, d / "out.h5")
 
 
-def test_max_time_then_resume(tmp_path):
-    ref = reference_file(tmp_path)
+@pytest.mark.parametrize("rule", ["none", "drop_tensile"])
+def test_max_time_then_resume(tmp_path, rule):
+    text = SLOW_SCENE.replace('hi = 1.0}\n', f'hi = 1.0}}\nrearrange = "{rule}"\n', 1)
+    ref = reference_file(tmp_path, text)
     d = tmp_path / "maxtime"
     d.mkdir()
-    (d / "scene.toml").write_text(SLOW_SCENE)
+    (d / "scene.toml").write_text(text)
     r = mcwave(["run", "--quiet", "--max-time", "0.5", "scene.toml"], cwd=d, np_=2)
     assert r.returncode == 3 and "max_time" in r.stderr
     assert status(d / "out.h5")[0] == "partial"

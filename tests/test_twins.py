@@ -57,7 +57,8 @@ def region(L):
 
 
 def threeleg_args(rs, L, B, p, n_from, n_to, K=2):
-    state = (rs.random((K, L, B)), rs.normal(0.0, 0.3, (K, L, B)), nan(max(L, 5), B), nan(5, B))
+    """p: (p_lo, p_hi) or (p_lo, p_hi, rule), rule an index of threeleg.REARRANGE."""
+    state = (rs.random((K, L, B)), rs.normal(0.0, 0.3, (K, L, B)), nan(max(L, 5), B), nan(8 if p[2:] else 5, B))
     return state, np.array([0.7, 0.0])[:K], threeleg.Medium(MEDIUM, *p), int(rs.integers(1000)), n_from, n_to
 
 
@@ -139,6 +140,22 @@ PAIRS = {
     "threeleg.advance, fixed p, from layer 5": Pair(
         threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, L, B, (0.4, 0.4), 5, 19),
         outputs=state(0, 1, 2)),
+    "threeleg._legs_dropped": Pair(threeleg._legs_dropped, T.dropped_legs,
+                                   lambda rs, L, B: (stress(rs, L * B), stress(rs, L * B), rs.random(L * B)),
+                                   scalar=True),
+    "threeleg.advance, drop_tensile, random p": Pair(
+        threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, L, B, (0.0, 1.0, 1), 0, 23),
+        outputs=state(0, 1, 2)),
+    "threeleg.advance, drop_tensile, random p, one channel, widths 1 to 4": Pair(
+        threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, 1 + L % 4, B, (0.2, 0.9, 1), 3, 11, K=1),
+        outputs=state(0, 1)),
+    "threeleg.advance, drop_tensile, fixed p, from layer 5": Pair(
+        threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, L, B, (0.4, 0.4, 1), 5, 19),
+        outputs=state(0, 1, 2)),
+    "threeleg.tensile_levels, drop_tensile": Pair(
+        threeleg.tensile_levels, T.tensile_levels,
+        lambda rs, L, B: (stress(rs, L, B), stress(rs, L, B), threeleg.Medium(MEDIUM, 0.0, 1.0, 1), 7, 30,
+                          *region(L), np.array([0.01, 0.3]))),
     "threeleg.tensile_levels, random p": Pair(
         threeleg.tensile_levels, T.tensile_levels,
         lambda rs, L, B: (stress(rs, L, B), stress(rs, L, B), threeleg.Medium(MEDIUM, 0.0, 1.0), 7, 30, *region(L),

@@ -176,6 +176,11 @@ class Model:
         expectation)."""
         return self.clean_spec() == self.spec
 
+    def mean_ray_speed(self, a, b):
+        """c_R from second moments on the window (a, b] of the baseline (physical units), which
+        is the disorder average's where mean_equals_baseline: c0 for a linear scheme."""
+        return self.c0
+
     def broadening_cells(self):
         """Extra growth per layer (cells^2) that disorder adds to the variance of a mean
         peak over the baseline's: a rough upper estimate, to predict which peaks resolve."""

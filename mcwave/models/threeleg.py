@@ -9,6 +9,12 @@ and the grain below receives Ft = w0 + p Ft(i) + R(i-1) + Lg(i+1), X = R(i-1) - 
 with p that of the *emitting* grain. Working with X instead of Fx makes the kernel
 independent of tan(psi): positions are x = i tan(psi) (layer spacing 1), so the bare
 ray speed is c0 = sqrt(1 - <p>) tan(psi) (E5, E6). A leg is tensile when R < 0 or Lg < 0.
+
+model.rearrange = "drop_tensile" (docs/physics.md section 3.6): a grain whose split would
+make a diagonal leg tensile drops that leg and re-solves its balance with the other two:
+Lg < 0 gives (R, Lg, M) = (X, 0, Ft - X), R < 0 gives (0, -X, Ft + X), M the middle leg
+(p Ft otherwise). The lattice is then nonlinear; its kernels (_layer_rearranged) draw p
+through _draw_p and leave the linear ones untouched.
 """
 import dataclasses
 import math
@@ -31,21 +37,27 @@ class ThreeLegSpec:
     kind: ClassVar[str] = "threeleg"
     tan_psi: float
     p: Dist
+    rearrange: str = "none"
+
+
+REARRANGE = ("none", "drop_tensile")    # model.rearrange; the kernels' Medium.rearrange is the index
 
 
 def parse_spec(t):
     """The [model] table of kind = "threeleg"."""
     return ThreeLegSpec(tan_psi=t.number("tan_psi", 1.0, lo=0.0, lo_open=True, hi=1e6),
-                        p=dist(t.sub("p", {"dist": "fixed", "value": 0.5}), 0.0, 1.0))
+                        p=dist(t.sub("p", {"dist": "fixed", "value": 0.5}), 0.0, 1.0),
+                        rearrange=t.string("rearrange", "none", choices=REARRANGE))
 
 
 class Medium(NamedTuple):
-    """The kernels' parameters: the medium's stream key and p ~ U[p_lo, p_hi] (fixed p_lo
-    when p_hi <= p_lo)."""
+    """The kernels' parameters: the medium's stream key, p ~ U[p_lo, p_hi] (fixed p_lo
+    when p_hi <= p_lo) and the rearrangement rule (index in REARRANGE; 0: none)."""
 
     key: np.uint64
     p_lo: float
     p_hi: float
+    rearrange: int = 0
 
 
 @njit(inline="always")
@@ -138,6 +150,51 @@ def _layer_random(F, X, kn, rid0, a, b, g, Pb, buf):
     _update_row(F[L - 1], X[L - 1], Pb[(L - 1) & 3], Rc, Lwrap, g)
 
 
+@njit(inline="always")
+def _legs_dropped(f, x, p):
+    """(R, Lg, M, rearranged) of one grain under drop_tensile (docs/physics.md section 3.6):
+    the linear split (the operations of _legs_row, M = p Ft) unless a diagonal leg would pull;
+    then that leg carries nothing and the other two hold the grain's X and Ft."""
+    a = (1.0 - p) * f
+    r = 0.5 * (a + x)
+    lg = 0.5 * (a - x)
+    if lg < 0.0 and r >= 0.0:
+        return x, 0.0, f - x, True
+    if r < 0.0 and lg >= 0.0:
+        return 0.0, -x, f + x, True
+    return r, lg, p * f, False
+
+
+@njit(inline="always")
+def _legs_row_dropped(F, X, p, R, Lg, M):
+    for b in range(F.shape[0]):
+        R[b], Lg[b], M[b], _ = _legs_dropped(F[b], X[b], p[b])
+
+
+@njit(inline="always")
+def _update_row_dropped(F, X, Mcur, Rprev, Lnext, g):
+    for b in range(F.shape[0]):
+        F[b] = g + Mcur[b] + Rprev[b] + Lnext[b]
+        X[b] = Rprev[b] - Lnext[b]
+
+
+@njit(cache=True)
+def _layer_rearranged(F, X, P, g, buf):
+    """_layer under drop_tensile: the middle leg M of each row is kept beside its R, since
+    it is no longer p Ft. buf: scratch of shape (8, B)."""
+    L = F.shape[0]
+    Rprev, Rcur, Rnext, Lnext, Lwrap = buf[0], buf[1], buf[2], buf[3], buf[4]
+    Mcur, Mnext, Mlast = buf[5], buf[6], buf[7]
+    _legs_row_dropped(F[L - 1], X[L - 1], P[L - 1], Rprev, Lnext, Mlast)
+    _legs_row_dropped(F[0], X[0], P[0], Rcur, Lwrap, Mcur)
+    for i in range(L - 1):
+        _legs_row_dropped(F[i + 1], X[i + 1], P[i + 1], Rnext, Lnext, Mnext)
+        _update_row_dropped(F[i], X[i], Mcur, Rprev, Lnext, g)
+        Rprev, Rcur, Rnext = Rcur, Rnext, Rprev
+        Mcur, Mnext = Mnext, Mcur
+    _update_row_dropped(F[L - 1], X[L - 1], Mlast, Rprev, Lwrap, g)
+
+
 @njit(cache=True)
 def advance(state, gravity, m, rid0, n_from, n_to):
     """Advance F, X (K, L, B) of state = (F, X, P, buf) from layer n_from to n_to; p ~
@@ -147,7 +204,8 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     pair at a time into P[:5] as the sweep reaches it (_layer_random); with several, the
     layer's p is drawn into P once and every channel's sweep reads it (_layer: a sweep over
     all channels at once ran 4x slower, their rows colliding in the caches), as is fixed p.
-    Gravity adds gravity[k] to every new layer."""
+    Gravity adds gravity[k] to every new layer. A rearrangement rule (m.rearrange > 0) takes
+    the _draw_p path for every number of channels (_layer_rearranged; buf then (8, B))."""
     F, X, P, buf = state
     K = F.shape[0]
     p_lo, p_hi = m.p_lo, m.p_hi
@@ -156,6 +214,12 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     if not random:
         P[:, :] = p_lo
     for n in range(n_from, n_to):
+        if m.rearrange != 0:
+            if random:
+                _draw_p(P[:F.shape[1]], m.key, n, rid0, p_lo, p_hi)
+            for k in range(K):
+                _layer_rearranged(F[k], X[k], P, gravity[k], buf)
+            continue
         if random and K == 1:
             _layer_random(F[0], X[0], rng.layer_key(m.key, n), rid0, a, b, gravity[0], P, buf)
             continue
@@ -168,14 +232,20 @@ def advance(state, gravity, m, rid0, n_from, n_to):
 @njit(cache=True)
 def tensile_levels(F, X, m, rid0, n, i0, i1, cuts):
     """Per realisation, fractions of the diagonal legs emitted by sites [i0, i1) of layer n
-    that are tensile, shape (1 + len(cuts), B): row 0 with R or Lg below -NEGATIVE_RTOL
-    times the region's mean |Ft|, row j below -cuts[j-1] (absolute)."""
+    that are tensile, and of those sites' grains that the rule rearranges, shape
+    (2, 1 + len(cuts), B).
+
+    [0]: legs as sent (after the rule, if any), row 0 with R or Lg below -NEGATIVE_RTOL times
+    the region's mean |Ft|, row j below -cuts[j-1] (absolute). [1]: grains rearranged (the
+    kernel's test, a linear split's leg below 0), row j those whose dropped leg was below
+    -cuts[j-1]; zero without a rule."""
     B = F.shape[1]
     p_lo, p_hi = m.p_lo, m.p_hi
     kn = rng.layer_key(m.key, n)
     da, db = rng.affine(p_lo, p_hi - p_lo)
     floor = tension_floor(F, i0, i1)
-    out = np.zeros((cuts.shape[0] + 1, B))
+    legs = np.zeros((cuts.shape[0] + 1, B))
+    grains = np.zeros((cuts.shape[0] + 1, B))
     for i in range(i0, i1):
         ki = rng.pair_key(kn, i)
         for b in range(B):
@@ -183,9 +253,18 @@ def tensile_levels(F, X, m, rid0, n, i0, i1, cuts):
             if p_hi > p_lo:
                 p = rng.draw(ki, i, rid0 + b, da, db)
             a = (1.0 - p) * F[i, b]
-            count_tension(out, b, 0.5 * (a + X[i, b]), floor[b], cuts)
-            count_tension(out, b, 0.5 * (a - X[i, b]), floor[b], cuts)
-    return out / (2.0 * (i1 - i0))
+            r, lg = 0.5 * (a + X[i, b]), 0.5 * (a - X[i, b])
+            if m.rearrange != 0:
+                r_sent, lg_sent, _, moved = _legs_dropped(F[i, b], X[i, b], p)
+                if moved:
+                    count_tension(grains, b, min(r, lg), 0.0, cuts)
+                r, lg = r_sent, lg_sent
+            count_tension(legs, b, r, floor[b], cuts)
+            count_tension(legs, b, lg, floor[b], cuts)
+    out = np.empty((2, cuts.shape[0] + 1, B))
+    out[0] = legs / (2.0 * (i1 - i0))
+    out[1] = grains / (i1 - i0)
+    return out
 
 
 class ThreeLegModel(Model):
@@ -202,44 +281,89 @@ class ThreeLegModel(Model):
         self.dx = self.spec.tan_psi
         p = self.spec.p
         self.p_lo, self.p_hi = (p.a, p.a) if p.kind == "fixed" else (p.a, p.b)
-        self.medium = Medium(self.medium_key, float(self.p_lo), float(self.p_hi))
+        self.rearranged = self.spec.rearrange != "none"
+        self.medium = Medium(self.medium_key, float(self.p_lo), float(self.p_hi),
+                             REARRANGE.index(self.spec.rearrange))
+        if self.rearranged:
+            self.negative_quantities = ThreeLegModel.negative_quantities + ("rearranged",)
 
     @property
     def c0_cells(self):
         return math.sqrt(1.0 - self.spec.p.mean)
 
     def check(self):
+        if self.rearranged:
+            self._check_rearrange()
         super().check()
         if self.scene.observables.response and not self.spec.p.mean < 1.0:
             raise SceneError("model.p: <p> = 1 sends all of every grain's force down its middle leg: "
                              "c0 = sqrt(1 - <p>) tan(psi) = 0, no rays, and c_R and the peak estimates "
                              "(which divide by c0) are undefined; the response needs <p> < 1")
 
+    def _check_rearrange(self):
+        """The rule holds a grain in balance with compressive legs only if it is itself inside
+        the cone |X| <= Ft, which every grain is when all loads are compressive (docs/physics.md
+        section 3.6); a tensile load has no such grain to rearrange, so such scenes are refused."""
+        load, rule = self.scene.load, f"model.rearrange = {self.spec.rearrange!r}"
+        why = "cohesionless grains cannot carry a pulling load, and the rule cannot make its legs compressive"
+        if load.point < 0.0:
+            raise SceneError(f"load.point: {load.point:g} is a pull; {rule} needs compressive loads ({why})")
+        if load.overload is not None and load.overload.a < 0.0:
+            raise SceneError(f"load.overload: takes negative values (down to {load.overload.a:g}); {rule} needs "
+                             f"compressive loads ({why})")
+        if self.scene.observables.correlation:
+            raise SceneError(f"observables.correlation: reads the response to the zero-mean part of the overload, "
+                             f"half of it pulls; with {rule} the lattice is nonlinear and that response is neither "
+                             f"physical nor the fluctuation of the full one; compare the histograms and tensile "
+                             f"fractions instead")
+
+    def reach_cells(self, depth):
+        if not self.rearranged:
+            return super().reach_cells(depth)
+        # a grain fed from one side only has Ft = |X| and sends it all on: fronts at one cell per layer
+        return depth + 4.0 * self.scene.load.point_width + 2.0
+
     def diffusion_cells(self):
         # per-peak variance ~ p n / 2 (E5); the largest p bounds the spread of one realisation
         return max(self.p_hi, 0.05) / 2.0
 
     def new_state(self, K, B):
-        return skewed_arrays([(K, self.L, B), (K, self.L, B), (max(self.L, 5), B), (5, B)])
+        return skewed_arrays([(K, self.L, B), (K, self.L, B), (max(self.L, 5), B), (8 if self.rearranged else 5, B)])
 
     def negative_fractions(self, state, rid0, n, k, i0, i1, cuts):
         # a diagonal leg carries (1 - <p>)/2 of its grain's stress on average
         F, X = state[0][k], state[1][k]
         leg_cuts = np.asarray(cuts, dtype=np.float64) * 0.5 * (1.0 - self.spec.p.mean)
-        return {"stress": negative_levels(F, i0, i1, cuts),
-                "tensile_legs": tensile_levels(F, X, self.medium, rid0, n, i0, i1, leg_cuts)}
+        legs = tensile_levels(F, X, self.medium, rid0, n, i0, i1, leg_cuts)
+        out = {"stress": negative_levels(F, i0, i1, cuts), "tensile_legs": legs[0]}
+        if self.rearranged:
+            out["rearranged"] = legs[1]
+        return out
 
     def horizontal_moment(self, state, k):
-        # X = Fx / tan(psi); sum_i x_i X_i grows by sum_i (1 - p_i) Ft_i per layer
+        # X = Fx / tan(psi); sum_i x_i X_i grows by sum_i (R_i + Lg_i) per layer: (1 - p_i) Ft_i, or
+        # |X_i| for a grain the rule rearranged (docs/physics.md section 3.6)
         if not hasattr(self, "_x"):
             self._x = (np.arange(self.L) - self.centre).astype(np.float64)
         return weighted_site_sums(state[1][k], self._x)
 
     def baseline_name(self):
-        return "the pure lattice at <p>"
+        return "the pure lattice at <p>" + (f" with rearrange = {self.spec.rearrange!r}" if self.rearranged else "")
 
     def mean_equals_baseline(self):
-        return True    # E6: linear in the emitter's p, independent of the force it divides
+        # E6: linear in the emitter's p, independent of the force it divides. The rule is not
+        # linear, but under a one-site point load its solution is multilinear in distinct p's
+        # (docs/physics.md section 3.6), so the mean is again the pure lattice's at <p>
+        return not self.rearranged or self.scene.load.point_width == 0.0
+
+    def mean_ray_speed(self, a, b):
+        if not self.rearranged:
+            return self.c0
+        if self.scene.load.point_width > 0.0:
+            return math.nan                           # no exact solution for a spread load
+        from ..theory import threeleg_dropped_c2  # a one-site point load (section 3.6)
+
+        return math.sqrt(threeleg_dropped_c2(self.spec.p.mean, a, b)) * self.dx
 
     def clean_spec(self):
         p = self.spec.p

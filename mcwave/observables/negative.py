@@ -22,6 +22,9 @@ from ..errors import SceneError
 from ..results import Quantity, Row
 from .base import Moments, Observable, key
 
+NOUNS = {"stress": "negative stress", "tensile_legs": "tensile diagonal legs",
+         "rearranged": "grains rearranged by model.rearrange"}
+CUTS = {"stress": "", "tensile_legs": "", "rearranged": " whose dropped leg was"}  # what a level cuts
 LEVELS = (0.01, 0.10)            # fractions of the mean stress
 SUFFIXES = ("", "_1pc", "_10pc")  # dataset suffixes: any tension, below -1%, below -10%
 
@@ -95,9 +98,9 @@ class Negative(Observable):
                 n, mean, err = self.moments(total, f"{c}.{name}")
                 nb, bmean, berr = self.moments(base, f"{c}.{name}")
                 berr = np.where(np.isfinite(berr), berr, 0.0)     # a deterministic baseline: exact
-                noun = "negative stress" if name == "stress" else "tensile diagonal legs"
+                noun = NOUNS[name]
                 for j, (suffix, level) in enumerate(zip(SUFFIXES, ("any",) + LEVELS)):
-                    cut = "" if level == "any" else f" below -{level:.0%} of the mean " + \
+                    cut = "" if level == "any" else f"{CUTS[name]} below -{level:.0%} of the mean " + \
                         ("stress" if name == "stress" else "leg force")
                     ds = f"{c}_{name}{suffix}"
                     q[ds] = Quantity(mean[:, j], "1", f"fraction of {noun}{cut} ({where})", err[:, j], n,

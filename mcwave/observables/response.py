@@ -287,7 +287,7 @@ class Response(Observable):
         what = m.baseline_name() + (", exact" if exact else "")
         ok = bool(head) and not c_refused
         rows.append(Row(f"c_R ({c_note})" if ok else "c_R (second moments)", val["c_R"][0], err["c_R"][0],
-                        m.c0 if ok else math.nan,
+                        m.mean_ray_speed(*self.c_window) if ok else math.nan,
                         f"reference: c0, {what}" if ok else c_refused or "REFUSED: " + c_note, exact and ok))
         if ok and self.scene.kind == "wave":      # a refused c_R has nothing to compare
             rows += self._theory_rows(val["c_R"][0], err["c_R"][0])
@@ -323,7 +323,8 @@ class Response(Observable):
         q, exact = section.quantities, self.model.mean_equals_baseline()
         if not self.model.has_rays:
             return [("width", -1, float(q["width_clean"].data[-1]) if exact else math.nan)]
-        out = [("c_R", 0, self.model.c0 if exact else math.nan),
+        head = self.c_window[0] is not None
+        out = [("c_R", 0, self.model.mean_ray_speed(*self.c_window) if exact and head else math.nan),
                ("peak_speed", 0, float(q["peak_speed_clean"].data) if exact else math.nan)]
         used = section.attrs["peak_speed_depths"]
         if used:                        # the deepest depth whose peaks were fitted

@@ -31,6 +31,19 @@ def legs_row(F, X, p, R, Lg):
     Lg[...] = 0.5 * (a - X)
 
 
+def dropped_legs(F, X, p):
+    """(R, Lg, M, rearranged) under model.rearrange = "drop_tensile" (section 3.6): where the
+    linear split makes exactly one diagonal leg tensile, that leg carries 0, the other X and
+    the middle leg the rest of Ft; elsewhere the linear split with M = p Ft."""
+    R, Lg = np.empty(np.broadcast(F, X, p).shape), np.empty(np.broadcast(F, X, p).shape)
+    legs_row(F, X, p, R, Lg)
+    left, right = (Lg < 0) & (R >= 0), (R < 0) & (Lg >= 0)
+    M = np.where(left, F - X, np.where(right, F + X, p * F))
+    R = np.where(left, X, np.where(right, 0.0, R))
+    Lg = np.where(left, 0.0, np.where(right, -X, Lg))
+    return R, Lg, M, left | right
+
+
 def draw_p(P, key, n, rid0, lo, hi):
     """P[i, b] = p ~ U[lo, hi] of grain (i, n) in realisation rid0 + b."""
     L, B = P.shape
@@ -44,7 +57,7 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     layer's p, as the kernel's, except for random p in one channel (the kernel's one-sweep
     path uses P's first rows as scratch: the twin leaves P alone); buf is unused."""
     F, X, P, _ = state
-    key, p_lo, p_hi = m
+    key, p_lo, p_hi, rule = m
     g = np.asarray(gravity, dtype=np.float64)[:, None, None]
     random = p_hi > p_lo
     if not random:
@@ -54,17 +67,23 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     for n in range(n_from, n_to):
         if random:
             draw_p(P, key, n, rid0, p_lo, p_hi)
-        legs_row(F, X, P, R, Lg)
-        F[...] = g + P * F + _from_left(R) + _from_right(Lg)
+        if rule:
+            R, Lg, M, _ = dropped_legs(F, X, P)
+        else:
+            legs_row(F, X, P, R, Lg)
+            M = P * F
+        F[...] = g + M + _from_left(R) + _from_right(Lg)
         X[...] = _from_left(R) - _from_right(Lg)
 
 
 def tensile_levels(F, X, m, rid0, n, i0, i1, cuts):
-    """Per realisation, fractions of the diagonal legs emitted by sites [i0, i1) of layer n
-    that are tensile, shape (1 + len(cuts), B): row 0 with R or Lg below -NEGATIVE_RTOL times
-    the region's mean |Ft|, row j below -cuts[j-1] (section 3.5)."""
+    """Per realisation, shape (2, 1 + len(cuts), B): [0] fractions of the diagonal legs
+    emitted by sites [i0, i1) of layer n that are tensile as sent (after the rule, if any),
+    row 0 with R or Lg below -NEGATIVE_RTOL times the region's mean |Ft|, row j below
+    -cuts[j-1] (section 3.5); [1] fractions of those grains the rule rearranges, row j those
+    whose dropped leg was below -cuts[j-1] (zero without a rule, section 3.6)."""
     B = F.shape[1]
-    key, p_lo, p_hi = m
+    key, p_lo, p_hi, rule = m
     if p_hi > p_lo:
         p = rng.draw_np(key, n, np.arange(i0, i1)[:, None], rid0 + np.arange(B)[None, :],
                         *rng.affine_np(p_lo, p_hi - p_lo))
@@ -72,4 +91,10 @@ def tensile_levels(F, X, m, rid0, n, i0, i1, cuts):
         p = p_lo
     R, Lg = np.empty((i1 - i0, B)), np.empty((i1 - i0, B))
     legs_row(F[i0:i1], X[i0:i1], p, R, Lg)
-    return _count_below([R, Lg], tension_floor(F, i0, i1), cuts) / (2.0 * (i1 - i0))
+    grains = np.zeros((len(cuts) + 1, B))
+    if rule:
+        dropped = np.minimum(R, Lg)
+        R, Lg, _, moved = dropped_legs(F[i0:i1], X[i0:i1], p)
+        grains = _count_below([np.where(moved, dropped, 0.0)], np.zeros(B), cuts)
+    legs = _count_below([R, Lg], tension_floor(F, i0, i1), cuts) / (2.0 * (i1 - i0))
+    return np.stack([legs, grains / (i1 - i0)])

@@ -70,6 +70,8 @@ from .exact import (  # noqa: F401
     qmodel_v2,
     side_peak_position,
     threeleg_c0,
+    threeleg_dropped_c2,
+    threeleg_dropped_response,
     threeleg_pure_response,
     threeleg_second_moment,
     wave_noiseless_r1,

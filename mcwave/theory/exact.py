@@ -88,6 +88,28 @@ def threeleg_pure_response(p, n, L, tan_psi=1.0):
     return Ft
 
 
+def threeleg_dropped_response(p, n, L):
+    """Mean Ft (units of the load) at layer n under model.rearrange = "drop_tensile", unit
+    point load at site L//2 of layer 0, no gravity, periodic width L > 2n, <p> = p
+    (docs/physics.md section 3.6): the central grain keeps p^n, and a grain |x| = j >= 1
+    sites out holds what the centre sent on at layer n - j, (1 - p) p^(n-j) / 2. Exact for
+    random p too (the p's of distinct central grains are independent)."""
+    G = np.zeros(L)
+    c = L // 2
+    G[c] = p**n
+    for j in range(1, n + 1):
+        G[c + j] = G[c - j] = 0.5 * (1.0 - p) * p ** (n - j)
+    return G
+
+
+def threeleg_dropped_c2(p, a, b):
+    """c_R^2 (cells per layer, squared) from second moments on the window (a, b] under
+    drop_tensile with a unit point load (section 3.6): <J(n)> = n - sum_{m<n} p^(m+1), the
+    central grain's middle leg being the only one left."""
+    J = lambda n: n - sum(p ** (m + 1) for m in range(n))  # noqa: E731
+    return _out((J(b) - J(a)) / (b - a))
+
+
 # ---- wave equation
 
 
