@@ -21,8 +21,8 @@ choose_vector_width()   # before any numba import (see mcwave/config.py)
 
 
 def __getattr__(name):
-    """The Python API (mcwave/api.py), imported when first used: load, run, Scene."""
-    if name in ("load", "run", "Scene"):
+    """The Python API (mcwave/api.py), imported when first used: load, run, paired, Scene."""
+    if name in ("load", "run", "paired", "Scene"):
         from . import api
 
         return getattr(api, name)

@@ -97,6 +97,43 @@ def _node(tree, path):
         return None
 
 
+def paired(paths, quantity, index=-1):
+    """A scalar estimate in result files of the same ensemble (a sweep with seeds = "common",
+    or scenes differing only outside [ensemble]) and the differences of successive files, with
+    errors from a delete-a-group jackknife paired over the groups they share: group g holds the
+    same realisation ids, hence the same medium and loads, in every file, so the differences'
+    errors are those of the differences themselves, usually far below the files' errors in
+    quadrature. `quantity` is "observable.dataset" (e.g. "histogram.beta"), `index` the
+    element (-1: the deepest depth). Returns (estimates, errors): arrays of the files' values,
+    then the differences file[i] - file[i+1]. Each replicate refits what the estimate fits.
+    A sweep's index file stands for its point files, in point order."""
+    from . import sweep
+    from .cost import paired_differences
+    from .plan import prepare
+    from .scene import parse_scene
+    from .store import file_format, open_result, read_groups
+
+    paths = [os.fspath(p) for p in ([paths] if isinstance(paths, (str, os.PathLike)) else paths)]
+    if len(paths) == 1 and os.path.isfile(paths[0]) and file_format(paths[0]) == sweep.FORMAT:
+        paths = [p for *_, p in sweep.point_files(paths[0])[1]]
+    obs, _, name = quantity.partition(".")
+    plans, states = [], []
+    for path in paths:
+        with open_result(path) as f:
+            scene = parse_scene(f["scene"][()].decode(), path)
+            plans.append(prepare(scene))
+            states.append(read_groups(f, scene.ensemble))
+    ens = [(s.seed, s.realisations, s.block, s.groups) for s in (p.scene.ensemble for p in plans)]
+    if len(paths) < 2 or len(set(ens)) != 1:
+        raise RunError(f"mcwave.paired: needs two or more files of the same ensemble (seed, realisations, block, "
+                       f"groups), got {len(paths)} with {sorted(set(ens))}")
+    results = [type("Result", (), {"state": st}) for st in states]
+    try:
+        return paired_differences(plans, results, (obs, name, index))
+    except KeyError:
+        raise RunError(f"mcwave.paired: {quantity!r}: no such observable.dataset in these files") from None
+
+
 # ------------------------------------------------------------------ scenes
 
 
