@@ -41,12 +41,16 @@ def _scenes_threeleg(mode):
     return [("threeleg_cR", "threeleg_cR.toml", {})]
 
 
+def _response_run(runs, label):
+    """The run `label`, its common validity (ok, why), plan, model and Response."""
+    run = runs[label]
+    return (run, *_common_validity(run), run.plan, run.plan.model, _obs(run.plan, "response"))
+
+
 def _analyse_threeleg(runs, mode):
     from .. import theory as T
 
-    run = runs["threeleg_cR"]
-    ok, why = _common_validity(run)
-    plan, m, resp = run.plan, run.plan.model, _obs(run.plan, "response")
+    run, ok, why, plan, m, resp = _response_run(runs, "threeleg_cR")
     sc = plan.scene.model
     p = sc.p.mean
     windows, val, err, headline = ray_speeds(run)
@@ -73,6 +77,44 @@ def _analyse_threeleg(runs, mode):
     data = {"depth": np.asarray(plan.depths), "G": q["G"].data[-1], "G_se": q["G"].stderr[-1],
             "G_pure": pure[-1], "x": q["x"].data, "windows": np.array(windows), "window_c": val,
             "window_c_se": err}
+    return rows, data
+
+
+# ---- three-leg lattice with rearrangement of tensile contacts (docs/physics.md section 3.6)
+
+REARRANGE_DIMS = dims_table({("x",): "x G G_exact G_se"})
+
+
+def _scenes_rearrange(mode):
+    return [("threeleg_rearrange", "threeleg_rearrange.toml", {})]
+
+
+def _analyse_rearrange(runs, mode):
+    from .. import theory as T
+
+    run, ok, why, plan, m, resp = _response_run(runs, "threeleg_rearrange")
+    p, n = plan.scene.model.p.mean, plan.depths[-1]
+    tag = f"p ~ U[{m.p_lo:g}, {m.p_hi:g}], drop_tensile"
+    windows, val, err, headline = ray_speeds(run)
+    a, b = windows[-1]
+    exact = math.sqrt(float(T.threeleg_dropped_c2(p, a, b))) / math.sqrt(1.0 - p)
+    rows = [Row("rearrange", f"c_R/c0 (second moments, layers {a}-{b - 1}), {tag}", float(val[-1]), float(err[-1]),
+                exact, "3.6: c_R^2 = 1 - sum_{m<n} <p>^(m+1) / n, exact", valid=ok and headline,
+                scene="threeleg_rearrange", reason=why or ("" if headline else resp.c_window[1]))]
+    G_exact = T.threeleg_dropped_response(p, n, m.L)
+    i = np.abs(np.arange(m.L) - m.centre)
+    last = len(plan.depths) - 1
+    for what, w in (("front <G(+-n, n)>", (i == n) / 2.0), ("next to it <G(+-(n-1), n)>", (i == n - 1) / 2.0),
+                    ("wake sum_{0<|i|<n} <G>", ((i > 0) & (i < n)) * 1.0)):
+        v, e = jackknife(run.result, "response", lambda t, w=w: np.array([w @ t[key("G", last)].mean]))
+        rows.append(Row("rearrange", f"{what}, n={n}, {tag}", float(v[0]), float(e[0]), float(w @ G_exact),
+                        "3.6: exact, multilinear in distinct p's", valid=ok, reason=why, scene="threeleg_rearrange"))
+    q = _section(run.sections, "negative").quantities
+    rows.append(Row("rearrange", f"tensile legs after the rule, point load, n={n}",
+                    float(q["point_tensile_legs"].data[-1]), 0.0, 0.0, "3.6: none under compressive loads",
+                    scene="threeleg_rearrange"))
+    rq = _section(run.sections, "response").quantities
+    data = {"x": rq["x"].data, "G": rq["G"].data[-1], "G_se": rq["G"].stderr[-1], "G_exact": G_exact}
     return rows, data
 
 
