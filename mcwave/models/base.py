@@ -176,6 +176,8 @@ class Model:
         expectation)."""
         return self.clean_spec() == self.spec
 
+    mean_ray_speed_name = "c0"    # what mean_ray_speed is, in the response's reference note
+
     def mean_ray_speed(self, a, b):
         """c_R from second moments on the window (a, b] of the baseline (physical units), which
         is the disorder average's where mean_equals_baseline: c0 for a linear scheme."""

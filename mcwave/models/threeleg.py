@@ -286,6 +286,7 @@ class ThreeLegModel(Model):
                              REARRANGE.index(self.spec.rearrange))
         if self.rearranged:
             self.negative_quantities = ThreeLegModel.negative_quantities + ("rearranged",)
+            self.mean_ray_speed_name = "the rule's exact c_R (docs/physics.md 3.6)"
 
     @property
     def c0_cells(self):

@@ -288,7 +288,8 @@ class Response(Observable):
         ok = bool(head) and not c_refused
         rows.append(Row(f"c_R ({c_note})" if ok else "c_R (second moments)", val["c_R"][0], err["c_R"][0],
                         m.mean_ray_speed(*self.c_window) if ok else math.nan,
-                        f"reference: c0, {what}" if ok else c_refused or "REFUSED: " + c_note, exact and ok))
+                        f"reference: {m.mean_ray_speed_name}, {what}" if ok else c_refused or "REFUSED: " + c_note,
+                        exact and ok))
         if ok and self.scene.kind == "wave":      # a refused c_R has nothing to compare
             rows += self._theory_rows(val["c_R"][0], err["c_R"][0])
         deepest = use[-1] if use.size else None
