@@ -159,6 +159,8 @@ def test_sigterm_stops_cleanly_with_a_checkpoint(tmp_path, to):
 @pytest.mark.parametrize("rule", ["none", "drop_tensile"])
 def test_max_time_then_resume(tmp_path, rule):
     text = SLOW_SCENE.replace('hi = 1.0}\n', f'hi = 1.0}}\nrearrange = "{rule}"\n', 1)
+    if rule != "none":       # a quarter of the ensemble: still stopped part-way at 0.5 s, and a shorter test
+        text = text.replace("realisations = 24000", "realisations = 6000", 1)
     ref = reference_file(tmp_path, text)
     d = tmp_path / "maxtime"
     d.mkdir()
