@@ -89,8 +89,7 @@ valid_model = st.one_of(
     st.fixed_dictionaries({"kind": st.just("threeleg")},
                           optional={"p": st.tuples(unit_interval, unit_interval).map(
                               lambda t: {"dist": "uniform", "lo": min(t), "hi": max(t)}),
-                              "tan_psi": st.floats(0.2, 3.0),
-                              "rearrange": st.sampled_from(["none", "drop_tensile"])}),
+                              "tan_psi": st.floats(0.2, 3.0)}),
     st.fixed_dictionaries({"kind": st.just("qmodel")},
                           optional={"q": st.tuples(unit_interval, unit_interval).map(
                               lambda t: {"dist": "uniform", "lo": min(t), "hi": max(t)})}),
