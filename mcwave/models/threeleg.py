@@ -154,7 +154,9 @@ def _layer_random(F, X, kn, rid0, a, b, g, Pb, buf):
 def _legs_dropped(f, x, p):
     """(R, Lg, M, rearranged) of one grain under drop_tensile (docs/physics.md section 3.6):
     the linear split (the operations of _legs_row, M = p Ft) unless a diagonal leg would pull;
-    then that leg carries nothing and the other two hold the grain's X and Ft."""
+    then that leg carries nothing and the other two hold the grain's X and Ft. Both legs pull
+    only for Ft < 0, under a pulling load (refused by ThreeLegModel.check): such a grain keeps
+    the linear split, as no compressive one exists."""
     a = (1.0 - p) * f
     r = 0.5 * (a + x)
     lg = 0.5 * (a - x)
