@@ -75,7 +75,9 @@ dist = st.one_of(st.fixed_dictionaries({"dist": st.sampled_from(["uniform", "fix
                                         "lo": unit, "hi": unit}),
                  st.fixed_dictionaries({"dist": st.just("fixed"), "value": unit}), junk)
 model = st.one_of(
-    st.fixed_dictionaries({"kind": st.just("threeleg")}, optional={"p": dist, "tan_psi": unit}),
+    st.fixed_dictionaries({"kind": st.just("threeleg")},
+                          optional={"p": dist, "tan_psi": unit,
+                                    "rearrange": st.one_of(st.sampled_from(["none", "drop_tensile"]), junk)}),
     st.fixed_dictionaries({"kind": st.just("qmodel")}, optional={"q": dist}),
     st.fixed_dictionaries({"kind": st.just("wave")},
                           optional={"courant": unit, "c0": unit, "noise": st.one_of(

@@ -58,7 +58,11 @@ def run_on(tmp_path, text, nps):
     return files
 
 
-@pytest.mark.parametrize("text", [THREELEG, QMODEL, MEAN_FIELD, WAVE], ids=["threeleg", "qmodel", "mean_field", "wave"])
+THREELEG_DROP = THREELEG.replace('hi = 1.0}\n', 'hi = 1.0}\nrearrange = "drop_tensile"\n', 1)
+
+
+@pytest.mark.parametrize("text", [THREELEG, THREELEG_DROP, QMODEL, MEAN_FIELD, WAVE],
+                         ids=["threeleg", "threeleg-drop_tensile", "qmodel", "mean_field", "wave"])
 def test_rank_invariance(tmp_path, text):
     """n = 1, 2, 3 ranks (uneven last rounds) give identical datasets, bit for bit, for
     every model with every observable and all three load channels (the correlation of
