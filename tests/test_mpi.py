@@ -59,10 +59,11 @@ def run_on(tmp_path, text, nps):
 
 
 THREELEG_DROP = THREELEG.replace('hi = 1.0}\n', 'hi = 1.0}\nrearrange = "drop_tensile"\n', 1)
+THREELEG_OSL = THREELEG.replace('hi = 1.0}\n', 'hi = 1.0}\nmu = 0.3\n', 1)
 
 
-@pytest.mark.parametrize("text", [THREELEG, THREELEG_DROP, QMODEL, MEAN_FIELD, WAVE],
-                         ids=["threeleg", "threeleg-drop_tensile", "qmodel", "mean_field", "wave"])
+@pytest.mark.parametrize("text", [THREELEG, THREELEG_DROP, THREELEG_OSL, QMODEL, MEAN_FIELD, WAVE],
+                         ids=["threeleg", "threeleg-drop_tensile", "threeleg-mu", "qmodel", "mean_field", "wave"])
 def test_rank_invariance(tmp_path, text):
     """n = 1, 2, 3 ranks (uneven last rounds) give identical datasets, bit for bit, for
     every model with every observable and all three load channels (the correlation of

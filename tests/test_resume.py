@@ -174,10 +174,14 @@ CORRELATION_SCENE = scene_text('kind = "threeleg"\np = {dist = "uniform", lo = 0
 # the rearrangement rule, on a quarter of the ensemble: still stopped part-way at 0.5 s, and a shorter test
 SLOW_DROP_SCENE = SLOW_SCENE.replace('hi = 1.0}\n', 'hi = 1.0}\nrearrange = "drop_tensile"\n', 1).replace(
     "realisations = 24000", "realisations = 6000", 1)
+# the leaning middle leg (model.mu), likewise
+SLOW_OSL_SCENE = SLOW_SCENE.replace('hi = 1.0}\n', 'hi = 1.0}\nmu = 0.3\n', 1).replace(
+    "realisations = 24000", "realisations = 6000", 1)
 
 
-@pytest.mark.parametrize("text", [SLOW_SCENE, SLOW_DROP_SCENE, CORRELATION_SCENE, MEAN_FIELD_SCENE],
-                         ids=["threeleg", "threeleg-drop_tensile", "correlation", "qmodel_mean_field"])
+@pytest.mark.parametrize("text", [SLOW_SCENE, SLOW_DROP_SCENE, SLOW_OSL_SCENE, CORRELATION_SCENE,
+                                  MEAN_FIELD_SCENE],
+                         ids=["threeleg", "threeleg-drop_tensile", "threeleg-mu", "correlation", "qmodel_mean_field"])
 def test_max_time_then_resume(tmp_path, text):
     ref = reference_file(tmp_path, text)
     d = tmp_path / "maxtime"

@@ -57,7 +57,8 @@ def region(L):
 
 
 def threeleg_args(rs, L, B, p, n_from, n_to, K=2):
-    """p: (p_lo, p_hi) or (p_lo, p_hi, rule), rule an index of threeleg.REARRANGE."""
+    """p: (p_lo, p_hi), (p_lo, p_hi, rule) or (p_lo, p_hi, rule, mu), rule an index of
+    threeleg.REARRANGE, mu the middle leg's lean."""
     state = (rs.random((K, L, B)), rs.normal(0.0, 0.3, (K, L, B)), nan(max(L, 5), B), nan(8 if p[2:] else 5, B))
     return state, np.array([0.7, 0.0])[:K], threeleg.Medium(MEDIUM, *p), int(rs.integers(1000)), n_from, n_to
 
@@ -164,6 +165,20 @@ PAIRS = {
     "threeleg.tensile_levels, drop_tensile": Pair(
         threeleg.tensile_levels, T.tensile_levels,
         lambda rs, L, B: (stress(rs, L, B), stress(rs, L, B), threeleg.Medium(MEDIUM, 0.0, 1.0, 1), 7, 30,
+                          *region(L), np.array([0.01, 0.3]))),
+    "threeleg._legs_leaning": Pair(threeleg._legs_leaning, T.leaning_legs,
+                                   lambda rs, L, B: (stress(rs, L * B), stress(rs, L * B), rs.random(L * B),
+                                                     np.full(L * B, 0.3)), scalar=True),
+    "threeleg.advance, leaning, random p": Pair(
+        threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, L, B, (0.0, 1.0, 0, 0.3), 0, 23),
+        outputs=state(0, 1, 2)),
+    "threeleg.advance, leaning, fixed p, one channel, widths 1 to 4": Pair(
+        threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, 1 + L % 4, B, (0.4, 0.4, 0, -0.25), 3, 11,
+                                                                   K=1),
+        outputs=state(0, 1)),
+    "threeleg.tensile_levels, leaning": Pair(
+        threeleg.tensile_levels, T.tensile_levels,
+        lambda rs, L, B: (stress(rs, L, B), stress(rs, L, B), threeleg.Medium(MEDIUM, 0.0, 1.0, 0, 0.3), 7, 30,
                           *region(L), np.array([0.01, 0.3]))),
     "threeleg.tensile_levels, random p": Pair(
         threeleg.tensile_levels, T.tensile_levels,

@@ -40,6 +40,8 @@ QMODEL_DIMS = dims_table({("depth",): "depth v2 v2_se v2_exact beta beta_se", ("
 TAILS_DIMS = dims_table({("point",): "p_M", ("prefactor",): "prefactor",
                          ("point", "prefactor"): "beta beta_se beta_residual",
                          ("point", "depth"): "beta_depth beta_depth_se", ("depth",): "depth"})
+OSL_DIMS = dims_table({("depth",): "depth weight_right weight_right_se M3 M3_se M3_exact", ("x",): "x G G_pure",
+                       ("ray",): "slope slope_se slope_pure slope_closure"})
 NEGATIVE_DIMS = dims_table({("point",): "p_M point_legs point_legs_se body_legs body_legs_se body_stress "
                                         "body_stress_se"})
 
@@ -660,4 +662,58 @@ def _analyse_tails(runs, mode):
         data["beta_depth"].append(sec["beta"].data)
         data["beta_depth_se"].append(sec["beta"].stderr)
         data["depth"] = np.asarray(depths)
+    return rows, data
+
+
+# ---- three-leg lattice with a leaning middle leg: the OSL closure's rays (docs/physics.md 3.7)
+
+def _scenes_osl(mode):
+    return [("threeleg_osl", "threeleg_osl.toml", {})]
+
+
+def _analyse_osl(runs, mode):
+    """Slopes and weights of the two rays against the pure lattice at <p> through the same
+    estimator (E6: exact) and the OSL closure (continuum, reference rows); the exact third
+    moment of <G>."""
+    from .. import theory as T
+
+    run = runs["threeleg_osl"]
+    ok, why = _common_validity(run)
+    plan, m = run.plan, run.plan.model
+    resp = _obs(plan, "response")
+    p, mu = plan.scene.model.p.mean, plan.scene.model.mu
+    lp, lm, wp, _ = T.threeleg_osl_rays(p, mu)
+    q = _section(run.sections, "response").quantities
+    use, note = resolved_depths(run)
+    pure = [T.threeleg_pure_response(p, n, m.L, m.dx, mu) for n in plan.depths]
+    ref = resp._ray_slopes_and_weights(_fake("G", pure), use)
+    tag = f"mu={mu:g}, p ~ U[{m.p_lo:g}, {m.p_hi:g}]"
+    rows = []
+    for j, (side, closure) in enumerate((("right", lp), ("left", lm))):
+        v, e = float(q[f"ray_slope_{side}"].data), float(q[f"ray_slope_{side}"].stderr)
+        rows.append(Row("osl", f"{side} ray slope, {tag}", v, e, float(ref["slopes"][j]),
+                        "E6: pure lattice at <p>, same estimator", valid=ok and not note, reason=why or note,
+                        scene="threeleg_osl"))
+        rows.append(Row("osl", f"{side} ray slope, {tag}", v, e, closure * m.dx / m.dz,
+                        "OSL closure l^2 - mu l - c0^2 = 0 (continuum)", role="reference", valid=ok and not note,
+                        reason=why or note, scene="threeleg_osl"))
+    n, last = plan.depths[-1], len(plan.depths) - 1
+    w, we = q["weight_right"].data, q["weight_right"].stderr
+    rows.append(Row("osl", f"right ray weight, n={n}, {tag}", float(w[-1]), float(we[-1]), float(ref["weights"][0, -1]),
+                    "E6: pure lattice at <p>", valid=ok, reason=why, scene="threeleg_osl"))
+    rows.append(Row("osl", f"right ray weight, n={n}, {tag}", float(w[-1]), float(we[-1]), wp,
+                    "OSL closure -l-/(l+ - l-) (continuum)", role="reference", valid=ok, reason=why,
+                    scene="threeleg_osl"))
+    i3 = (np.arange(m.L) - m.centre).astype(float) ** 3
+    M3, M3e = jackknife(run.result, "response", lambda t: np.array([i3 @ t[key("G", di)].mean
+                                                                  for di in range(len(plan.depths))]))
+    M3x = np.array([float(T.threeleg_third_moment(p, mu, d)) for d in plan.depths])
+    rows.append(Row("osl", f"sum_i i^3 <G> / n^3, n={n}, {tag}", float(M3[-1] / n**3), float(M3e[-1] / n**3),
+                    float(M3x[-1] / n**3), "exact: mu (1 - <p>) (n - 1) n (2n - 1) / (2 n^3)", valid=ok, reason=why,
+                    scene="threeleg_osl"))
+    data = {"depth": np.asarray(plan.depths), "weight_right": w, "weight_right_se": we, "M3": M3, "M3_se": M3e,
+            "M3_exact": M3x, "x": q["x"].data, "G": q["G"].data[last], "G_pure": pure[last],
+            "slope": np.array([float(q["ray_slope_right"].data), float(q["ray_slope_left"].data)]),
+            "slope_se": np.array([float(q["ray_slope_right"].stderr), float(q["ray_slope_left"].stderr)]),
+            "slope_pure": ref["slopes"], "slope_closure": np.array([lp, lm]) * m.dx / m.dz}
     return rows, data

@@ -13,8 +13,13 @@ ray speed is c0 = sqrt(1 - <p>) tan(psi) (E5, E6). A leg is tensile when R < 0 o
 model.rearrange = "drop_tensile" (docs/physics.md section 3.6): a grain whose split would
 make a diagonal leg tensile drops that leg and re-solves its balance with the other two:
 Lg < 0 gives (R, Lg, M) = (X, 0, Ft - X), R < 0 gives (0, -X, Ft + X), M the middle leg
-(p Ft otherwise). The lattice is then nonlinear; its kernels (_layer_rearranged) draw p
-through _draw_p and leave the linear ones untouched.
+(p Ft otherwise). The lattice is then nonlinear; its kernel (_layer_middle) draws p
+through _draw_p and leaves the linear ones untouched.
+
+model.mu (docs/physics.md section 3.7): the middle leg leans, taking M = p Ft - mu X, so the
+diagonals share (1 - p) Ft + mu X. The mean lattice then obeys the OSL closure with
+c0^2 = 1 - <p> and this mu: two rays of slopes l+- = [mu +- sqrt(mu^2 + 4 c0^2)] / 2 cells
+per layer, of weights -l-/(l+ - l-) and l+/(l+ - l-). Still linear in p, so E6 holds.
 """
 import dataclasses
 import math
@@ -38,6 +43,7 @@ class ThreeLegSpec:
     tan_psi: float
     p: Dist
     rearrange: str = "none"
+    mu: float = 0.0
 
 
 REARRANGE = ("none", "drop_tensile")    # model.rearrange; the kernels' Medium.rearrange is the index
@@ -47,17 +53,20 @@ def parse_spec(t):
     """The [model] table of kind = "threeleg"."""
     return ThreeLegSpec(tan_psi=t.number("tan_psi", 1.0, lo=0.0, lo_open=True, hi=1e6),
                         p=dist(t.sub("p", {"dist": "fixed", "value": 0.5}), 0.0, 1.0),
-                        rearrange=t.string("rearrange", "none", choices=REARRANGE))
+                        rearrange=t.string("rearrange", "none", choices=REARRANGE),
+                        mu=t.number("mu", 0.0, lo=-1.0, hi=1.0))
 
 
 class Medium(NamedTuple):
     """The kernels' parameters: the medium's stream key, p ~ U[p_lo, p_hi] (fixed p_lo
-    when p_hi <= p_lo) and the rearrangement rule (index in REARRANGE; 0: none)."""
+    when p_hi <= p_lo), the rearrangement rule (index in REARRANGE; 0: none) and the middle
+    leg's lean mu (M = p Ft - mu X; docs/physics.md section 3.7)."""
 
     key: np.uint64
     p_lo: float
     p_hi: float
     rearrange: int = 0
+    mu: float = 0.0
 
 
 @njit(inline="always")
@@ -168,9 +177,22 @@ def _legs_dropped(f, x, p):
 
 
 @njit(inline="always")
-def _legs_row_dropped(F, X, p, R, Lg, M):
-    for b in range(F.shape[0]):
-        R[b], Lg[b], M[b], _ = _legs_dropped(F[b], X[b], p[b])
+def _legs_leaning(f, x, p, mu):
+    """(R, Lg, M) of one grain whose middle leg takes M = p Ft - mu X (docs/physics.md
+    section 3.7): the diagonals share Ft - M = (1 - p) Ft + mu X and hold X = R - Lg."""
+    a = (1.0 - p) * f + mu * x
+    return 0.5 * (a + x), 0.5 * (a - x), p * f - mu * x
+
+
+@njit(inline="always")
+def _legs_row_middle(F, X, p, R, Lg, M, mu, rule):
+    """R, Lg and the middle leg M of one row: drop_tensile (rule 1) or the leaning split."""
+    if rule != 0:
+        for b in range(F.shape[0]):
+            R[b], Lg[b], M[b], _ = _legs_dropped(F[b], X[b], p[b])
+    else:
+        for b in range(F.shape[0]):
+            R[b], Lg[b], M[b] = _legs_leaning(F[b], X[b], p[b], mu)
 
 
 @njit(inline="always")
@@ -181,16 +203,17 @@ def _update_row_dropped(F, X, Mcur, Rprev, Lnext, g):
 
 
 @njit(cache=True)
-def _layer_rearranged(F, X, P, g, buf):
-    """_layer under drop_tensile: the middle leg M of each row is kept beside its R, since
-    it is no longer p Ft. buf: scratch of shape (8, B)."""
+def _layer_middle(F, X, P, g, buf, mu, rule):
+    """_layer with the middle leg M of each row kept beside its R, since it is not p Ft:
+    under drop_tensile (rule 1) or with a leaning middle leg (mu != 0). buf: scratch of
+    shape (8, B)."""
     L = F.shape[0]
     Rprev, Rcur, Rnext, Lnext, Lwrap = buf[0], buf[1], buf[2], buf[3], buf[4]
     Mcur, Mnext, Mlast = buf[5], buf[6], buf[7]
-    _legs_row_dropped(F[L - 1], X[L - 1], P[L - 1], Rprev, Lnext, Mlast)
-    _legs_row_dropped(F[0], X[0], P[0], Rcur, Lwrap, Mcur)
+    _legs_row_middle(F[L - 1], X[L - 1], P[L - 1], Rprev, Lnext, Mlast, mu, rule)
+    _legs_row_middle(F[0], X[0], P[0], Rcur, Lwrap, Mcur, mu, rule)
     for i in range(L - 1):
-        _legs_row_dropped(F[i + 1], X[i + 1], P[i + 1], Rnext, Lnext, Mnext)
+        _legs_row_middle(F[i + 1], X[i + 1], P[i + 1], Rnext, Lnext, Mnext, mu, rule)
         _update_row_dropped(F[i], X[i], Mcur, Rprev, Lnext, g)
         Rprev, Rcur, Rnext = Rcur, Rnext, Rprev
         Mcur, Mnext = Mnext, Mcur
@@ -206,8 +229,9 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     pair at a time into P[:5] as the sweep reaches it (_layer_random); with several, the
     layer's p is drawn into P once and every channel's sweep reads it (_layer: a sweep over
     all channels at once ran 4x slower, their rows colliding in the caches), as is fixed p.
-    Gravity adds gravity[k] to every new layer. A rearrangement rule (m.rearrange > 0) takes
-    the _draw_p path for every number of channels (_layer_rearranged; buf then (8, B))."""
+    Gravity adds gravity[k] to every new layer. A rearrangement rule (m.rearrange > 0) or a
+    leaning middle leg (m.mu != 0) takes the _draw_p path for every number of channels
+    (_layer_middle; buf then (8, B))."""
     F, X, P, buf = state
     K = F.shape[0]
     p_lo, p_hi = m.p_lo, m.p_hi
@@ -216,11 +240,11 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     if not random:
         P[:, :] = p_lo
     for n in range(n_from, n_to):
-        if m.rearrange != 0:
+        if m.rearrange != 0 or m.mu != 0.0:
             if random:
                 _draw_p(P[:F.shape[1]], m.key, n, rid0, p_lo, p_hi)
             for k in range(K):
-                _layer_rearranged(F[k], X[k], P, gravity[k], buf)
+                _layer_middle(F[k], X[k], P, gravity[k], buf, m.mu, m.rearrange)
             continue
         if random and K == 1:
             _layer_random(F[0], X[0], rng.layer_key(m.key, n), rid0, a, b, gravity[0], P, buf)
@@ -254,7 +278,7 @@ def tensile_levels(F, X, m, rid0, n, i0, i1, cuts):
             p = p_lo
             if p_hi > p_lo:
                 p = rng.draw(ki, i, rid0 + b, da, db)
-            a = (1.0 - p) * F[i, b]
+            a = (1.0 - p) * F[i, b] + m.mu * X[i, b]
             r, lg = 0.5 * (a + X[i, b]), 0.5 * (a - X[i, b])
             if m.rearrange != 0:
                 r_sent, lg_sent, _, moved = _legs_dropped(F[i, b], X[i, b], p)
@@ -285,18 +309,33 @@ class ThreeLegModel(Model):
         self.p_lo, self.p_hi = (p.a, p.a) if p.kind == "fixed" else (p.a, p.b)
         self.rearranged = self.spec.rearrange != "none"
         self.medium = Medium(self.medium_key, float(self.p_lo), float(self.p_hi),
-                             REARRANGE.index(self.spec.rearrange))
+                             REARRANGE.index(self.spec.rearrange), float(self.spec.mu))
         if self.rearranged:
             self.negative_quantities = ThreeLegModel.negative_quantities + ("rearranged",)
             self.mean_ray_speed_name = "the rule's exact c_R (docs/physics.md 3.6)"
 
     @property
     def c0_cells(self):
+        # sqrt(-l+ l-): what the second moments measure whatever mu (docs/physics.md 3.7)
         return math.sqrt(1.0 - self.spec.p.mean)
+
+    @property
+    def ray_slopes(self):
+        """(l+, l-) of the mean lattice in cells per layer: the OSL closure's rays (section
+        3.7), +-c0 when the middle leg does not lean."""
+        mu, c2 = self.spec.mu, 1.0 - self.spec.p.mean
+        d = math.sqrt(mu * mu + 4.0 * c2)
+        return 0.5 * (mu + d), 0.5 * (mu - d)
+
+    @property
+    def leaning(self):
+        return self.spec.mu != 0.0
 
     def check(self):
         if self.rearranged:
             self._check_rearrange()
+        if self.leaning:
+            self._check_lean()
         super().check()
         if self.scene.observables.response and not self.spec.p.mean < 1.0:
             raise SceneError("model.p: <p> = 1 sends all of every grain's force down its middle leg: "
@@ -320,7 +359,25 @@ class ThreeLegModel(Model):
                              f"physical nor the fluctuation of the full one; compare the histograms and tensile "
                              f"fractions instead")
 
+    def _check_lean(self):
+        """|mu| <= <p>: otherwise the faster ray of the mean lattice, |l| = 1 at |mu| = <p>,
+        would outrun the stencil's one cell per layer, and the recursion amplifies (section
+        3.7; measured: 1e7 after 400 layers at mu = 0.55, <p> = 0.5)."""
+        mu, p = self.spec.mu, self.spec.p.mean
+        if abs(mu) > p:
+            raise SceneError(f"model.mu: |mu| = {abs(mu):g} exceeds <p> = {p:g}: the mean lattice's ray of slope "
+                             f"{max(abs(x) for x in self.ray_slopes):.4g} cells per layer would outrun the lattice's "
+                             f"one cell per layer, and the recursion is unstable; need |mu| <= <p>")
+        if self.rearranged:
+            raise SceneError(f"model.mu: the rule model.rearrange = {self.spec.rearrange!r} is derived for a "
+                             f"middle leg that does not lean; use mu = 0 with it")
+
+    def cone_halfwidth(self, depth):
+        return int(math.floor(max(abs(x) for x in self.ray_slopes) * depth + 1e-9))
+
     def reach_cells(self, depth):
+        if self.leaning:
+            return super().reach_cells(depth) + (max(abs(x) for x in self.ray_slopes) - self.c0_cells) * depth
         if not self.rearranged:
             return super().reach_cells(depth)
         # a grain fed from one side only has Ft = |X| and sends it all on: fronts at one cell per layer
@@ -344,8 +401,9 @@ class ThreeLegModel(Model):
         return out
 
     def horizontal_moment(self, state, k):
-        # X = Fx / tan(psi); sum_i x_i X_i grows by sum_i (R_i + Lg_i) per layer: (1 - p_i) Ft_i, or
-        # |X_i| for a grain the rule rearranged (docs/physics.md section 3.6)
+        # X = Fx / tan(psi); sum_i x_i X_i grows by sum_i (R_i + Lg_i) per layer: (1 - p_i) Ft_i
+        # (+ mu X_i, which sums to 0 under a vertical load), or |X_i| for a grain the rule
+        # rearranged (docs/physics.md sections 3.6, 3.7)
         if not hasattr(self, "_x"):
             self._x = (np.arange(self.L) - self.centre).astype(np.float64)
         return weighted_site_sums(state[1][k], self._x)

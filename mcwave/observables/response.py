@@ -230,9 +230,13 @@ class Response(Observable):
         def estimate(t):
             table = np.full((nd, 4), np.nan)
             table[use] = self.peak_table(t)[use]
-            return {"c_R": self.speeds(t, head) if head else np.array([np.nan]),
-                    "windows": self.speeds(t, self.windows), "table": table,
-                    "peak_speed": np.array([self.peak_speed(t, use)])}
+            out = {"c_R": self.speeds(t, head) if head else np.array([np.nan]),
+                   "windows": self.speeds(t, self.windows), "table": table,
+                   "peak_speed": np.array([self.peak_speed(t, use)])}
+            if leaning:
+                out.update(self._ray_slopes_and_weights(t, use))
+            return out
+        leaning = getattr(m, "leaning", False)
         val, err = jackknife_groups(blocks, estimate)
         n = total[key("G", 0)].n
         if head:
@@ -292,6 +296,8 @@ class Response(Observable):
                         exact and ok))
         if ok and self.scene.kind == "wave":      # a refused c_R has nothing to compare
             rows += self._theory_rows(val["c_R"][0], err["c_R"][0])
+        if leaning:
+            self._store_leaning(val, err, n, q, rows, refused, use)
         deepest = use[-1] if use.size else None
         rows.append(Row(f"peak speed (depths {', '.join(str(self.depths[i]) for i in use) or 'none'})", ps[0],
                         ps_err[0], ref_speed,
@@ -302,6 +308,39 @@ class Response(Observable):
             rows.append(Row(f"peak width at n={self.depths[deepest]}", w,
                             0.5 * math.hypot(table_err[deepest, 2], table_err[deepest, 3]),
                             float(q["width_clean"].data[deepest]), f"reference: {what}", exact))
+
+    def _ray_slopes_and_weights(self, tally, use):
+        """Rays of different slopes (a leaning middle leg, docs/physics.md section 3.7): each
+        peak's slope of position against depth over the depth indices `use`, and the weight
+        on either side of the load per depth (the centre site shared half and half)."""
+        m = self.model
+        table = self.peak_table(tally)
+        z = np.asarray(self.depths, dtype=np.float64)[use] * m.dz
+        G = self._profiles(tally)
+        half = 0.5 * G[:, m.centre]
+        return {"slopes": np.array([peaks.ray_speed(z, table[use, 0]), peaks.ray_speed(z, table[use, 1])]),
+                "weights": np.stack([G[:, m.centre + 1:].sum(axis=1) + half, G[:, :m.centre].sum(axis=1) + half])}
+
+    def _store_leaning(self, val, err, n, q, rows, refused, use):
+        """The two rays' slopes and weights beside the OSL closure of the mean lattice."""
+        from ..theory import threeleg_osl_rays
+
+        m = self.model
+        lp, lm, wp, wm = threeleg_osl_rays(m.spec.p.mean, m.spec.mu)
+        s, s_err = (val["slopes"], err["slopes"]) if not refused else (np.full(2, np.nan),) * 2
+        w, w_err = val["weights"], err["weights"]
+        scale = m.dx / m.dz
+        for j, side in enumerate(("right", "left")):
+            q[f"ray_slope_{side}"] = Quantity(s[j], "1", f"slope dx/dz of the {side} peak's position against depth "
+                                              "over the resolved depths", s_err[j], n, "jackknife over groups")
+            q[f"weight_{side}"] = Quantity(w[j], "1", f"share of the load on the {side} of the load's site (the "
+                                           "site itself counted half), per depth", w_err[j], n,
+                                           "jackknife over groups", ("depth",))
+        closure = "reference: OSL closure of the mean lattice, l^2 - mu l - c0^2 = 0 (continuum)"
+        rows.append(Row("right ray slope", s[0], s_err[0], lp * scale, closure))
+        rows.append(Row("left ray slope", s[1], s_err[1], lm * scale, closure))
+        rows.append(Row(f"right ray weight n={self.depths[-1]}", w[0, -1], w_err[0, -1], wp,
+                        "reference: -l-/(l+ - l-), OSL closure (continuum)"))
 
     def _c_refusal(self, total, head, c, c_err, buried, n_blocks):
         """'REFUSED: ...' when the headline c_R must not be stored as a number: the mean is

@@ -44,6 +44,13 @@ def dropped_legs(F, X, p):
     return R, Lg, M, left | right
 
 
+def leaning_legs(F, X, p, mu):
+    """(R, Lg, M) with the middle leg leaning (section 3.7): M = p Ft - mu X, the diagonals
+    sharing (1 - p) Ft + mu X and holding X = R - Lg."""
+    a = (1.0 - p) * F + mu * X
+    return 0.5 * (a + X), 0.5 * (a - X), p * F - mu * X
+
+
 def draw_p(P, key, n, rid0, lo, hi):
     """P[i, b] = p ~ U[lo, hi] of grain (i, n) in realisation rid0 + b."""
     L, B = P.shape
@@ -52,12 +59,12 @@ def draw_p(P, key, n, rid0, lo, hi):
 
 def advance(state, gravity, m, rid0, n_from, n_to):
     """Advance F, X (K, L, B) of state = (F, X, P, buf) in place from layer n_from to n_to,
-    with m = models.threeleg.Medium(key, p_lo, p_hi): p ~ U[p_lo, p_hi] per grain (fixed p_lo
+    with m = models.threeleg.Medium(key, p_lo, p_hi, rearrange, mu): p ~ U[p_lo, p_hi] per grain (fixed p_lo
     if p_hi <= p_lo); channel k gains gravity[k] per grain and layer. P ends holding the last
     layer's p, as the kernel's, except for random p in one channel (the kernel's one-sweep
     path uses P's first rows as scratch: the twin leaves P alone); buf is unused."""
     F, X, P, _ = state
-    key, p_lo, p_hi, rule = m
+    key, p_lo, p_hi, rule, mu = m
     g = np.asarray(gravity, dtype=np.float64)[:, None, None]
     random = p_hi > p_lo
     if not random:
@@ -69,6 +76,8 @@ def advance(state, gravity, m, rid0, n_from, n_to):
             draw_p(P, key, n, rid0, p_lo, p_hi)
         if rule:
             R, Lg, M, _ = dropped_legs(F, X, P)
+        elif mu != 0.0:
+            R, Lg, M = leaning_legs(F, X, P, mu)
         else:
             legs_row(F, X, P, R, Lg)
             M = P * F
@@ -83,7 +92,7 @@ def tensile_levels(F, X, m, rid0, n, i0, i1, cuts):
     -cuts[j-1] (section 3.5); [1] fractions of those grains the rule rearranges, row j those
     whose dropped leg was below -cuts[j-1] (zero without a rule, section 3.6)."""
     B = F.shape[1]
-    key, p_lo, p_hi, rule = m
+    key, p_lo, p_hi, rule, mu = m
     if p_hi > p_lo:
         p = rng.draw_np(key, n, np.arange(i0, i1)[:, None], rid0 + np.arange(B)[None, :],
                         *rng.affine_np(p_lo, p_hi - p_lo))
@@ -91,6 +100,8 @@ def tensile_levels(F, X, m, rid0, n, i0, i1, cuts):
         p = p_lo
     R, Lg = np.empty((i1 - i0, B)), np.empty((i1 - i0, B))
     legs_row(F[i0:i1], X[i0:i1], p, R, Lg)
+    if mu != 0.0:
+        R, Lg, _ = leaning_legs(F[i0:i1], X[i0:i1], p, mu)
     grains = np.zeros((len(cuts) + 1, B))
     if rule:
         dropped = np.minimum(R, Lg)

@@ -72,8 +72,10 @@ from .exact import (  # noqa: F401
     threeleg_c0,
     threeleg_dropped_c2,
     threeleg_dropped_response,
+    threeleg_osl_rays,
     threeleg_pure_response,
     threeleg_second_moment,
+    threeleg_third_moment,
     wave_noiseless_r1,
 )
 from .grid import (  # noqa: F401

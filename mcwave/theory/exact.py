@@ -74,18 +74,40 @@ def threeleg_second_moment(p, n):
     return _out((1.0 - np.asarray(p, float)) * np.asarray(n, float) ** 2)
 
 
-def threeleg_pure_response(p, n, L, tan_psi=1.0):
+def threeleg_pure_response(p, n, L, tan_psi=1.0, mu=0.0):
     """Ft (units of the load) at layer n of the pure lattice (fixed p), periodic width L,
-    unit point load at site L//2 of layer 0, no gravity; seed eqs. (wemicro1, wemicro2)."""
+    unit point load at site L//2 of layer 0, no gravity; seed eqs. (wemicro1, wemicro2), with
+    the middle leg leaning by mu (docs/physics.md section 3.7: it takes p Ft - mu Fx/tan(psi),
+    the diagonals the rest)."""
     left = lambda a: np.roll(a, 1)  # noqa: E731  a[i-1] at site i
     right = lambda a: np.roll(a, -1)  # noqa: E731  a[i+1] at site i
     Ft, Fx = np.zeros(L), np.zeros(L)
     Ft[L // 2] = 1.0
     for _ in range(n):
-        Fx_new = 0.5 * (left(Fx) + right(Fx)) + 0.5 * (1 - p) * tan_psi * (left(Ft) - right(Ft))
-        Ft = p * Ft + 0.5 * (1 - p) * (left(Ft) + right(Ft)) + (left(Fx) - right(Fx)) / (2 * tan_psi)
+        Fx_new = (0.5 * (left(Fx) + right(Fx)) + 0.5 * (1 - p) * tan_psi * (left(Ft) - right(Ft))
+                  + 0.5 * mu * (left(Fx) - right(Fx)))
+        Ft = (p * Ft + 0.5 * (1 - p) * (left(Ft) + right(Ft)) + (left(Fx) - right(Fx)) / (2 * tan_psi)
+              - mu * Fx / tan_psi + 0.5 * mu * (left(Fx) + right(Fx)) / tan_psi)
         Fx = Fx_new
     return Ft
+
+
+def threeleg_osl_rays(p, mu):
+    """(l+, l-, w+, w-): the rays of the mean three-leg lattice with a leaning middle leg
+    (docs/physics.md section 3.7), slopes in cells per layer from the OSL closure
+    l^2 - mu l - c0^2 = 0 with c0^2 = 1 - p, and their weights -l-/(l+ - l-), l+/(l+ - l-)
+    (a point load's horizontal force is zero: w+ l+ + w- l- = 0)."""
+    d = math.sqrt(mu * mu + 4.0 * (1.0 - p))
+    lp, lm = 0.5 * (mu + d), 0.5 * (mu - d)
+    return lp, lm, -lm / (lp - lm), lp / (lp - lm)
+
+
+def threeleg_third_moment(p, mu, n):
+    """sum_i i^3 G(i, n) (cells^3) of the pure lattice with a leaning middle leg, unit point
+    load (section 3.7): mu (1 - p) (n - 1) n (2n - 1) / 2, exactly; the continuum's
+    w+ l+^3 + w- l-^3 = mu c0^2 per n^3."""
+    n = np.asarray(n, float)
+    return _out(mu * (1.0 - p) * (n - 1.0) * n * (2.0 * n - 1.0) / 2.0)
 
 
 def threeleg_dropped_response(p, n, L):
