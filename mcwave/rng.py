@@ -161,6 +161,55 @@ def fill(out, key, layer, first, rid0, a, b):
         fill_one(out[c], pair_key(kn, first + c), first + c, rid0, a, b)
 
 
+# ---------------------------------------------------------------- quantile transforms
+#
+# The non-uniform distributions (schema.Dist: discrete, bimodal, beta, gaussian) are drawn
+# as Q(x) of the same 32-bit x the uniform draws use (docs/physics.md section 9.6, "Drawing
+# a general distribution"): kind STEP, a table of cut points c_1 < ... < c_{K-1} (integers
+# below 2^32, as floats) and values v_0 .. v_{K-1}: Q(x) = v_k with k the number of cuts
+# <= x, so value k has probability exactly (c_{k+1} - c_k) 2^-32; kind LINEAR, nodes
+# v_0 .. v_N of the quantile function at u = j / N: Q(x) interpolates them linearly at
+# u = (x + 1/2) 2^-32. Kernels draw x as a + b x with (a, b) = (0, 1), which is x exactly.
+
+QUANTILE_NONE = 0      # a + b x as drawn (fixed or uniform)
+QUANTILE_STEP = 1
+QUANTILE_LINEAR = 2
+NO_TABLE = np.zeros(0)
+
+
+@njit(inline="always")
+def quantile(x, kind, cut, val):
+    """Q(x) of one draw x (0 <= x < 2^32, a float64) for the table (kind, cut, val)."""
+    if kind == QUANTILE_STEP:
+        lo, hi = 0, cut.shape[0]
+        while lo < hi:                       # the number of cuts <= x
+            mid = (lo + hi) >> 1
+            if cut[mid] <= x:
+                lo = mid + 1
+            else:
+                hi = mid
+        return val[lo]
+    n = val.shape[0] - 1
+    t = (_TWO_M33 + _TWO_M32 * x) * n
+    j = min(int(t), n - 1)
+    return val[j] + (t - j) * (val[j + 1] - val[j])
+
+
+@njit(cache=True)
+def fill_dist(out, key, layer, first, rid0, lo, hi, kind, cut, val):
+    """out[c, j] = the draw of site first + c, realisation rid0 + j: lo + (hi - lo) u as
+    a + b x (kind QUANTILE_NONE), else Q(x) of the table (fill with a + b x = x, then Q)."""
+    if kind == QUANTILE_NONE:
+        a, b = affine(lo, hi - lo)
+        fill(out, key, layer, first, rid0, a, b)
+        return
+    fill(out, key, layer, first, rid0, 0.0, 1.0)
+    for c in range(out.shape[0]):
+        r = out[c]
+        for j in range(r.shape[0]):
+            r[j] = quantile(r[j], kind, cut, val)
+
+
 @njit(cache=True)
 def uniform_block(key, layer, n_sites, rid0, n_rids):
     """Uniforms of shape (n_sites, n_rids) for sites 0.. of one layer, drawn by the kernel
@@ -214,3 +263,22 @@ def uniform01_np(key, layers, sites, rids):
     """Uniforms (x + 1/2) 2^-32 in (0, 1) for broadcastable arrays of layers, sites and
     realisation ids under one stream key."""
     return draw_np(key, layers, sites, rids, _TWO_M33, _TWO_M32)
+
+
+def quantile_np(x, kind, cut, val):
+    """numpy twin of quantile on an array of x (the same operations, so the same bits)."""
+    x = np.asarray(x, dtype=np.float64)
+    val = np.asarray(val, dtype=np.float64)
+    if kind == QUANTILE_STEP:
+        return val[np.searchsorted(np.asarray(cut, dtype=np.float64), x, side="right")]
+    n = val.shape[0] - 1
+    t = (_TWO_M33 + _TWO_M32 * x) * n
+    j = np.minimum(t.astype(np.int64), n - 1)
+    return val[j] + (t - j) * (val[j + 1] - val[j])
+
+
+def draw_dist_np(key, layers, sites, rids, lo, hi, kind, cut, val):
+    """numpy twin of fill_dist for broadcastable arrays of layers, sites and realisation ids."""
+    if kind == QUANTILE_NONE:
+        return draw_np(key, layers, sites, rids, *affine_np(lo, hi - lo))
+    return quantile_np(bits_np(key, layers, sites, rids), kind, cut, val)

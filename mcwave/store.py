@@ -107,8 +107,10 @@ def scene_attrs(scene):
             name = f"{prefix}_{f.name}"
             if isinstance(v, Dist):
                 out.update({name + "_dist": v.kind, name + "_mean": v.mean, name + "_variance": v.variance})
-                if v.kind == "uniform":
+                if v.kind == "uniform" or v.tabled:
                     out.update({name + "_lo": v.a, name + "_hi": v.b})
+                if v.tabled:
+                    out.update({name + "_label": v.label, name + "_cdf_error": v.cdf_error()})
             elif v is None:
                 out[name] = "none"
             elif isinstance(v, (bool, int, float, str)):

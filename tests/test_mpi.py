@@ -34,6 +34,12 @@ WAVE = scene_text('kind = "wave"\ncourant = 0.6\nnoise = {amplitude = 0.4, ell =
                   ensemble="realisations = 130\nblock = 10\nbatch = 4\nseed = 79",
                   output="result.h5")
 
+# the quantile-table draws (docs/physics.md 9.6): bimodal p, U-shaped beta q+
+THREELEG_BIMODAL = THREELEG.replace('p = {dist = "uniform", lo = 0.0, hi = 1.0}',
+                                    'p = {dist = "bimodal", values = [0.0, 1.0], weights = [0.3, 0.7]}')
+QMODEL_BETA = QMODEL.replace('q = {dist = "uniform", lo = 0.1, hi = 0.9}',
+                             'q = {dist = "beta", a = 0.5, b = 0.5, lo = 0.1, hi = 0.9}')
+
 
 def run_on(tmp_path, text, nps):
     scene = tmp_path / "scene.toml"
@@ -48,7 +54,8 @@ def run_on(tmp_path, text, nps):
     return files
 
 
-@pytest.mark.parametrize("text", [THREELEG, QMODEL, WAVE], ids=["threeleg", "qmodel", "wave"])
+@pytest.mark.parametrize("text", [THREELEG, QMODEL, WAVE, THREELEG_BIMODAL, QMODEL_BETA],
+                         ids=["threeleg", "qmodel", "wave", "threeleg_bimodal", "qmodel_beta"])
 def test_rank_invariance(tmp_path, text):
     """n = 1, 2, 3 ranks (uneven last rounds) give identical datasets, bit for bit, for
     every model with every observable and all three load channels."""

@@ -156,11 +156,16 @@ def test_sigterm_stops_cleanly_with_a_checkpoint(tmp_path, to):
     assert_files_identical(ref, d / "out.h5")
 
 
-def test_max_time_then_resume(tmp_path):
-    ref = reference_file(tmp_path)
+@pytest.mark.parametrize("p", [None,
+                               'p = {dist = "discrete", values = [0.0, 0.4, 1.0], probabilities = [0.25, 0.5, 0.25]}',
+                               'p = {dist = "beta", a = 2.0, b = 5.0, lo = 0.0, hi = 1.0}'],
+                         ids=["uniform", "discrete", "beta"])
+def test_max_time_then_resume(tmp_path, p):
+    text = SLOW_SCENE if p is None else SLOW_SCENE.replace('p = {dist = "uniform", lo = 0.0, hi = 1.0}', p)
+    ref = reference_file(tmp_path, text)
     d = tmp_path / "maxtime"
     d.mkdir()
-    (d / "scene.toml").write_text(SLOW_SCENE)
+    (d / "scene.toml").write_text(text)
     r = mcwave(["run", "--quiet", "--max-time", "0.5", "scene.toml"], cwd=d, np_=2)
     assert r.returncode == 3 and "max_time" in r.stderr
     assert status(d / "out.h5")[0] == "partial"

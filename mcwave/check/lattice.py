@@ -51,7 +51,7 @@ def _analyse_threeleg(runs, mode):
     p = sc.p.mean
     windows, val, err, headline = ray_speeds(run)
     a, b = windows[-1]
-    tag = f"p ~ U[{m.p_lo:g}, {m.p_hi:g}]"
+    tag = f"p ~ {sc.p.label}"
     rows = [Row("threeleg", f"c_R/c0 (second moments, layers {a}-{b - 1}), {tag}", float(val[-1]), float(err[-1]),
                 1.0, "E6: c_R = c0(<p>) exactly", valid=ok and headline, scene="threeleg_cR",
                 reason=why or ("" if headline else resp.c_window[1]))]
@@ -292,7 +292,7 @@ def _analyse_qmodel(runs, mode):
         depths = list(plan.depths)
         sec = _section(run.sections, "histogram").quantities
         beta, betae = sec["beta"].data, sec["beta"].stderr
-        new, d = _v2_rows(run, name, q, f"q ~ U[{q.a:g}, {q.b:g}]")
+        new, d = _v2_rows(run, name, q, f"q ~ {q.label}")
         rows += new
         d.update({"depth": np.asarray(depths), "edges": sec["edges"].data, "P": sec["P"].data,
                   "P_se": sec["P"].stderr, "beta": beta, "beta_se": betae})

@@ -192,6 +192,18 @@ class Model:
 SKEW_BYTES = 576   # between arrays of one state: 512 + one 64-byte cache line
 
 
+def medium_draw(d):
+    """A Dist as the kernels draw it: (lo, hi, table kind, cut, val) of rng.quantile. Fixed
+    (or a tabled one with a single value): lo = hi; uniform: U[lo, hi] as a + b x; tabled:
+    [lo, hi] its support and the table."""
+    kind, cut, val = d.table
+    if not d.random:
+        return float(d.mean), float(d.mean), rng.QUANTILE_NONE, rng.NO_TABLE, rng.NO_TABLE
+    lo, hi = (d.a, d.a) if d.kind == "fixed" else (d.a, d.b)
+    return float(lo), float(hi), int(kind), np.ascontiguousarray(cut, dtype=np.float64), \
+        np.ascontiguousarray(val, dtype=np.float64)
+
+
 def skewed_arrays(shapes, fill=0.0):
     """Float64 arrays of the given shapes, carved from one buffer so that array k starts
     k * SKEW_BYTES past a 64-byte boundary within its page.

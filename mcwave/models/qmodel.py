@@ -15,8 +15,8 @@ import numpy as np
 from numba import njit
 
 from .. import rng
-from ..schema import Dist, dist
-from .base import Model, skewed_arrays
+from ..schema import DIST_KINDS, Dist, dist
+from .base import Model, medium_draw, skewed_arrays
 
 
 @dataclass(frozen=True)
@@ -29,16 +29,20 @@ class QModelSpec:
 
 def parse_spec(t):
     """The [model] table of kind = "qmodel"."""
-    return QModelSpec(q=dist(t.sub("q", {"dist": "uniform", "lo": 0.0, "hi": 1.0}), 0.0, 1.0))
+    return QModelSpec(q=dist(t.sub("q", {"dist": "uniform", "lo": 0.0, "hi": 1.0}), 0.0, 1.0, DIST_KINDS))
 
 
 class Medium(NamedTuple):
     """The kernel's parameters: the medium's stream key and q+ ~ U[q_lo, q_hi] (fixed q_lo
-    when q_hi <= q_lo)."""
+    when q_hi <= q_lo), or, with qkind != QUANTILE_NONE, q+ = rng.quantile(x, qkind, cut, val)
+    on the support [q_lo, q_hi] (models.base.medium_draw)."""
 
     key: np.uint64
     q_lo: float
     q_hi: float
+    qkind: int = rng.QUANTILE_NONE
+    cut: np.ndarray = rng.NO_TABLE
+    val: np.ndarray = rng.NO_TABLE
 
 
 @njit(inline="always")
@@ -71,9 +75,9 @@ def _layer(W, Q, g, buf):
 
 
 @njit(cache=True)
-def _draw_q(Q, key, n, rid0, lo, hi):
-    a, b = rng.affine(lo, hi - lo)
-    rng.fill(Q, key, n, 0, rid0, a, b)
+def _draw_q(Q, m, n, rid0):
+    """Q[i, b] = q of grain (i, n), realisation rid0 + b (U[lo, hi] or m's quantile table)."""
+    rng.fill_dist(Q, m.key, n, 0, rid0, m.q_lo, m.q_hi, m.qkind, m.cut, m.val)
 
 
 @njit(inline="always")
@@ -124,7 +128,8 @@ def _layer_random(W, kn, rid0, a, b, g, Qb, buf):
 @njit(cache=True)
 def advance(state, gravity, m, rid0, n_from, n_to):
     """Advance W (K, L, B) of state = (W, Q, buf) from layer n_from to n_to; q+ ~
-    U[m.q_lo, m.q_hi] per grain.
+    U[m.q_lo, m.q_hi] per grain, or through m's quantile table (drawn into Q a layer at a
+    time, as for several channels).
 
     Q (max(L, 5), B) and buf (5, B) are scratch. With one channel, random q+ is drawn a site
     pair at a time into Q[:5] as the sweep reaches it (_layer_random); with several, the
@@ -138,11 +143,11 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     if not random:
         Q[:, :] = q_lo
     for n in range(n_from, n_to):
-        if random and K == 1:
+        if random and K == 1 and m.qkind == rng.QUANTILE_NONE:
             _layer_random(W[0], rng.layer_key(m.key, n), rid0, a, b, gravity[0], Q, buf)
             continue
         if random:
-            _draw_q(Q[:W.shape[1]], m.key, n, rid0, q_lo, q_hi)
+            _draw_q(Q[:W.shape[1]], m, n, rid0)
         for k in range(K):
             _layer(W[k], Q, gravity[k], buf)
 
@@ -158,9 +163,8 @@ class QModel(Model):
 
     def __init__(self, scene):
         super().__init__(scene)
-        q = self.spec.q
-        self.q_lo, self.q_hi = (q.a, q.a) if q.kind == "fixed" else (q.a, q.b)
-        self.medium = Medium(self.medium_key, float(self.q_lo), float(self.q_hi))
+        self.medium = Medium(self.medium_key, *medium_draw(self.spec.q))
+        self.q_lo, self.q_hi = self.medium.q_lo, self.medium.q_hi
 
     @property
     def c0_cells(self):
@@ -186,8 +190,9 @@ class QModel(Model):
         return dataclasses.replace(self.spec, q=Dist("fixed", q.mean, q.mean)) if q.random else self.spec
 
     def exact_v2(self, depths):
-        """<v^2> from the exact two-point recursion (derived for <q+> = 1/2, i.i.d. q+ and an
-        i.i.d. overload; theory.qmodel_two_point)."""
+        """<v^2> from the exact two-point recursion (derived for <q+> = 1/2, i.i.d. q+ of any
+        distribution, which enters through its variance alone, and an i.i.d. overload;
+        docs/physics.md section 2.4, theory.qmodel_two_point)."""
         from ..theory import qmodel_two_point
 
         q, load = self.spec.q, self.scene.load

@@ -20,8 +20,8 @@ from numba import njit
 
 from .. import rng
 from ..errors import SceneError
-from ..schema import Dist, dist
-from .base import Model, count_tension, negative_levels, skewed_arrays, tension_floor, weighted_site_sums
+from ..schema import DIST_KINDS, Dist, dist
+from .base import Model, count_tension, medium_draw, negative_levels, skewed_arrays, tension_floor, weighted_site_sums
 
 
 @dataclass(frozen=True)
@@ -36,16 +36,20 @@ class ThreeLegSpec:
 def parse_spec(t):
     """The [model] table of kind = "threeleg"."""
     return ThreeLegSpec(tan_psi=t.number("tan_psi", 1.0, lo=0.0, lo_open=True, hi=1e6),
-                        p=dist(t.sub("p", {"dist": "fixed", "value": 0.5}), 0.0, 1.0))
+                        p=dist(t.sub("p", {"dist": "fixed", "value": 0.5}), 0.0, 1.0, DIST_KINDS))
 
 
 class Medium(NamedTuple):
     """The kernels' parameters: the medium's stream key and p ~ U[p_lo, p_hi] (fixed p_lo
-    when p_hi <= p_lo)."""
+    when p_hi <= p_lo), or, with qkind != QUANTILE_NONE, p = rng.quantile(x, qkind, cut, val)
+    on the support [p_lo, p_hi] (models.base.medium_draw)."""
 
     key: np.uint64
     p_lo: float
     p_hi: float
+    qkind: int = rng.QUANTILE_NONE
+    cut: np.ndarray = rng.NO_TABLE
+    val: np.ndarray = rng.NO_TABLE
 
 
 @njit(inline="always")
@@ -82,9 +86,9 @@ def _layer(F, X, P, g, buf):
 
 
 @njit(cache=True)
-def _draw_p(P, key, n, rid0, lo, hi):
-    a, b = rng.affine(lo, hi - lo)
-    rng.fill(P, key, n, 0, rid0, a, b)
+def _draw_p(P, m, n, rid0):
+    """P[i, b] = p of grain (i, n), realisation rid0 + b (U[lo, hi] or m's quantile table)."""
+    rng.fill_dist(P, m.key, n, 0, rid0, m.p_lo, m.p_hi, m.qkind, m.cut, m.val)
 
 
 @njit(inline="always")
@@ -141,7 +145,8 @@ def _layer_random(F, X, kn, rid0, a, b, g, Pb, buf):
 @njit(cache=True)
 def advance(state, gravity, m, rid0, n_from, n_to):
     """Advance F, X (K, L, B) of state = (F, X, P, buf) from layer n_from to n_to; p ~
-    U[m.p_lo, m.p_hi] per grain.
+    U[m.p_lo, m.p_hi] per grain, or through m's quantile table (drawn into P a layer at a
+    time, as for several channels).
 
     P (max(L, 5), B) and buf (5, B) are scratch. With one channel, random p is drawn a site
     pair at a time into P[:5] as the sweep reaches it (_layer_random); with several, the
@@ -156,11 +161,11 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     if not random:
         P[:, :] = p_lo
     for n in range(n_from, n_to):
-        if random and K == 1:
+        if random and K == 1 and m.qkind == rng.QUANTILE_NONE:
             _layer_random(F[0], X[0], rng.layer_key(m.key, n), rid0, a, b, gravity[0], P, buf)
             continue
         if random:
-            _draw_p(P[:F.shape[1]], m.key, n, rid0, p_lo, p_hi)
+            _draw_p(P[:F.shape[1]], m, n, rid0)
         for k in range(K):
             _layer(F[k], X[k], P, gravity[k], buf)
 
@@ -180,8 +185,10 @@ def tensile_levels(F, X, m, rid0, n, i0, i1, cuts):
         ki = rng.pair_key(kn, i)
         for b in range(B):
             p = p_lo
-            if p_hi > p_lo:
+            if p_hi > p_lo and m.qkind == rng.QUANTILE_NONE:
                 p = rng.draw(ki, i, rid0 + b, da, db)
+            elif p_hi > p_lo:
+                p = rng.quantile(rng.draw(ki, i, rid0 + b, 0.0, 1.0), m.qkind, m.cut, m.val)
             a = (1.0 - p) * F[i, b]
             count_tension(out, b, 0.5 * (a + X[i, b]), floor[b], cuts)
             count_tension(out, b, 0.5 * (a - X[i, b]), floor[b], cuts)
@@ -200,9 +207,8 @@ class ThreeLegModel(Model):
     def __init__(self, scene):
         super().__init__(scene)
         self.dx = self.spec.tan_psi
-        p = self.spec.p
-        self.p_lo, self.p_hi = (p.a, p.a) if p.kind == "fixed" else (p.a, p.b)
-        self.medium = Medium(self.medium_key, float(self.p_lo), float(self.p_hi))
+        self.medium = Medium(self.medium_key, *medium_draw(self.spec.p))
+        self.p_lo, self.p_hi = self.medium.p_lo, self.medium.p_hi
 
     @property
     def c0_cells(self):

@@ -11,10 +11,12 @@ import numpy as np
 from .. import rng
 
 
-def draw_q(Q, key, n, rid0, lo, hi):
-    """Q[i, b] = q+ ~ U[lo, hi] of grain (i, n) in realisation rid0 + b."""
+def draw_q(Q, m, n, rid0):
+    """Q[i, b] = q+ of grain (i, n) in realisation rid0 + b: U[lo, hi], or Q(x) of m's
+    quantile table (rng.quantile_np)."""
     L, B = Q.shape
-    Q[...] = rng.draw_np(key, n, np.arange(L)[:, None], rid0 + np.arange(B)[None, :], *rng.affine_np(lo, hi - lo))
+    sites, rids = np.arange(L)[:, None], rid0 + np.arange(B)[None, :]
+    Q[...] = rng.draw_dist_np(m.key, n, sites, rids, m.q_lo, m.q_hi, m.qkind, m.cut, m.val)
 
 
 def advance(state, gravity, m, rid0, n_from, n_to):
@@ -24,7 +26,7 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     layer's q+, as the kernel's, except for random q+ in one channel (the kernel's one-sweep
     path uses Q's first rows as scratch: the twin leaves Q alone); buf is unused."""
     W, Q, _ = state
-    key, q_lo, q_hi = m
+    q_lo, q_hi = m.q_lo, m.q_hi
     g = np.asarray(gravity, dtype=np.float64)[:, None, None]
     random = q_hi > q_lo
     if not random:
@@ -32,7 +34,7 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     Q = np.empty(W.shape[1:]) if random and W.shape[0] == 1 else Q[:W.shape[1]]
     for n in range(n_from, n_to):
         if random:
-            draw_q(Q, key, n, rid0, q_lo, q_hi)
+            draw_q(Q, m, n, rid0)
         right = Q * W                      # to (i+1, n+1)
         left = W - right                   # to (i-1, n+1)
         W[...] = g + np.roll(right, 1, axis=-2) + np.roll(left, -1, axis=-2)

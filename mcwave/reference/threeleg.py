@@ -31,10 +31,12 @@ def legs_row(F, X, p, R, Lg):
     Lg[...] = 0.5 * (a - X)
 
 
-def draw_p(P, key, n, rid0, lo, hi):
-    """P[i, b] = p ~ U[lo, hi] of grain (i, n) in realisation rid0 + b."""
+def draw_p(P, m, n, rid0):
+    """P[i, b] = p of grain (i, n) in realisation rid0 + b: U[lo, hi], or Q(x) of m's
+    quantile table (rng.quantile_np)."""
     L, B = P.shape
-    P[...] = rng.draw_np(key, n, np.arange(L)[:, None], rid0 + np.arange(B)[None, :], *rng.affine_np(lo, hi - lo))
+    sites, rids = np.arange(L)[:, None], rid0 + np.arange(B)[None, :]
+    P[...] = rng.draw_dist_np(m.key, n, sites, rids, m.p_lo, m.p_hi, m.qkind, m.cut, m.val)
 
 
 def advance(state, gravity, m, rid0, n_from, n_to):
@@ -44,7 +46,7 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     layer's p, as the kernel's, except for random p in one channel (the kernel's one-sweep
     path uses P's first rows as scratch: the twin leaves P alone); buf is unused."""
     F, X, P, _ = state
-    key, p_lo, p_hi = m
+    p_lo, p_hi = m.p_lo, m.p_hi
     g = np.asarray(gravity, dtype=np.float64)[:, None, None]
     random = p_hi > p_lo
     if not random:
@@ -53,7 +55,7 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     R, Lg = np.empty_like(F), np.empty_like(F)
     for n in range(n_from, n_to):
         if random:
-            draw_p(P, key, n, rid0, p_lo, p_hi)
+            draw_p(P, m, n, rid0)
         legs_row(F, X, P, R, Lg)
         F[...] = g + P * F + _from_left(R) + _from_right(Lg)
         X[...] = _from_left(R) - _from_right(Lg)
@@ -64,12 +66,12 @@ def tensile_levels(F, X, m, rid0, n, i0, i1, cuts):
     that are tensile, shape (1 + len(cuts), B): row 0 with R or Lg below -NEGATIVE_RTOL times
     the region's mean |Ft|, row j below -cuts[j-1] (section 3.5)."""
     B = F.shape[1]
-    key, p_lo, p_hi = m
-    if p_hi > p_lo:
-        p = rng.draw_np(key, n, np.arange(i0, i1)[:, None], rid0 + np.arange(B)[None, :],
-                        *rng.affine_np(p_lo, p_hi - p_lo))
+    if m.p_hi > m.p_lo:
+        full = np.empty((i1, B))
+        draw_p(full, m, n, rid0)
+        p = full[i0:i1]
     else:
-        p = p_lo
+        p = m.p_lo
     R, Lg = np.empty((i1 - i0, B)), np.empty((i1 - i0, B))
     legs_row(F[i0:i1], X[i0:i1], p, R, Lg)
     return _count_below([R, Lg], tension_floor(F, i0, i1), cuts) / (2.0 * (i1 - i0))
