@@ -37,8 +37,39 @@ NEGATIVE_DIMS = dims_table({("point",): "p_M point_legs point_legs_se body_legs 
 
 # ---- three-leg lattice, E5/E6
 
+# p in {0, 1} (docs/physics.md 9.6): E6 holds for any distribution of p, so the same rows
+BIMODAL_P = {"model.p": {"dist": "bimodal", "values": [0.0, 1.0], "weights": [0.5, 0.5]},
+             "ensemble.seed": 331}
+
+
 def _scenes_threeleg(mode):
-    return [("threeleg_cR", "threeleg_cR.toml", {})]
+    return [("threeleg_cR", "threeleg_cR.toml", {}), ("threeleg_cR_bimodal", "threeleg_cR.toml", BIMODAL_P)]
+
+
+def _ray_rows(run, name):
+    """c_R (second moments) against c0(<p>) and the peak speed against the pure lattice at
+    <p> through the same estimator (E6), for the run of scene `name`."""
+    from .. import theory as T
+
+    ok, why = _common_validity(run)
+    plan, m, resp = run.plan, run.plan.model, _obs(run.plan, "response")
+    sc = plan.scene.model
+    windows, val, err, headline = ray_speeds(run)
+    a, b = windows[-1]
+    tag = f"p ~ {sc.p.label}"
+    rows = [Row("threeleg", f"c_R/c0 (second moments, layers {a}-{b - 1}), {tag}", float(val[-1]), float(err[-1]),
+                1.0, "E6: c_R = c0(<p>) exactly", valid=ok and headline, scene=name,
+                reason=why or ("" if headline else resp.c_window[1]))]
+    # the peak speed of the pure lattice at <p> (E5), through the same estimator and depths
+    pure = [T.threeleg_pure_response(sc.p.mean, n, m.L, sc.tan_psi) for n in plan.depths]
+    use, note = resolved_depths(run)
+    q = _section(run.sections, "response").quantities
+    depths = ", ".join(str(plan.depths[i]) for i in use)
+    rows.append(Row("threeleg", f"peak speed (depths {depths}), {tag}", float(q["peak_speed"].data[()]),
+                    float(q["peak_speed"].stderr[()]), float(resp.peak_speed(_fake("G", pure), use)),
+                    "E6: pure lattice at <p>, same estimator", valid=ok and not note, reason=why or note,
+                    scene=name))
+    return rows, (windows, val, err, pure, q)
 
 
 def _analyse_threeleg(runs, mode):
@@ -46,24 +77,10 @@ def _analyse_threeleg(runs, mode):
 
     run = runs["threeleg_cR"]
     ok, why = _common_validity(run)
-    plan, m, resp = run.plan, run.plan.model, _obs(run.plan, "response")
-    sc = plan.scene.model
-    p = sc.p.mean
-    windows, val, err, headline = ray_speeds(run)
-    a, b = windows[-1]
-    tag = f"p ~ {sc.p.label}"
-    rows = [Row("threeleg", f"c_R/c0 (second moments, layers {a}-{b - 1}), {tag}", float(val[-1]), float(err[-1]),
-                1.0, "E6: c_R = c0(<p>) exactly", valid=ok and headline, scene="threeleg_cR",
-                reason=why or ("" if headline else resp.c_window[1]))]
-    # the peak speed of the pure lattice at <p> (E5), through the same estimator and depths
-    pure = [T.threeleg_pure_response(p, n, m.L, sc.tan_psi) for n in plan.depths]
-    use, note = resolved_depths(run)
-    q = _section(run.sections, "response").quantities
-    depths = ", ".join(str(plan.depths[i]) for i in use)
-    rows.append(Row("threeleg", f"peak speed (depths {depths}), {tag}", float(q["peak_speed"].data[()]),
-                    float(q["peak_speed"].stderr[()]), float(resp.peak_speed(_fake("G", pure), use)),
-                    "E6: pure lattice at <p>, same estimator", valid=ok and not note, reason=why or note,
-                    scene="threeleg_cR"))
+    plan, m = run.plan, run.plan.model
+    p = plan.scene.model.p.mean
+    rows, (windows, val, err, pure, q) = _ray_rows(run, "threeleg_cR")
+    rows += _ray_rows(runs["threeleg_cR_bimodal"], "threeleg_cR_bimodal")[0]
     i2 = (np.arange(m.L) - m.centre).astype(float) ** 2
     n, last = plan.depths[-1], len(plan.depths) - 1
     v, e = jackknife(run.result, "response", lambda t: np.array([i2 @ t[key("G", last)].mean / n**2]))
