@@ -261,6 +261,18 @@ class Dist:
              0.2 - 1.0 / (6.0 * M * M) + 7.0 / (240.0 * M**4)]       # <s^i>, i = 0..4
         return float(np.mean(sum(math.comb(k, i) * lo ** (k - i) * d**i * s[i] for i in range(k + 1))))
 
+    def inverse_moment(self):
+        """<(1 + v)^-1> of the sampled distribution (tabled kinds, support above -1): exact
+        for a discrete table; for a linear one the integral over each interval (the 2^32 / N
+        points of an interval replaced by their continuum, a relative error ~ (N / 2^32)^2)."""
+        if self.kind in ("discrete", "bimodal"):
+            return float(np.dot(self._probs, 1.0 / (1.0 + np.asarray(self.values, dtype=np.float64))))
+        v = 1.0 + self.table[2]
+        d = np.diff(v)
+        flat = np.abs(d) < 1e-300
+        safe = np.where(flat, 1.0, d)
+        return float(np.mean(np.where(flat, 1.0 / v[:-1], np.log1p(safe / v[:-1]) / safe)))
+
     @property
     def nominal_mean(self):
         if self.kind == "beta":
@@ -396,13 +408,40 @@ def dist(t, lo, hi, kinds=("fixed", "uniform")):
     return d
 
 
-def noise(n):
-    """The noise table {amplitude = eps, ell = sites, tau = layers | "frozen"}: (eps, ell, tau),
-    tau = 0 for frozen noise."""
-    eps = n.number("amplitude", 0.0, lo=0.0)
-    if eps >= 1.0:
-        raise SceneError(f"{n.key('amplitude')}: must be < 1 so that 1 + v > 0 everywhere "
-                         f"(the equation loses hyperbolicity where 1 + v <= 0), got {eps:g}")
+NOISE_KINDS = ("uniform", "gaussian", "bimodal", "discrete")   # of the wave equation's v
+NOISE_MEAN_TOL = 1e-9        # |<v>| of a tabled wave noise
+
+
+def noise(n, kinds=("uniform",)):
+    """The noise table {dist = "uniform" (default), amplitude = eps | dist = "gaussian", sigma,
+    margin | dist = "bimodal" / "discrete", values, weights / probabilities; ell = sites,
+    tau = layers | "frozen"}: (eps, v, ell, tau) with eps the largest |v| (the uniform
+    half-width), v None for the uniform noise and the tabled Dist otherwise (mean 0 within
+    NOISE_MEAN_TOL), tau = 0 for frozen noise. kinds: those the model allows."""
+    kind = n.string("dist", "uniform", choices=kinds)
+    v = None
+    if kind == "uniform":
+        eps = n.number("amplitude", 0.0, lo=0.0)
+        if eps >= 1.0:
+            raise SceneError(f"{n.key('amplitude')}: must be < 1 so that 1 + v > 0 everywhere "
+                             f"(the equation loses hyperbolicity where 1 + v <= 0), got {eps:g}")
+    elif kind == "gaussian":
+        sigma = n.number("sigma", lo=0.0, lo_open=True, hi=1e3)
+        margin = n.number("margin", lo=0.0, lo_open=True, hi=1.0)
+        if margin >= 1.0:
+            raise SceneError(f"{n.key('margin')}: must be < 1 (v is truncated to |v| < 1 - margin), got {margin:g}")
+        eps = 1.0 - margin
+        v = Dist("gaussian", -eps, eps, (sigma,))
+    else:
+        values, weights = _table_values(n, -1.0, 1.0, (kind, "weights" if kind == "bimodal" else "probabilities"))
+        if values[0] <= -1.0:
+            raise SceneError(f"{n.key('values')}: must be > -1 so that 1 + v > 0 everywhere "
+                             f"(the equation loses hyperbolicity where 1 + v <= 0), got {values[0]:g}")
+        eps = max(-values[0], values[-1])
+        v = Dist(kind, values[0], values[-1], values, weights)
+        if abs(v.nominal_mean) > NOISE_MEAN_TOL or abs(v.mean) > NOISE_MEAN_TOL:
+            raise SceneError(f"{n.key('values')}: the noise must have <v> = 0 (within {NOISE_MEAN_TOL:g}; a mean "
+                             f"of v rescales c0^2, put it into c0), got <v> = {v.nominal_mean:.6g}")
     ell = n.integer("ell", 1, lo=1)
     tau_raw = n.raw("tau", 1)
     if tau_raw == "frozen":
@@ -413,4 +452,4 @@ def noise(n):
         raise SceneError(f"{n.key('tau')}: expected a positive integer (layers) or \"frozen\", "
                          f"got {shorten(repr(tau_raw))}")
     n.finish()
-    return eps, ell, tau
+    return eps, v, ell, tau

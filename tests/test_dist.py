@@ -162,3 +162,100 @@ def test_qmodel_v2_of_non_uniform_q_matches_the_exact_recursion(tmp_path, q):
     np.testing.assert_allclose(sec.quantities["v2_exact"].data, exact, rtol=1e-12)
     W12 = theory.qmodel_two_point(80, 128, 1.0 / 12.0, w_g=1.0)
     assert np.any(np.abs(v2 - np.array([W12[n][0] / n**2 for n in (20, 80)])) > 5 * err)
+
+
+# ---- the wave equation's noise: truncated gaussian and telegraph (bimodal / discrete) v
+
+GAUSS = Dist("gaussian", -0.7, 0.7, (0.3,))
+TELEGRAPH = Dist("bimodal", -0.3, 0.3, (-0.3, 0.3), (0.5, 0.5))
+
+
+def test_truncated_gaussian_draws_follow_the_exact_distribution():
+    """chi^2 of 2^18 draws of the wave kernel's table against the truncated normal's exact
+    CDF in 40 bins of equal probability (p-value above 1e-4), none beyond |v| < 1 - margin;
+    the sampled <v^2> is within 2 vmax^2 sup|F_s - F| of the truncated normal's."""
+    kind, cut, val = medium_draw(GAUSS)[2:]
+    A = np.empty((64, 4096))
+    rng.fill_dist(A, KEY, 2, 0, 9, 0.0, 0.0, kind, cut, 1.0 + val)
+    v = A.ravel() - 1.0
+    assert np.abs(v).max() <= 0.7 + 1e-15
+    tn = stats.truncnorm(-0.7 / 0.3, 0.7 / 0.3, scale=0.3)
+    counts = np.histogram(v, tn.ppf(np.linspace(0, 1, 41)))[0]
+    chi2 = ((counts - v.size / 40) ** 2 / (v.size / 40)).sum()
+    assert stats.chi2.sf(chi2, 39) > 1e-4, chi2
+    assert abs(GAUSS.moment(2) - tn.var()) <= 2 * 0.7**2 * GAUSS.cdf_error()
+    assert abs(GAUSS.nominal_variance - tn.var()) < 1e-14
+
+
+@pytest.mark.parametrize("d", [GAUSS, TELEGRAPH], ids=["gaussian", "telegraph"])
+@pytest.mark.parametrize("L, K, ell, tau", [(9, 1, 1, 1), (8, 2, 2, 3), (9, 1, 3, 0)])
+def test_wave_kernel_equals_twin_for_tabled_noise(d, L, K, ell, tau):
+    """White noise on single sites (which skips the fused uniform sweep), block and frozen
+    noise, one and two channels: kernel and numpy twin to the bit, and A ends holding the
+    table's 1 + v (both values of a telegraph noise)."""
+    from mcwave.models import wave
+
+    kind, cut, val = medium_draw(d)[2:]
+    m = wave.Medium(KEY, 0.36, d.b, ell, tau, kind, cut, 1.0 + val)
+    rs = np.random.default_rng(4)
+    B = 5
+    P = rs.random((K, L, B))
+    a = (P.copy(), np.zeros((K, L, B)), np.ones((L // ell, B)), np.ones((3, B)), np.ones((2, B)))
+    b = (P.copy(), np.zeros((K, L, B)), np.ones((L // ell, B)), None, None)
+    g = np.array([0.3, 0.0])[:K]
+    wave.advance(a, g, m, 5, 0, 7)
+    reference.wave.advance(b, g, m, 5, 0, 7)
+    assert all(np.array_equal(x, y) for x, y in zip(a[:3], b[:3]))
+    if d is TELEGRAPH:
+        assert set(np.unique(a[2])) == set(1.0 + np.asarray(d.values))
+
+
+def wave_run(tmp_path, noise, depths, realisations, seed):
+    s = parse_scene(scene_text(f'kind = "wave"\ncourant = 0.5\nnoise = {noise}',
+                               lattice=f"width = 512\ndepth = {depths[-1]}",
+                               load="point = 1.0\npoint_width = 16.0",
+                               observables=f"depths = {depths}\nresponse = true",
+                               ensemble=f"realisations = {realisations}\nblock = 64\nseed = {seed}",
+                               output=str(tmp_path / "w.h5")))
+    _, _, sections = run_in_process(s)
+    resp = {x.name: x for x in sections}["response"]
+    return s, resp, resp.quantities["c_R"].data[()], resp.quantities["c_R"].stderr[()]
+
+
+def test_block_gaussian_noise_c_R_is_second_order_with_the_sampled_variance(tmp_path):
+    """Block noise (ell = 4, tau = 4) with a truncated gaussian v: c_R on the headline window
+    agrees with second order on the grid evaluated with the table's <v^2> within 3 standard
+    errors (the row is in range), and the row's value is that prediction; a uniform noise of
+    the same half-width (vmax) would predict a different speed by more than 3 errors."""
+    from mcwave import theory
+
+    s, resp, c, se = wave_run(tmp_path, '{dist = "gaussian", sigma = 0.15, margin = 0.3, ell = 4, tau = 4}',
+                              [60, 120, 240], 1024, 41)
+    a, b = resp.attrs["c_R_window"]
+    second = theory.rays.second_order_window(s.model.v, 0.5, 4, 4, a, b)
+    assert second == pytest.approx(theory.rays.second_order_window(
+        math_sqrt3(s.model.v.moment(2)), 0.5, 4, 4, a, b), rel=1e-12)
+    row = next(r for r in resp.rows if r.label.startswith("c_R theory: second order"))
+    assert row.value == pytest.approx(second)
+    assert abs(c - second) < 3 * se, (c, second, se)
+    assert abs(c - theory.rays.second_order_window(0.7, 0.5, 4, 4, a, b)) > 3 * se
+
+
+def math_sqrt3(vbar2):
+    """The uniform half-width of <v^2> = vbar2 (eps^2 / 3 = vbar2)."""
+    return float(np.sqrt(3.0 * vbar2))
+
+
+def test_frozen_telegraph_noise_c_R_is_the_homogenised_speed(tmp_path):
+    """Frozen telegraph noise v = +-0.3 on cells of 8: c_R agrees with the exact homogenised
+    speed <(1 + v)^-1>^(-1/2) = sqrt(0.91) of the two values within 3 standard errors, the
+    row states it, and E9 holds for the same noise redrawn every layer (c_R = c0)."""
+    s, resp, c, se = wave_run(tmp_path, '{dist = "bimodal", values = [-0.3, 0.3], ell = 8, tau = "frozen"}',
+                              [80, 160, 240], 1024, 42)
+    hom = np.sqrt(1 - 0.09)
+    row = next(r for r in resp.rows if r.label.startswith("c_R theory: homogenised"))
+    assert row.value == pytest.approx(hom, rel=1e-12)
+    assert abs(c - hom) < 3 * se, (c, hom, se)
+    s, resp, c, se = wave_run(tmp_path, '{dist = "bimodal", values = [-0.3, 0.3], ell = 1, tau = 1}',
+                              [50, 100], 1024, 43)
+    assert abs(c - 1.0) < 3 * se, (c, se)

@@ -13,7 +13,9 @@ import pytest
 
 from mcwave import plan, reference, rng, stats, tails
 from mcwave.models import base, qmodel, threeleg, wave
+from mcwave.models.base import medium_draw
 from mcwave.observables import diagnostics, profile
+from mcwave.schema import Dist
 
 H, T, Q, W = reference.helpers, reference.threeleg, reference.qmodel, reference.wave
 
@@ -21,6 +23,17 @@ SHAPES = [(33, 1), (32, 7), (15, 64)]     # (sites L, realisations B): odd width
 MEDIUM = rng.stream_key(2024, rng.STREAM_MEDIUM)
 OVERLOAD = rng.stream_key(2024, rng.STREAM_OVERLOAD)
 U64 = np.uint64
+# the quantile-table kinds (docs/physics.md 9.6)
+BIMODAL = Dist("bimodal", 0.0, 1.0, (0.0, 1.0), (0.5, 0.5))
+DISCRETE = Dist("discrete", 0.1, 0.9, (0.1, 0.5, 0.9), (0.2, 0.3, 0.5))
+BETA = Dist("beta", 0.0, 1.0, (2.0, 5.0))
+GAUSS = Dist("gaussian", -0.5, 0.5, (0.3,))
+TELEGRAPH = Dist("bimodal", -0.4, 0.4, (-0.4, 0.4), (0.5, 0.5))
+
+
+def rng_none():
+    """(kind, cut, val) of no table: the draw is lo + (hi - lo) u."""
+    return rng.QUANTILE_NONE, rng.NO_TABLE, rng.NO_TABLE
 
 
 @dataclass(frozen=True)
@@ -71,8 +84,12 @@ def wave_args(rs, L, B, eps, tau, n_from, n_to, r=0.6, ell=None, channels=2):
     K = channels
     S = np.zeros((K, L, B)) if n_from == 0 else rs.normal(0.0, 0.1, (K, L, B))
     state = (rs.random((K, L, B)), S, nan(L // ell, B), nan(3, B), nan(2, B))
-    return (state, np.array([0.3, 0.0])[:K], wave.Medium(MEDIUM, r * r, eps, ell, tau), int(rs.integers(1000)),
-            n_from, n_to)
+    if isinstance(eps, Dist):                  # a tabled noise: the table holds 1 + v
+        kind, cut, val = medium_draw(eps)[2:]
+        medium = wave.Medium(MEDIUM, r * r, eps.b, ell, tau, kind, cut, 1.0 + val)
+    else:
+        medium = wave.Medium(MEDIUM, r * r, eps, ell, tau)
+    return state, np.array([0.3, 0.0])[:K], medium, int(rs.integers(1000)), n_from, n_to
 
 
 def welford_args(rs, L, B, n0):
@@ -121,9 +138,31 @@ PAIRS = {
                                                          *rng.affine(-1.0, 3.0)), outputs=(0,)),
     "rng.uniform_block": Pair(rng.uniform_block, H.uniform_block,
                               lambda rs, L, B: (MEDIUM, int(rs.integers(10**4)), L, int(rs.integers(10**6)), B)),
+    "rng.fill_dist, uniform": Pair(rng.fill_dist, H.fill_dist,
+                                   lambda rs, L, B: (nan(L, B), MEDIUM, 12, 2**32 - 5, int(rs.integers(10**6)),
+                                                     0.2, 0.7, *rng_none()), outputs=(0,)),
+    "rng.fill_dist, discrete table, from an odd site": Pair(
+        rng.fill_dist, H.fill_dist, lambda rs, L, B: (nan(L, B), MEDIUM, 3, 2**32 - 5, int(rs.integers(10**6)),
+                                                      0.0, 0.0, *DISCRETE.table), outputs=(0,)),
+    "rng.fill_dist, linear table": Pair(
+        rng.fill_dist, H.fill_dist, lambda rs, L, B: (nan(L, B), MEDIUM, 4, 6, int(rs.integers(10**6)),
+                                                      0.0, 0.0, *BETA.table), outputs=(0,)),
     # ---- models/threeleg.py
     "threeleg._draw_p": Pair(threeleg._draw_p, T.draw_p,
-                             lambda rs, L, B: (nan(L, B), MEDIUM, 17, 5, 0.2, 0.6), outputs=(0,)),
+                             lambda rs, L, B: (nan(L, B), threeleg.Medium(MEDIUM, 0.2, 0.6), 17, 5), outputs=(0,)),
+    "threeleg._draw_p, beta": Pair(threeleg._draw_p, T.draw_p,
+                                   lambda rs, L, B: (nan(L, B), threeleg.Medium(MEDIUM, *medium_draw(BETA)), 17, 5),
+                                   outputs=(0,)),
+    "threeleg.advance, bimodal p": Pair(
+        threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, L, B, medium_draw(BIMODAL), 0, 23),
+        outputs=state(0, 1, 2)),
+    "threeleg.advance, beta p, one channel, from layer 3": Pair(
+        threeleg.advance, T.advance, lambda rs, L, B: threeleg_args(rs, L, B, medium_draw(BETA), 3, 19, K=1),
+        outputs=state(0, 1)),
+    "threeleg.tensile_levels, discrete p": Pair(
+        threeleg.tensile_levels, T.tensile_levels,
+        lambda rs, L, B: (stress(rs, L, B), stress(rs, L, B), threeleg.Medium(MEDIUM, *medium_draw(DISCRETE)), 7, 30,
+                          *region(L), np.array([0.01, 0.3]))),
     "threeleg._legs_row": Pair(threeleg._legs_row, T.legs_row,
                                lambda rs, L, B: (rs.random(B), rs.normal(size=B), rs.random(B), nan(B), nan(B)),
                                outputs=(3, 4)),
@@ -149,7 +188,13 @@ PAIRS = {
                           np.zeros(0))),
     # ---- models/qmodel.py
     "qmodel._draw_q": Pair(qmodel._draw_q, Q.draw_q,
-                           lambda rs, L, B: (nan(L, B), MEDIUM, 3, 11, 0.1, 0.9), outputs=(0,)),
+                           lambda rs, L, B: (nan(L, B), qmodel.Medium(MEDIUM, 0.1, 0.9), 3, 11), outputs=(0,)),
+    "qmodel.advance, discrete q": Pair(qmodel.advance, Q.advance,
+                                       lambda rs, L, B: qmodel_args(rs, L, B, medium_draw(DISCRETE), 0, 33),
+                                       outputs=state(0, 1)),
+    "qmodel.advance, beta q, one channel": Pair(
+        qmodel.advance, Q.advance, lambda rs, L, B: qmodel_args(rs, L, B, medium_draw(BETA), 0, 33, K=1),
+        outputs=state(0)),
     "qmodel.advance, random q": Pair(qmodel.advance, Q.advance,
                                      lambda rs, L, B: qmodel_args(rs, L, B, (0.0, 1.0), 0, 33), outputs=state(0, 1)),
     "qmodel.advance, random q, one channel": Pair(
@@ -176,6 +221,13 @@ PAIRS = {
         wave.advance, W.advance, lambda rs, L, B: wave_args(rs, L, B, 0.3, 3, 0, 29), outputs=state(0, 1, 2)),
     "wave.advance, frozen noise, from layer 7": Pair(
         wave.advance, W.advance, lambda rs, L, B: wave_args(rs, L, B, 0.5, 0, 7, 30), outputs=state(0, 1, 2)),
+    "wave.advance, gaussian white noise, one channel": Pair(
+        wave.advance, W.advance, lambda rs, L, B: wave_args(rs, L, B, GAUSS, 1, 0, 29, ell=1, channels=1),
+        outputs=state(0, 1, 2)),
+    "wave.advance, telegraph noise held 3 layers": Pair(
+        wave.advance, W.advance, lambda rs, L, B: wave_args(rs, L, B, TELEGRAPH, 3, 0, 29), outputs=state(0, 1, 2)),
+    "wave.advance, frozen gaussian noise, from layer 7": Pair(
+        wave.advance, W.advance, lambda rs, L, B: wave_args(rs, L, B, GAUSS, 0, 7, 30), outputs=state(0, 1, 2)),
     "wave.advance, no noise, from layer 2": Pair(
         wave.advance, W.advance, lambda rs, L, B: wave_args(rs, L, B, 0.0, 1, 2, 31, r=1.0), outputs=state(0, 1)),
     # ---- models/base.py, observables

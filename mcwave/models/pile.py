@@ -152,7 +152,7 @@ def parse_spec(t):
     courant = t.number("courant", 0.9, lo=GRID_RANGE[0], hi=1.0)
     dx = t.number("dx", 1.0, lo=GRID_RANGE[0], hi=GRID_RANGE[1])
     limiter = t.string("limiter", "mc", choices=LIMITERS)
-    eps, ell, tau = noise(t.sub("noise", {}))
+    eps, _, ell, tau = noise(t.sub("noise", {}))
     geometry = t.string("geometry", "wedge", choices=GEOMETRIES)
     if geometry == "cone":
         hoop = t.string("hoop", HOOPS[0], choices=HOOPS)

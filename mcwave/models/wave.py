@@ -15,9 +15,10 @@ integrates it twice (drift ~ n^(3/2)), which at 10^4 layers breaks E7 at 1e-12. 
 top has zero shear (S = 0 at n = 0), so the first half step uses r^2/2; at r = 1 it
 sends exactly half of a point load along each ray (E8).
 
-Noise: v ~ U[-eps, eps], constant over cells of `ell` sites and `tau` layers (drawn
-with layer counter n // tau and site counter = cell index; tau = 0: frozen, one draw).
-The CFL condition r^2 (1 + eps) <= 1 is checked by the scene.
+Noise: v ~ U[-eps, eps], or a truncated gaussian, bimodal or discrete v drawn through a
+quantile table (docs/physics.md 9.6), constant over cells of `ell` sites and `tau` layers
+(drawn with layer counter n // tau and site counter = cell index; tau = 0: frozen, one
+draw). The CFL condition r^2 (1 + max v) <= 1 is checked by the scene.
 """
 import dataclasses
 from dataclasses import dataclass
@@ -28,16 +29,17 @@ from numba import njit
 
 from .. import rng
 from ..errors import SceneError
-from ..schema import GRID_RANGE, noise
-from .base import Model, skewed_arrays, weighted_site_sums
+from ..schema import GRID_RANGE, NOISE_KINDS, Dist, noise
+from .base import Model, medium_draw, skewed_arrays, weighted_site_sums
 
 
 @dataclass(frozen=True)
 class WaveSpec:
     """Stochastic wave equation (docs/physics.md section 4) on a leapfrog grid.
 
-    `noise` is the half-width eps of v ~ U[-eps, eps], constant over cells of `ell`
-    sites and `tau` layers (tau = 0 means frozen, never redrawn)."""
+    `noise` is the half-width eps of v ~ U[-eps, eps], or with a tabled `v` (gaussian,
+    bimodal, discrete: docs/physics.md 9.6) the largest |v|; v is constant over cells of
+    `ell` sites and `tau` layers (tau = 0 means frozen, never redrawn)."""
 
     kind: ClassVar[str] = "wave"
     c0: float
@@ -46,10 +48,22 @@ class WaveSpec:
     noise: float
     ell: int
     tau: int
+    v: Dist = None
 
     @property
     def frozen(self):
         return self.tau == 0
+
+    @property
+    def vbar2(self):
+        """<v^2> of the noise actually drawn."""
+        return self.noise**2 / 3.0 if self.v is None else self.v.moment(2)
+
+    @property
+    def law(self):
+        """The noise as the theory of the ray speed takes it (theory.rays): eps for the
+        uniform noise, the Dist for a tabled one."""
+        return self.noise if self.v is None else self.v
 
 
 def parse_spec(t):
@@ -57,23 +71,29 @@ def parse_spec(t):
     c0 = t.number("c0", 1.0, lo=GRID_RANGE[0], hi=GRID_RANGE[1])
     r = t.number("courant", 0.5, lo=GRID_RANGE[0], hi=1.0)
     dx = t.number("dx", 1.0, lo=GRID_RANGE[0], hi=GRID_RANGE[1])
-    eps, ell, tau = noise(t.sub("noise", {}))
-    if r * r * (1.0 + eps) > 1.0 + 1e-12:
-        raise SceneError(f"model.courant: CFL violated: courant^2 * (1 + noise.amplitude) = "
-                         f"{r * r * (1 + eps):.6g} > 1 (leapfrog is unstable)")
-    return WaveSpec(c0=c0, courant=r, dx=dx, noise=eps, ell=ell, tau=tau)
+    eps, v, ell, tau = noise(t.sub("noise", {}), NOISE_KINDS)
+    top = eps if v is None else v.b                      # the largest v
+    if r * r * (1.0 + top) > 1.0 + 1e-12:
+        what = "noise.amplitude" if v is None else "the largest noise v"
+        raise SceneError(f"model.courant: CFL violated: courant^2 * (1 + {what}) = "
+                         f"{r * r * (1 + top):.6g} > 1 (leapfrog is unstable)")
+    return WaveSpec(c0=c0, courant=r, dx=dx, noise=eps, ell=ell, tau=tau, v=v)
 
 
 
 class Medium(NamedTuple):
     """The kernel's parameters: the medium's stream key, r^2, and the noise (eps, cells of
-    ell sites, redrawn every tau layers; tau = 0: frozen)."""
+    ell sites, redrawn every tau layers; tau = 0: frozen): v ~ U[-eps, eps], or with qkind !=
+    QUANTILE_NONE 1 + v = rng.quantile(x, qkind, cut, val) (val holds 1 + v)."""
 
     key: np.uint64
     r2: float
     eps: float
     ell: int
     tau: int
+    qkind: int = rng.QUANTILE_NONE
+    cut: np.ndarray = rng.NO_TABLE
+    val: np.ndarray = rng.NO_TABLE
 
 
 @njit(cache=True)
@@ -214,7 +234,7 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     K = P.shape[0]
     eps, tau = m.eps, m.tau
     noisy = eps > 0.0
-    white = noisy and tau == 1 and m.ell == 1 and K == 1 and P.shape[1] >= 2
+    white = noisy and m.qkind == rng.QUANTILE_NONE and tau == 1 and m.ell == 1 and K == 1 and P.shape[1] >= 2
     a, b = rng.affine(1.0 - eps, 2.0 * eps)
     for n in range(n_from, n_to):
         c = 0.5 * m.r2 if n == 0 else m.r2
@@ -222,7 +242,10 @@ def advance(state, gravity, m, rid0, n_from, n_to):
             _layer_white(P[0], S[0], rng.layer_key(m.key, n), rid0, a, b, c, gravity[0], U, N)
             continue
         if noisy and (n == n_from or (tau > 0 and n % tau == 0)):
-            draw_noise(A, m.key, n // tau if tau > 0 else 0, rid0, eps, 0)
+            if m.qkind == rng.QUANTILE_NONE:
+                draw_noise(A, m.key, n // tau if tau > 0 else 0, rid0, eps, 0)
+            else:
+                rng.fill_dist(A, m.key, n // tau if tau > 0 else 0, 0, rid0, 0.0, 0.0, m.qkind, m.cut, m.val)
         for k in range(K):
             if noisy:
                 _layer_noisy(P[k], S[k], A, m.ell, c, gravity[k], U)
@@ -244,7 +267,10 @@ class WaveModel(Model):
         self.r = s.courant
         self.dx = s.dx
         self.dz = s.courant * s.dx / s.c0
-        self.medium = Medium(self.medium_key, float(self.r * self.r), float(s.noise), int(s.ell), int(s.tau))
+        table = () if s.v is None else medium_draw(s.v)[2:]
+        if table:
+            table = (table[0], table[1], 1.0 + table[2])       # the kernel multiplies by 1 + v
+        self.medium = Medium(self.medium_key, float(self.r * self.r), float(s.noise), int(s.ell), int(s.tau), *table)
 
     @property
     def c0_cells(self):
@@ -253,7 +279,7 @@ class WaveModel(Model):
     def diffusion_cells(self):
         # frozen-noise broadening 2 Gamma per layer, Gamma = r vbar2 ell / 4
         # (docs/physics.md section 6.5)
-        return 0.5 * self.r * self.spec.noise**2 / 3.0 * self.spec.ell
+        return 0.5 * self.r * self.spec.vbar2 * self.spec.ell
 
     def reach_cells(self, depth):
         # plus the dispersive front of the leapfrog for r < 1, ~ n^(1/3) ahead of the ray
@@ -292,7 +318,7 @@ class WaveModel(Model):
         return n - 0.5 if n > 0 else 0.0
 
     def clean_spec(self):
-        return dataclasses.replace(self.spec, noise=0.0)
+        return dataclasses.replace(self.spec, noise=0.0, v=None)
 
     def baseline_name(self):
         return "the same scheme without noise"

@@ -105,7 +105,7 @@ class Response(Observable):
         from ..theory import ray_transient
 
         s, b = self.scene.model, self.depths[-1]
-        t = ray_transient(s.noise, s.courant, s.ell, s.tau) if self.scene.kind == "wave" else 0
+        t = ray_transient(s.law, s.courant, s.ell, s.tau) if self.scene.kind == "wave" else 0
         if t == 0:
             return (0, b) if b > 0 else (None, "no recorded depth below the top")
         past = [n for n in self.depths if n >= t]
@@ -352,7 +352,7 @@ class Response(Observable):
         s, m = self.scene.model, self.model
         a, b = self.c_window
         out = []
-        for name, value, _exact, valid, reason in wave_ray_speed(s.noise, s.courant, s.ell, s.tau, a, b, se / m.c0):
+        for name, value, _exact, valid, reason in wave_ray_speed(s.law, s.courant, s.ell, s.tau, a, b, se / m.c0):
             pred = value * m.c0
             z = (c - pred) / se if se > 0 else math.nan
             z_note = f"z = {z:+.2f}" if math.isfinite(z) else "no z-score: c_R refused" if not math.isfinite(c) else ""

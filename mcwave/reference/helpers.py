@@ -67,6 +67,14 @@ def fill(out, key, layer, first, rid0, a, b):
     out[...] = rng.draw_np(key, layer, first + np.arange(C)[:, None], rid0 + np.arange(B)[None, :], a, b)
 
 
+def fill_dist(out, key, layer, first, rid0, lo, hi, kind, cut, val):
+    """out[c, j] = the draw of site first + c, realisation rid0 + j: U[lo, hi], or Q(x) of the
+    quantile table (kind, cut, val) (rng.quantile_np)."""
+    C, B = out.shape
+    out[...] = rng.draw_dist_np(key, layer, first + np.arange(C)[:, None], rid0 + np.arange(B)[None, :],
+                                lo, hi, kind, cut, val)
+
+
 def uniform_block(key, layer, n_sites, rid0, n_rids):
     """Uniforms of shape (n_sites, n_rids) for one layer, realisations rid0 .. rid0+n_rids-1."""
     return rng.uniform01_np(key, layer, np.arange(n_sites)[:, None], rid0 + np.arange(n_rids)[None, :])

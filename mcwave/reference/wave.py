@@ -31,13 +31,19 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     as the kernel's; one channel under white noise on single sites (tau = 1, ell = 1, the
     kernel's one-sweep path) and no noise leave A untouched. U and N are unused."""
     P, S, A = state[:3]
-    key, r2, eps, ell, tau = m
+    key, r2, eps, ell, tau = m.key, m.r2, m.eps, m.ell, m.tau
     g = np.asarray(gravity, dtype=np.float64)[:, None, None]
     noisy = eps > 0.0
-    cells = np.empty_like(A) if tau == 1 and ell == 1 and P.shape[0] == 1 and P.shape[-2] >= 2 else A
+    fused = m.qkind == rng.QUANTILE_NONE and tau == 1 and ell == 1 and P.shape[0] == 1 and P.shape[-2] >= 2
+    cells = np.empty_like(A) if fused else A
     for n in range(n_from, n_to):
         if noisy and (n == n_from or (tau > 0 and n % tau == 0)):
-            draw_noise(cells, key, n // tau if tau > 0 else 0, rid0, eps)
+            if m.qkind == rng.QUANTILE_NONE:
+                draw_noise(cells, key, n // tau if tau > 0 else 0, rid0, eps)
+            else:                                       # the table holds 1 + v
+                C, B = cells.shape
+                cells[...] = rng.draw_dist_np(key, n // tau if tau > 0 else 0, np.arange(C)[:, None],
+                                              rid0 + np.arange(B)[None, :], 0.0, 0.0, m.qkind, m.cut, m.val)
         c = 0.5 * r2 if n == 0 else r2
         u = np.repeat(cells, ell, axis=0) * P if noisy else P
         S -= c * (np.roll(u, -1, axis=-2) - u)          # u[i+1] - u[i] at i + 1/2

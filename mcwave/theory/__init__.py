@@ -117,4 +117,4 @@ from .pile_numerics import (  # noqa: F401
     l1_error,
     solve_wedge,
 )
-from .rays import block_truncation, moment_window, ray_transient, wave_ray_speed  # noqa: F401,E402
+from .rays import block_truncation, moment_window, noise_moments, ray_transient, wave_ray_speed  # noqa: F401,E402
