@@ -37,6 +37,11 @@ WAVE = scene_text('kind = "wave"\ncourant = 0.6\nnoise = {amplitude = 0.4, ell =
 # the quantile-table draws (docs/physics.md 9.6): bimodal p, U-shaped beta q+
 THREELEG_BIMODAL = THREELEG.replace('p = {dist = "uniform", lo = 0.0, hi = 1.0}',
                                     'p = {dist = "bimodal", values = [0.0, 1.0], weights = [0.3, 0.7]}')
+WAVE_GAUSSIAN = WAVE.replace("noise = {amplitude = 0.4, ell = 2, tau = 3}",
+                             'noise = {dist = "gaussian", sigma = 0.25, margin = 0.4, ell = 2, tau = 3}')
+WAVE_TELEGRAPH = WAVE.replace("noise = {amplitude = 0.4, ell = 2, tau = 3}",       # white, single sites
+                              'noise = {dist = "discrete", values = [-0.3, 0.0, 0.3], '
+                              'probabilities = [0.25, 0.5, 0.25], ell = 1, tau = 1}')
 QMODEL_BETA = QMODEL.replace('q = {dist = "uniform", lo = 0.1, hi = 0.9}',
                              'q = {dist = "beta", a = 0.5, b = 0.5, lo = 0.1, hi = 0.9}')
 
@@ -54,8 +59,9 @@ def run_on(tmp_path, text, nps):
     return files
 
 
-@pytest.mark.parametrize("text", [THREELEG, QMODEL, WAVE, THREELEG_BIMODAL, QMODEL_BETA],
-                         ids=["threeleg", "qmodel", "wave", "threeleg_bimodal", "qmodel_beta"])
+@pytest.mark.parametrize("text", [THREELEG, QMODEL, WAVE, THREELEG_BIMODAL, QMODEL_BETA, WAVE_GAUSSIAN, WAVE_TELEGRAPH],
+                         ids=["threeleg", "qmodel", "wave", "threeleg_bimodal", "qmodel_beta", "wave_gaussian",
+                              "wave_telegraph"])
 def test_rank_invariance(tmp_path, text):
     """n = 1, 2, 3 ranks (uneven last rounds) give identical datasets, bit for bit, for
     every model with every observable and all three load channels."""

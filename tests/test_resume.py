@@ -156,12 +156,25 @@ def test_sigterm_stops_cleanly_with_a_checkpoint(tmp_path, to):
     assert_files_identical(ref, d / "out.h5")
 
 
-@pytest.mark.parametrize("p", [None,
-                               'p = {dist = "discrete", values = [0.0, 0.4, 1.0], probabilities = [0.25, 0.5, 0.25]}',
-                               'p = {dist = "beta", a = 2.0, b = 5.0, lo = 0.0, hi = 1.0}'],
-                         ids=["uniform", "discrete", "beta"])
-def test_max_time_then_resume(tmp_path, p):
-    text = SLOW_SCENE if p is None else SLOW_SCENE.replace('p = {dist = "uniform", lo = 0.0, hi = 1.0}', p)
+# the quantile-table draws (docs/physics.md 9.6): discrete and beta p, truncated gaussian wave noise
+SLOW_WAVE = scene_text('kind = "wave"\ncourant = 0.5\nnoise = {dist = "gaussian", sigma = 0.2, margin = 0.3, '
+                       'ell = 2, tau = 4}', lattice="width = 512\ndepth = 200", load="point = 1.0\npoint_width = 4.0",
+                       observables="depths = [100, 200]\nresponse = true\nnegative = true\nhistogram = true",
+                       ensemble="realisations = 12000\nblock = 500\nbatch = 50\nseed = 4", output="out.h5")
+SLOW_SCENES = {
+    "uniform": SLOW_SCENE,
+    "discrete": SLOW_SCENE.replace('p = {dist = "uniform", lo = 0.0, hi = 1.0}',
+                                   'p = {dist = "discrete", values = [0.0, 0.4, 1.0], '
+                                   'probabilities = [0.25, 0.5, 0.25]}'),
+    "beta": SLOW_SCENE.replace('p = {dist = "uniform", lo = 0.0, hi = 1.0}',
+                               'p = {dist = "beta", a = 2.0, b = 5.0, lo = 0.0, hi = 1.0}'),
+    "wave_gaussian": SLOW_WAVE,
+}
+
+
+@pytest.mark.parametrize("kind", list(SLOW_SCENES))
+def test_max_time_then_resume(tmp_path, kind):
+    text = SLOW_SCENES[kind]
     ref = reference_file(tmp_path, text)
     d = tmp_path / "maxtime"
     d.mkdir()
