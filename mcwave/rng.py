@@ -181,8 +181,14 @@ NO_TABLE = np.zeros(0)
 def quantile(x, kind, cut, val):
     """Q(x) of one draw x (0 <= x < 2^32, a float64) for the table (kind, cut, val)."""
     if kind == QUANTILE_STEP:
-        lo, hi = 0, cut.shape[0]
-        while lo < hi:                       # the number of cuts <= x
+        m = cut.shape[0]
+        if m <= 16:                          # the number of cuts <= x, without a branch to mispredict
+            k = 0
+            for c in range(m):
+                k += cut[c] <= x
+            return val[k]
+        lo, hi = 0, m
+        while lo < hi:                       # by bisection
             mid = (lo + hi) >> 1
             if cut[mid] <= x:
                 lo = mid + 1
