@@ -158,7 +158,8 @@ def test_sigterm_stops_cleanly_with_a_checkpoint(tmp_path, to):
 
 # the quantile-table draws (docs/physics.md 9.6): discrete and beta p, truncated gaussian wave noise
 SLOW_WAVE = scene_text('kind = "wave"\ncourant = 0.5\nnoise = {dist = "gaussian", sigma = 0.2, margin = 0.3, '
-                       'ell = 2, tau = 4}', lattice="width = 512\ndepth = 200", load="point = 1.0\npoint_width = 4.0",
+                       'ell = 2, tau = 4}', lattice="width = 512\ndepth = 200",
+                       load="point = 1.0\npoint_width = 4.0\ngravity = 1.0",
                        observables="depths = [100, 200]\nresponse = true\nnegative = true\nhistogram = true",
                        ensemble="realisations = 12000\nblock = 500\nbatch = 50\nseed = 4", output="out.h5")
 SLOW_SCENES = {
