@@ -54,7 +54,7 @@ def _cR_rows(check, label, run, what):
     c, se = float(val[-1]), float(err[-1])
     q = f"c_R/c0 (second moments, layers {a}-{b - 1}), {what}"
     rows = []
-    for name, pred, _, valid, reason in wave_ray_speed(w.noise, w.courant, w.ell, w.tau, a, b, se):
+    for name, pred, _, valid, reason in wave_ray_speed(w.law, w.courant, w.ell, w.tau, a, b, se):
         rows.append(Row(check, q, c, se, pred, name, valid=ok and valid, reason=why or reason, scene=label))
         meas["predictions"][name] = (pred, valid)
     meas.update(c=c, c_se=se)
