@@ -238,9 +238,10 @@ def test_end_to_end_small_check_and_plots(tmp_path, capsys, monkeypatch):
     for r in rows:
         assert r["verdict"] in (C.AGREES, C.DISAGREES, C.OUTSIDE, C.MEASURED)
     # exact theories at 1/16 of the quick statistics: these must agree
-    # (threeleg: c_R and the peak speed for uniform and for bimodal p, the second moment)
+    # (threeleg: c_R and the peak speed for uniform and for bimodal p, the second moment;
+    # white: c_R for uniform and for telegraph noise, the peak speed)
     exact = [r for r in rows if r["theory"].startswith(("E5", "E6", "E9", "exact"))]
-    assert len(exact) == 8 and all(r["verdict"] == C.AGREES for r in exact), exact
+    assert len(exact) == 9 and all(r["verdict"] == C.AGREES for r in exact), exact
     assert code == (C.EXIT_DISAGREES if any(r["verdict"] == C.DISAGREES and r["role"] == "check" for r in rows) else 0)
     with h5py.File(out) as f:
         assert f.attrs["format"] == C.FORMAT and f.attrs["mode"] == "quick"

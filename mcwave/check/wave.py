@@ -177,13 +177,20 @@ def _analyse_cR_block(runs, mode):
 
 # ---- white noise, E9
 
+# white telegraph noise v = +-0.17, about the uniform scene's <v^2> = 0.03 (docs/physics.md 9.6): E9
+# holds for any law of v
+TELEGRAPH_WHITE = {"model.noise": {"dist": "bimodal", "values": [-0.17, 0.17], "ell": 1, "tau": 1},
+                   "ensemble.seed": 1031}
+
+
 def _scenes_white(mode):
-    return [("white", "wave_white.toml", {})]
+    return [("white", "wave_white.toml", {}), ("white_telegraph", "wave_white.toml", TELEGRAPH_WHITE)]
 
 
 def _analyse_white(runs, mode):
     run = runs["white"]
     rows, m = _cR_rows("white", "white", run, "white noise")
+    rows += _cR_rows("white", "white_telegraph", runs["white_telegraph"], "white telegraph noise v = +-0.17")[0]
     ok, why = _common_validity(run)
     sec = _section(run.sections, "response").quantities
     ps, ps_err = float(sec["peak_speed"].data[()]), float(sec["peak_speed"].stderr[()])
