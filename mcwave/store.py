@@ -107,8 +107,10 @@ def scene_attrs(scene):
             name = f"{prefix}_{f.name}"
             if isinstance(v, Dist):
                 out.update({name + "_dist": v.kind, name + "_mean": v.mean, name + "_variance": v.variance})
-                if v.kind == "uniform":
+                if v.kind == "uniform" or v.tabled:
                     out.update({name + "_lo": v.a, name + "_hi": v.b})
+                if v.tabled:
+                    out.update({name + "_label": v.label, name + "_cdf_error": v.cdf_error()})
             elif v is None:
                 out[name] = "none"
             elif isinstance(v, (bool, int, float, str)):
@@ -122,6 +124,12 @@ def scene_attrs(scene):
         out["model_noise_ell"] = out.pop("model_ell")
         tau = out.pop("model_tau")
         out["model_noise_tau"] = "frozen" if tau == 0 else tau
+        # a tabled wave noise (docs/physics.md 9.6): model_noise_dist, _mean, _variance, ...;
+        # its largest |v| is not an amplitude
+        if out.pop("model_v", None) is None:
+            out["model_noise_vmax"] = out.pop("model_noise_amplitude")
+            for k in [k for k in out if k.startswith("model_v_")]:
+                out["model_noise_" + k[len("model_v_"):]] = out.pop(k)
     put("lattice", scene.lattice)
     put("load", scene.load)
     m = model_for(scene)

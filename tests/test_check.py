@@ -238,8 +238,10 @@ def test_end_to_end_small_check_and_plots(tmp_path, capsys, monkeypatch):
     for r in rows:
         assert r["verdict"] in (C.AGREES, C.DISAGREES, C.OUTSIDE, C.MEASURED)
     # exact theories at 1/16 of the quick statistics: these must agree
+    # (threeleg: c_R and the peak speed for uniform and for bimodal p, the second moment;
+    # white: c_R for uniform and for telegraph noise, the peak speed)
     exact = [r for r in rows if r["theory"].startswith(("E5", "E6", "E9", "exact"))]
-    assert len(exact) == 8 and all(r["verdict"] == C.AGREES for r in exact), exact
+    assert len(exact) == 11 and all(r["verdict"] == C.AGREES for r in exact), exact
     # the side-peak width^2: the rays' sum is refused for the leapfrog's dispersive rays, with the reason
     (w,) = [r for r in rows if r["quantity"].startswith("wave side peak width^2, n=")]
     assert w["verdict"] == C.OUTSIDE and "not Gaussian" in w["reason"], w

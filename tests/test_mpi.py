@@ -44,6 +44,17 @@ WAVE = scene_text('kind = "wave"\ncourant = 0.6\nnoise = {amplitude = 0.4, ell =
                   ensemble="realisations = 130\nblock = 10\nbatch = 4\nseed = 79",
                   output="result.h5")
 
+# the quantile-table draws (docs/physics.md 9.6): bimodal p, U-shaped beta q+
+THREELEG_BIMODAL = THREELEG.replace('p = {dist = "uniform", lo = 0.0, hi = 1.0}',
+                                    'p = {dist = "bimodal", values = [0.0, 1.0], weights = [0.3, 0.7]}')
+WAVE_GAUSSIAN = WAVE.replace("noise = {amplitude = 0.4, ell = 2, tau = 3}",
+                             'noise = {dist = "gaussian", sigma = 0.25, margin = 0.4, ell = 2, tau = 3}')
+WAVE_TELEGRAPH = WAVE.replace("noise = {amplitude = 0.4, ell = 2, tau = 3}",       # white, single sites
+                              'noise = {dist = "discrete", values = [-0.3, 0.0, 0.3], '
+                              'probabilities = [0.25, 0.5, 0.25], ell = 1, tau = 1}')
+QMODEL_BETA = QMODEL.replace('q = {dist = "uniform", lo = 0.1, hi = 0.9}',
+                             'q = {dist = "beta", a = 0.5, b = 0.5, lo = 0.1, hi = 0.9}')
+
 
 def run_on(tmp_path, text, nps):
     scene = tmp_path / "scene.toml"
@@ -62,8 +73,10 @@ THREELEG_DROP = THREELEG.replace('hi = 1.0}\n', 'hi = 1.0}\nrearrange = "drop_te
 THREELEG_OSL = THREELEG.replace('hi = 1.0}\n', 'hi = 1.0}\nmu = 0.3\n', 1)
 
 
-@pytest.mark.parametrize("text", [THREELEG, THREELEG_DROP, THREELEG_OSL, QMODEL, MEAN_FIELD, WAVE],
-                         ids=["threeleg", "threeleg-drop_tensile", "threeleg-mu", "qmodel", "mean_field", "wave"])
+@pytest.mark.parametrize("text", [THREELEG, THREELEG_DROP, THREELEG_OSL, QMODEL, MEAN_FIELD, WAVE, THREELEG_BIMODAL,
+                                  QMODEL_BETA, WAVE_GAUSSIAN, WAVE_TELEGRAPH],
+                         ids=["threeleg", "threeleg-drop_tensile", "threeleg-mu", "qmodel", "mean_field", "wave",
+                              "threeleg_bimodal", "qmodel_beta", "wave_gaussian", "wave_telegraph"])
 def test_rank_invariance(tmp_path, text):
     """n = 1, 2, 3 ranks (uneven last rounds) give identical datasets, bit for bit, for
     every model with every observable and all three load channels (the correlation of

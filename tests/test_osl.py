@@ -16,7 +16,7 @@ def run_kernel(L, B, n, p_lo, p_hi, mu, seed=3):
     """Ft (L, B) after n layers from a unit point load at L // 2, no gravity."""
     F, X = np.zeros((1, L, B)), np.zeros((1, L, B))
     F[0, L // 2] = 1.0
-    m = threeleg.Medium(rng.stream_key(seed, rng.STREAM_MEDIUM), p_lo, p_hi, 0, mu)
+    m = threeleg.Medium(rng.stream_key(seed, rng.STREAM_MEDIUM), p_lo, p_hi, mu=mu)
     threeleg.advance((F, X, np.full((max(L, 5), B), np.nan), np.full((8, B), np.nan)), np.zeros(1), m, 0, 0, n)
     return F[0]
 

@@ -19,7 +19,7 @@ def run_kernel(top, n, p_lo, p_hi, gravity, rule, seed=3, rid0=0):
     """F, X (K, L, B) after n layers from the top rows `top` (K, L, B)."""
     K, L, B = top.shape
     F, X = top.astype(np.float64).copy(), np.zeros((K, L, B))
-    m = threeleg.Medium(rng.stream_key(seed, rng.STREAM_MEDIUM), p_lo, p_hi, rule)
+    m = threeleg.Medium(rng.stream_key(seed, rng.STREAM_MEDIUM), p_lo, p_hi, rearrange=rule)
     threeleg.advance((F, X, np.full((max(L, 5), B), np.nan), np.full((8, B), np.nan)),
                      np.asarray(gravity, float), m, rid0, 0, n)
     return F, X, m
@@ -108,7 +108,7 @@ def test_rule_acts_where_the_plain_lattice_pulls():
     L, B, n = 64, 8, 30
     top = np.zeros((1, L, B))
     F, X, m = run_kernel(top, n, 0.0, 1.0, [1.0], DROP)
-    plain = threeleg.Medium(m.key, m.p_lo, m.p_hi, 0)
+    plain = threeleg.Medium(m.key, m.p_lo, m.p_hi, rearrange=0)
     p = rng.draw_np(m.key, n, np.arange(L)[:, None], np.arange(B)[None, :], *rng.affine_np(0.0, 1.0))
     a = (1.0 - p) * F[0]
     pulls = np.minimum(0.5 * (a + X[0]), 0.5 * (a - X[0])) < 0

@@ -179,10 +179,30 @@ SLOW_OSL_SCENE = SLOW_SCENE.replace('hi = 1.0}\n', 'hi = 1.0}\nmu = 0.3\n', 1).r
     "realisations = 24000", "realisations = 6000", 1)
 
 
-@pytest.mark.parametrize("text", [SLOW_SCENE, SLOW_DROP_SCENE, SLOW_OSL_SCENE, CORRELATION_SCENE,
-                                  MEAN_FIELD_SCENE],
-                         ids=["threeleg", "threeleg-drop_tensile", "threeleg-mu", "correlation", "qmodel_mean_field"])
-def test_max_time_then_resume(tmp_path, text):
+# the quantile-table draws (docs/physics.md 9.6): discrete and beta p, truncated gaussian wave noise
+SLOW_WAVE = scene_text('kind = "wave"\ncourant = 0.5\nnoise = {dist = "gaussian", sigma = 0.2, margin = 0.3, '
+                       'ell = 2, tau = 4}', lattice="width = 512\ndepth = 200",
+                       load="point = 1.0\npoint_width = 4.0\ngravity = 1.0",
+                       observables="depths = [100, 200]\nresponse = true\nnegative = true\nhistogram = true",
+                       ensemble="realisations = 12000\nblock = 500\nbatch = 50\nseed = 4", output="out.h5")
+SLOW_SCENES = {
+    "uniform": SLOW_SCENE,
+    "discrete": SLOW_SCENE.replace('p = {dist = "uniform", lo = 0.0, hi = 1.0}',
+                                   'p = {dist = "discrete", values = [0.0, 0.4, 1.0], '
+                                   'probabilities = [0.25, 0.5, 0.25]}'),
+    "beta": SLOW_SCENE.replace('p = {dist = "uniform", lo = 0.0, hi = 1.0}',
+                               'p = {dist = "beta", a = 2.0, b = 5.0, lo = 0.0, hi = 1.0}'),
+    "wave_gaussian": SLOW_WAVE,
+    "threeleg-drop_tensile": SLOW_DROP_SCENE,
+    "threeleg-mu": SLOW_OSL_SCENE,
+    "correlation": CORRELATION_SCENE,
+    "qmodel_mean_field": MEAN_FIELD_SCENE,
+}
+
+
+@pytest.mark.parametrize("kind", list(SLOW_SCENES))
+def test_max_time_then_resume(tmp_path, kind):
+    text = SLOW_SCENES[kind]
     ref = reference_file(tmp_path, text)
     d = tmp_path / "maxtime"
     d.mkdir()

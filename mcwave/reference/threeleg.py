@@ -51,20 +51,22 @@ def leaning_legs(F, X, p, mu):
     return 0.5 * (a + X), 0.5 * (a - X), p * F - mu * X
 
 
-def draw_p(P, key, n, rid0, lo, hi):
-    """P[i, b] = p ~ U[lo, hi] of grain (i, n) in realisation rid0 + b."""
+def draw_p(P, m, n, rid0):
+    """P[i, b] = p of grain (i, n) in realisation rid0 + b: U[lo, hi], or Q(x) of m's
+    quantile table (rng.quantile_np)."""
     L, B = P.shape
-    P[...] = rng.draw_np(key, n, np.arange(L)[:, None], rid0 + np.arange(B)[None, :], *rng.affine_np(lo, hi - lo))
+    sites, rids = np.arange(L)[:, None], rid0 + np.arange(B)[None, :]
+    P[...] = rng.draw_dist_np(m.key, n, sites, rids, m.p_lo, m.p_hi, m.qkind, m.cut, m.val)
 
 
 def advance(state, gravity, m, rid0, n_from, n_to):
     """Advance F, X (K, L, B) of state = (F, X, P, buf) in place from layer n_from to n_to,
-    with m = models.threeleg.Medium(key, p_lo, p_hi, rearrange, mu): p ~ U[p_lo, p_hi] per grain (fixed p_lo
+    with m = models.threeleg.Medium (p ~ U[p_lo, p_hi] or its quantile table, rule, lean mu): p per grain (fixed p_lo
     if p_hi <= p_lo); channel k gains gravity[k] per grain and layer. P ends holding the last
     layer's p, as the kernel's, except for random p in one channel (the kernel's one-sweep
     path uses P's first rows as scratch: the twin leaves P alone); buf is unused."""
     F, X, P, _ = state
-    key, p_lo, p_hi, rule, mu = m
+    p_lo, p_hi, rule, mu = m.p_lo, m.p_hi, m.rearrange, m.mu
     g = np.asarray(gravity, dtype=np.float64)[:, None, None]
     random = p_hi > p_lo
     if not random:
@@ -73,7 +75,7 @@ def advance(state, gravity, m, rid0, n_from, n_to):
     R, Lg = np.empty_like(F), np.empty_like(F)
     for n in range(n_from, n_to):
         if random:
-            draw_p(P, key, n, rid0, p_lo, p_hi)
+            draw_p(P, m, n, rid0)
         if rule:
             R, Lg, M, _ = dropped_legs(F, X, P)
         elif mu != 0.0:
@@ -92,12 +94,13 @@ def tensile_levels(F, X, m, rid0, n, i0, i1, cuts):
     -cuts[j-1] (section 3.5); [1] fractions of those grains the rule rearranges, row j those
     whose dropped leg was below -cuts[j-1] (zero without a rule, section 3.6)."""
     B = F.shape[1]
-    key, p_lo, p_hi, rule, mu = m
-    if p_hi > p_lo:
-        p = rng.draw_np(key, n, np.arange(i0, i1)[:, None], rid0 + np.arange(B)[None, :],
-                        *rng.affine_np(p_lo, p_hi - p_lo))
+    rule, mu = m.rearrange, m.mu
+    if m.p_hi > m.p_lo:
+        full = np.empty((i1, B))
+        draw_p(full, m, n, rid0)
+        p = full[i0:i1]
     else:
-        p = p_lo
+        p = m.p_lo
     R, Lg = np.empty((i1 - i0, B)), np.empty((i1 - i0, B))
     legs_row(F[i0:i1], X[i0:i1], p, R, Lg)
     if mu != 0.0:
