@@ -1,5 +1,5 @@
 """Command line: `mcwave [run] [SCENE ...]`, `mcwave show FILE`, and the tools
-`mcwave bench | check | cost`, each in a module of its own with `configure(parser)`
+`mcwave bench | check | cost | mlmc`, each in a module of its own with `configure(parser)`
 and `main(args, comm) -> exit code`.
 
 Only rank 0 prints. Every McwaveError becomes one line on stderr and exit code 2;
@@ -16,6 +16,7 @@ from .errors import McwaveError, RunError, one_line
 TOOLS = {"bench": "throughput of every kernel against plain numpy, and on 2 ranks",
          "check": "simulation against theory, side by side, with verdicts",
          "cost": "how the error of a scene's estimates falls with computing time",
+         "mlmc": "multilevel Monte Carlo over grids (wave equation): c_R to a target at the least cost",
          "plot": "figures (PNG) of result, sweep, check and cost files"}
 COMMANDS = ("run", "show") + tuple(TOOLS)
 EXIT_STOPPED = 3   # stopped cleanly before the end (signal, --max-time): resume later

@@ -120,9 +120,10 @@ def fit_rate(n, err, m=None):
 # ------------------------------------------------------------------ refinement
 
 
-def refined_text(scene, f, realisations, output):
+def refined_text(scene, f, realisations, output, seed=None, header=None):
     """Scene text with the grid refined f times at fixed physics (wave equation; f = 1
-    leaves the scene as it is), `realisations` and the result written to `output`."""
+    leaves the scene as it is), `realisations` and the result written to `output`
+    (and `seed` for ensemble.seed, when given)."""
     if f != 1 and scene.kind != "wave":
         raise RunError(f"{scene.source}: only the wave equation has a grid to refine")
     d = tomllib.loads(scene.text)
@@ -132,6 +133,8 @@ def refined_text(scene, f, realisations, output):
                "ensemble.realisations": realisations,
                "ensemble.groups": min(-(-realisations // scene.ensemble.block), MAX_COST_GROUPS),  # one block each
                "output": {"path": output}, "run": None}
+    if seed is not None:
+        changes["ensemble.seed"] = seed
     if f > 1:
         changes["model.dx"] = float(model.get("dx", 1.0)) / f
     noise = model.get("noise")
@@ -143,7 +146,8 @@ def refined_text(scene, f, realisations, output):
         changes["load.point_width"] = float(load["point_width"]) * f
     if "depths" in obs:
         changes["observables.depths"] = [int(n) * f for n in obs["depths"]]
-    return tomlw.derive(d, changes, header=f"{scene.source} refined x{f} by mcwave cost (same physics, dx/{f})")
+    header = header or f"{scene.source} refined x{f} by mcwave cost (same physics, dx/{f})"
+    return tomlw.derive(d, changes, header=header)
 
 
 def paired_differences(plans, results, q):

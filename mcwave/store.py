@@ -352,7 +352,7 @@ def _write_groups(g, state, dims):
 # ------------------------------------------------------------------ reading
 
 
-FILE_FORMATS = (FORMAT, "mcwave-check", "mcwave-coverage", "mcwave-cost")   # every file mcwave writes
+FILE_FORMATS = (FORMAT, "mcwave-check", "mcwave-coverage", "mcwave-cost", "mcwave-mlmc")   # every file mcwave writes
 
 
 def file_format(path):

@@ -62,14 +62,15 @@ def describe_file(f):
     try:
         if fmt == FORMAT:
             return _describe_result(f)
-        from . import cost
+        from . import cost, mlmc
         from .check import coverage
         from .check.core import FORMAT_VERSION as CHECK_VERSION
         from .check.report import describe as check  # (mcwave.check.report is also a function)
 
         version, describe = {"mcwave-check": (CHECK_VERSION, check),
                              "mcwave-coverage": (coverage.FORMAT_VERSION, coverage.describe),
-                             "mcwave-cost": (cost.FORMAT_VERSION, cost.describe)}[fmt]
+                             "mcwave-cost": (cost.FORMAT_VERSION, cost.describe),
+                             "mcwave-mlmc": (mlmc.FORMAT_VERSION, mlmc.describe)}[fmt]
         if f.attrs.get("format_version", 1) != version:
             raise RunError(f"{f.filename}: an mcwave {what} file of format_version "
                            f"{shown(f.attrs.get('format_version', 1))}; this mcwave shows version {version}")
