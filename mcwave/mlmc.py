@@ -344,14 +344,16 @@ def _report(scene, target, plans, pilots, extra, decision, runner, n_ranks):
     if L is not None and not math.isfinite(c):
         notes.append("REFUSED: c_R^2 <= 0 from the telescoping sum: no real ray speed")
     bias_c = bias_y / (2.0 * c) if math.isfinite(c) else math.nan
+    var_y = (2.0 * c * c_err) ** 2          # the variance of Y the levels reached (before any refusal)
     if notes:
         c, c_err = math.nan, math.nan
     total_cost = float(sum(s for s, _, _ in cost_of.values()))
-    # plain Monte Carlo on the finest grid for the same variance: its measured V and cost per realisation
+    # plain Monte Carlo on the finest grid to the variance the levels reached: that grid's measured
+    # variance of Y per realisation and cost per realisation
     fine = plans[top][0]
     s_f, n_f, _ = cost_of[fine.scene.output]
     v_fine = stats[top][3] ** 2 * stats[top][4]
-    n_single = v_fine / (decision["eps_y"] ** 2 / 2.0) if math.isfinite(decision["eps_y"]) else math.nan
+    n_single = v_fine / var_y if var_y > 0 else math.nan
     cost_single = n_single * (s_f / n_f if n_f else math.nan)
     return {"source": scene.source, "target": target, "eps": eps, "levels": top, "L_chosen": L,
             "c_R": c, "c_R_stderr": c_err, "bias": bias_c, "bias_note": bias_note, "alpha": alpha,
