@@ -355,6 +355,7 @@ def _report(scene, target, plans, pilots, extra, decision, runner, n_ranks):
     v_fine = stats[top][3] ** 2 * stats[top][4]
     n_single = v_fine / var_y if var_y > 0 else math.nan
     cost_single = n_single * (s_f / n_f if n_f else math.nan)
+    k_req, cost_req = required_grid(plans, stats, cost_of, top, bias_y, decision["eps_y"], var_y)
     return {"source": scene.source, "target": target, "eps": eps, "levels": top, "L_chosen": L,
             "c_R": c, "c_R_stderr": c_err, "bias": bias_c, "bias_note": bias_note, "alpha": alpha,
             "alpha_measured": measured, "rmse": math.hypot(c_err, bias_c), "notes": notes,
@@ -362,7 +363,23 @@ def _report(scene, target, plans, pilots, extra, decision, runner, n_ranks):
             "N_planned": np.array(planned + [0] * (len(plans) - len(planned)), dtype=np.int64),
             "in_estimate": np.arange(len(plans)) <= top,
             "cost": total_cost, "cost_single_level": cost_single, "saving": cost_single / total_cost,
+            "grid_required": 2**k_req if k_req is not None else -1, "cost_grid_required": cost_req,
             "n_single": n_single, "files": [os.path.basename(x) for x in runner.files], "n_ranks": n_ranks}
+
+
+def required_grid(plans, stats, cost_of, top, bias_top, eps_y, var_y):
+    """(k, core-s): the coarsest grid 2^k whose own bias, bounded from the measured level
+    means as |sum_(l = k+1..top) m_l| + 2 stderr + bias(top), is below eps_y / sqrt 2, and
+    what plain Monte Carlo on it costs to the variance var_y (its measured variance and
+    core-s per realisation); (None, NaN) when none is."""
+    for k in range(top + 1):
+        tail = stats[k + 1:top + 1]
+        bound = abs(sum(s[0] for s in tail)) + RESOLVED * math.sqrt(sum(s[1] ** 2 for s in tail)) + bias_top
+        if bound <= eps_y / math.sqrt(2):
+            s_k, n_k, _ = cost_of[plans[k][0].scene.output]
+            v_k = stats[k][3] ** 2 * stats[k][4]
+            return k, (v_k / var_y * s_k / n_k if var_y > 0 and n_k else math.nan)
+    return None, math.nan
 
 
 def report_text(rep):
@@ -375,7 +392,10 @@ def report_text(rep):
     lines += ["", f"  c_R = {rep['c_R']:.7g} +- {rep['c_R_stderr']:.2g} (stat), grid bias {rep['bias']:.2g} "
               f"({rep['bias_note']}), rms {rep['rmse']:.2g}",
               f"  cost {rep['cost']:.3g} core-s (pilots included); plain Monte Carlo on grid x{2 ** rep['levels']}: "
-              f"{rep['n_single']:.3g} realisations, {rep['cost_single_level']:.3g} core-s; saving {rep['saving']:.3g}x"]
+              f"{rep['n_single']:.3g} realisations, {rep['cost_single_level']:.3g} core-s; saving {rep['saving']:.3g}x",
+              f"  the coarsest grid whose own bias the level means bound below eps / sqrt 2: x{rep['grid_required']}; "
+              f"plain Monte Carlo there: {rep['cost_grid_required']:.3g} core-s "
+              f"(saving {rep['cost_grid_required'] / rep['cost']:.3g}x)"]
     lines += [f"  {n}" for n in rep["notes"]]
     return "\n".join(lines)
 
@@ -406,7 +426,9 @@ def _fill(f, scene, rep, n_ranks):
                     "c_R": rep["c_R"], "c_R_stderr": rep["c_R_stderr"], "rmse": rep["rmse"],
                     "c_R_note": "; ".join(rep["notes"]), "cost": rep["cost"],
                     "cost_single_level": rep["cost_single_level"], "saving": rep["saving"],
-                    "n_single_level": rep["n_single"]})
+                    "n_single_level": rep["n_single"], "grid_required": rep["grid_required"],
+                    "cost_grid_required": rep["cost_grid_required"],
+                    "saving_grid_required": rep["cost_grid_required"] / rep["cost"]})
 
 
 def describe(f):

@@ -40,6 +40,7 @@ def test_multilevel_agrees_with_a_plain_run_on_the_finest_grid(one_rank, tmp_pat
         assert list(g["grid"][()]) == [2**k for k in range(len(g["N"]))]
         assert list(g["in_estimate"][()]) == [k <= L for k in range(len(g["N"]))]
         assert g.attrs["saving"] > 0 and g.attrs["cost"] > 0
+        assert 1 <= g.attrs["grid_required"] <= 2**L and g.attrs["cost_grid_required"] > 0
         assert (g["N"][()] >= 128).all()
     monkeypatch.chdir(tmp_path)
     s = parse_scene(WAVE, source="w.toml")
