@@ -50,6 +50,14 @@ def test_multilevel_agrees_with_a_plain_run_on_the_finest_grid(one_rank, tmp_pat
     assert abs(c - float(q.data)) < 4.0 * math.hypot(se, float(q.stderr)), (c, se, q.data, q.stderr)
 
 
+def test_show_reads_the_file(one_rank, capsys):
+    from mcwave import cli
+
+    assert cli.main(["show", str(one_rank / "m.h5")]) == 0
+    out = capsys.readouterr().out
+    assert "mcwave multilevel file" in out and "multilevel c_R of w.toml" in out and "/multilevel/N " in out
+
+
 def test_level_differences_vanish_where_the_scheme_is_exact(tmp_path):
     """No noise at Courant 1: the leapfrog is exact, c_R^2 = c0^2 on every grid."""
     exact = WAVE.replace("courant = 0.5", "courant = 1.0").replace(
