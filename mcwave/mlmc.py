@@ -1,5 +1,5 @@
 """`mcwave mlmc SCENE --target response.c_R=SE|P%`: multilevel Monte Carlo over grids
-(Giles) for the wave equation's renormalised ray speed c_R (docs/physics.md section 9.6).
+(Giles) for the wave equation's renormalised ray speed c_R (docs/physics.md section 9.7).
 
 Level l runs the scene refined f = 2^l times at fixed physics (cost.refined_text). Noise
 is drawn per physical cell, so one realisation id is the same medium on every grid, and

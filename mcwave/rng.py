@@ -165,7 +165,7 @@ def fill(out, key, layer, first, rid0, a, b):
 # ---------------------------------------------------------------- quantile transforms
 #
 # The non-uniform distributions (schema.Dist: discrete, bimodal, beta, gaussian) are drawn
-# as Q(x) of the same 32-bit x the uniform draws use (docs/physics.md section 9.6, "Drawing
+# as Q(x) of the same 32-bit x the uniform draws use (docs/physics.md section 9.5, "Drawing
 # a general distribution"): kind STEP, a table of cut points c_1 < ... < c_{K-1} (integers
 # below 2^32, as floats) and values v_0 .. v_{K-1}: Q(x) = v_k with k the number of cuts
 # <= x, so value k has probability exactly (c_{k+1} - c_k) 2^-32; kind LINEAR, nodes

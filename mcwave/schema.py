@@ -202,7 +202,7 @@ _TWO32 = 4294967296.0
 @dataclass(frozen=True)
 class Dist:
     """A scalar distribution: 'fixed' (a = b = value), 'uniform' on [a, b], 'exponential'
-    with mean a, or one drawn through a quantile table (docs/physics.md section 9.6):
+    with mean a, or one drawn through a quantile table (docs/physics.md section 9.5):
     'discrete' / 'bimodal' (`values` with probabilities `weights`), 'beta' (shape
     `values` = (alpha, beta) on [a, b]) and 'gaussian' (`values` = (sigma,), truncated to
     [a, b] = [-vmax, vmax]). For the tabled kinds [a, b] is the support, and `mean`,

@@ -124,7 +124,7 @@ def scene_attrs(scene):
         out["model_noise_ell"] = out.pop("model_ell")
         tau = out.pop("model_tau")
         out["model_noise_tau"] = "frozen" if tau == 0 else tau
-        # a tabled wave noise (docs/physics.md 9.6): model_noise_dist, _mean, _variance, ...;
+        # a tabled wave noise (docs/physics.md 9.5): model_noise_dist, _mean, _variance, ...;
         # its largest |v| is not an amplitude
         if out.pop("model_v", None) is None:
             out["model_noise_vmax"] = out.pop("model_noise_amplitude")

@@ -1,6 +1,6 @@
 """The full correlation C_total(D) of the weights (the body channel: gravity plus the whole
 overload, connected about the exact mean stress) next to C(D) of the fluct channel, and the
-side peak's width (docs/physics.md sections 6.7 and 9.6).
+side peak's width (docs/physics.md sections 6.7 and 9.8).
 
 Oracles: the q-model's exact two-point recursion with gravity and a mean load (9.3); the
 pure three-leg lattice, where C = s2 (G * G) exactly and gravity, being deterministic there,

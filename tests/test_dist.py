@@ -1,4 +1,4 @@
-"""General disorder distributions (docs/physics.md section 9.6): the quantile tables'
+"""General disorder distributions (docs/physics.md section 9.5): the quantile tables'
 draws against the exact distributions, their moments, kernel = twin to the bit, E6 for
 every p distribution and the q-model's exact <v^2> for non-uniform q+."""
 import numpy as np

@@ -44,7 +44,7 @@ WAVE = scene_text('kind = "wave"\ncourant = 0.6\nnoise = {amplitude = 0.4, ell =
                   ensemble="realisations = 130\nblock = 10\nbatch = 4\nseed = 79",
                   output="result.h5")
 
-# the quantile-table draws (docs/physics.md 9.6): bimodal p, U-shaped beta q+
+# the quantile-table draws (docs/physics.md 9.5): bimodal p, U-shaped beta q+
 THREELEG_BIMODAL = THREELEG.replace('p = {dist = "uniform", lo = 0.0, hi = 1.0}',
                                     'p = {dist = "bimodal", values = [0.0, 1.0], weights = [0.3, 0.7]}')
 WAVE_GAUSSIAN = WAVE.replace("noise = {amplitude = 0.4, ell = 2, tau = 3}",

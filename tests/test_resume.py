@@ -179,7 +179,7 @@ SLOW_OSL_SCENE = SLOW_SCENE.replace('hi = 1.0}\n', 'hi = 1.0}\nmu = 0.3\n', 1).r
     "realisations = 24000", "realisations = 6000", 1)
 
 
-# the quantile-table draws (docs/physics.md 9.6): discrete and beta p, truncated gaussian wave noise
+# the quantile-table draws (docs/physics.md 9.5): discrete and beta p, truncated gaussian wave noise
 SLOW_WAVE = scene_text('kind = "wave"\ncourant = 0.5\nnoise = {dist = "gaussian", sigma = 0.2, margin = 0.3, '
                        'ell = 2, tau = 4}', lattice="width = 512\ndepth = 200",
                        load="point = 1.0\npoint_width = 4.0\ngravity = 1.0",

@@ -23,7 +23,7 @@ SHAPES = [(33, 1), (32, 7), (15, 64)]     # (sites L, realisations B): odd width
 MEDIUM = rng.stream_key(2024, rng.STREAM_MEDIUM)
 OVERLOAD = rng.stream_key(2024, rng.STREAM_OVERLOAD)
 U64 = np.uint64
-# the quantile-table kinds (docs/physics.md 9.6)
+# the quantile-table kinds (docs/physics.md 9.5)
 BIMODAL = Dist("bimodal", 0.0, 1.0, (0.0, 1.0), (0.5, 0.5))
 DISCRETE = Dist("discrete", 0.1, 0.9, (0.1, 0.5, 0.9), (0.2, 0.3, 0.5))
 BETA = Dist("beta", 0.0, 1.0, (2.0, 5.0))

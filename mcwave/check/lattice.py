@@ -1,6 +1,6 @@
 """Checks of the lattice models and of correlations: the three-leg lattice's c_R (E5,
 E6), correlation side peaks, their widths and the q-model's absence of one (E11, E12), the
-q-model's full correlation C_total under gravity (docs/physics.md 9.6), the q-model's
+q-model's full correlation C_total under gravity (docs/physics.md 9.8), the q-model's
 P(v), <v^2>, beta and response (E1, E3, E4), and negative forces against disorder."""
 import math
 
@@ -47,7 +47,7 @@ NEGATIVE_DIMS = dims_table({("point",): "p_M point_legs point_legs_se body_legs 
 
 # ---- three-leg lattice, E5/E6
 
-# p in {0, 1} (docs/physics.md 9.6): E6 holds for any distribution of p, so the same rows
+# p in {0, 1} (docs/physics.md 9.5): E6 holds for any distribution of p, so the same rows
 BIMODAL_P = {"model.p": {"dist": "bimodal", "values": [0.0, 1.0], "weights": [0.5, 0.5]},
              "ensemble.seed": 331}
 

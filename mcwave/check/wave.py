@@ -177,7 +177,7 @@ def _analyse_cR_block(runs, mode):
 
 # ---- white noise, E9
 
-# white telegraph noise v = +-0.17, about the uniform scene's <v^2> = 0.03 (docs/physics.md 9.6): E9
+# white telegraph noise v = +-0.17, about the uniform scene's <v^2> = 0.03 (docs/physics.md 9.5): E9
 # holds for any law of v
 TELEGRAPH_WHITE = {"model.noise": {"dist": "bimodal", "values": [-0.17, 0.17], "ell": 1, "tau": 1},
                    "ensemble.seed": 1031}

@@ -16,7 +16,7 @@ top has zero shear (S = 0 at n = 0), so the first half step uses r^2/2; at r = 1
 sends exactly half of a point load along each ray (E8).
 
 Noise: v ~ U[-eps, eps], or a truncated gaussian, bimodal or discrete v drawn through a
-quantile table (docs/physics.md 9.6), constant over cells of `ell` sites and `tau` layers
+quantile table (docs/physics.md 9.5), constant over cells of `ell` sites and `tau` layers
 (drawn with layer counter n // tau and site counter = cell index; tau = 0: frozen, one
 draw). The CFL condition r^2 (1 + max v) <= 1 is checked by the scene.
 """
@@ -38,7 +38,7 @@ class WaveSpec:
     """Stochastic wave equation (docs/physics.md section 4) on a leapfrog grid.
 
     `noise` is the half-width eps of v ~ U[-eps, eps], or with a tabled `v` (gaussian,
-    bimodal, discrete: docs/physics.md 9.6) the largest |v|; v is constant over cells of
+    bimodal, discrete: docs/physics.md 9.5) the largest |v|; v is constant over cells of
     `ell` sites and `tau` layers (tau = 0 means frozen, never redrawn)."""
 
     kind: ClassVar[str] = "wave"

@@ -1,7 +1,7 @@
 """Weight-weight correlations: C(D) of the response to the zero-mean part of a random
 overload without gravity (the `fluct` channel, docs/physics.md section 6.7; E11, E12), and
 the full correlation C_total(D) of the weights under gravity plus the whole overload (the
-`body` channel, docs/physics.md section 9.6).
+`body` channel, docs/physics.md section 9.8).
 
 C_total is connected about the exact mean stress per depth m_n (Model.mean_body_stress):
 per realisation (1/L) sum_i (w_i - m_n)(w_{i+D} - m_n), whose mean is the site-averaged

@@ -4,7 +4,7 @@ prediction with its validity condition stated and tested.
 
 Every function here takes the noise of the scene (its law, ell, tau, Courant number r) and
 the window (a, b] of recorded depths; the law is eps for v ~ U[-eps, eps] or, for a tabled
-noise (gaussian, bimodal, discrete: docs/physics.md 9.6), its schema.Dist, whose sampled
+noise (gaussian, bimodal, discrete: docs/physics.md 9.5), its schema.Dist, whose sampled
 moments enter (noise_moments); the estimator averages c^2(m)/c0^2 over the layers
 m = a .. b-1 (layer 0, if included, with weight 1/2: the first half step).
 """
