@@ -43,12 +43,13 @@ def write_scene(tmp_path):
     return _write
 
 
-def mcwave(args, cwd, np_=None, timeout=120):
-    """Run the mcwave CLI in a subprocess (under mpirun -n np_ if given)."""
+def mcwave(args, cwd, np_=None, timeout=120, env=None):
+    """Run the mcwave CLI in a subprocess (under mpirun -n np_ if given; `env` replaces the
+    environment when given)."""
     cmd = [os.path.join(BIN, "mcwave")] + list(args)
     if np_ is not None:
         cmd = [MPIRUN, "-n", str(np_)] + cmd
-    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
 def run_in_process(scene):

@@ -86,14 +86,25 @@ def test_same_file_on_two_ranks(one_rank, tmp_path):
         assert_files_identical(one_rank / "m" / name, tmp_path / "m" / name, skip=TIMED)
 
 
-def test_resume_after_max_time_gives_the_same_file(one_rank, tmp_path):
+def test_resume_after_a_stop_gives_the_same_file(one_rank, tmp_path):
+    """Stopped part-way through the first level's pilot (a SIGTERM at its block 3: the same
+    clean stop as --max-time, but at a fixed point, not after a wall time this machine may
+    beat), exit 3 and no multilevel file; --resume then gives the uninterrupted file."""
     (tmp_path / "w.toml").write_text(WAVE)
-    stopped = mcwave(["mlmc", "w.toml", "--output", "m.h5", "--max-time", "0.5"] + ARGS, cwd=tmp_path, timeout=300)
-    assert stopped.returncode == 3, stopped.stderr
-    assert not (tmp_path / "m.h5").exists()
+    env = dict(os.environ, MCWAVE_INJECT_FAULT="signal:3")
+    stopped = mcwave(["mlmc", "w.toml", "--output", "m.h5"] + ARGS, cwd=tmp_path, timeout=300, env=env)
+    assert stopped.returncode == 3 and "--resume" in stopped.stderr, stopped.stderr
+    assert not (tmp_path / "m.h5").exists() and (tmp_path / "m").is_dir()
     resumed = mcwave(["mlmc", "w.toml", "--output", "m.h5", "--resume"] + ARGS, cwd=tmp_path, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     assert_files_identical(one_rank / "m.h5", tmp_path / "m.h5", skip=TIMED)
+
+
+def test_max_time_stops_cleanly(tmp_path):
+    (tmp_path / "w.toml").write_text(WAVE)
+    stopped = mcwave(["mlmc", "w.toml", "--output", "m.h5", "--max-time", "0.001"] + ARGS, cwd=tmp_path, timeout=300)
+    assert stopped.returncode == 3 and "--max-time used up" in stopped.stderr, stopped.stderr
+    assert not (tmp_path / "m.h5").exists()
 
 
 def test_allocation_minimises_work_at_the_variance():
