@@ -7,6 +7,8 @@ stacked along the kernels' first axis:
     point  the point load F at x = 0 on the top row, no gravity (response, negative)
     body   gravity plus the full random overload, if any (histogram, negative, correlation)
     fluct  the zero-mean part of the random overload, no gravity (correlation)
+    perturbed  the body channel's load plus the point load (response with background "body":
+           perturbed - body is the differential response, both through the same medium)
 
 The kernels run only down to the deepest recorded depth.
 """
@@ -23,7 +25,7 @@ from .observables import diagnostics_for, observables_for
 from .observables.diagnostics import site_sums
 from .scene import Run
 
-CHANNELS = ("point", "body", "fluct")
+CHANNELS = ("point", "body", "fluct", "perturbed")
 MEMORY_FRACTION = 0.8   # of the memory available when the scene is validated
 GROUP_COPIES = 7         # group tallies root may hold at once, per group (memory_estimate)
 BASELINE_REALISATIONS = 256   # of a baseline whose loads are random (the run's first ids)
@@ -104,7 +106,7 @@ class Plan:
         self.channel_names = channel_names(scene)
         self.channel_index = {c: k for k, c in enumerate(self.channel_names)}
         load = scene.load
-        self.gravity = np.array([load.gravity if c == "body" else 0.0 for c in self.channel_names])
+        self.gravity = np.array([load.gravity if c in ("body", "perturbed") else 0.0 for c in self.channel_names])
         self.overload_key = rng.stream_key(scene.ensemble.seed, rng.STREAM_OVERLOAD)
         self.model.check()
         self.model.check_observables()
@@ -180,9 +182,13 @@ class Plan:
             return np.repeat(self.point_profile()[:, None], B, axis=1)
         o = load.overload
         if o is None:
-            return np.zeros((L, B))
-        shift = o.mean if channel == "fluct" else 0.0
-        return overload_rows(self.overload_key, rid0, L, B, _DIST_CODES[o.kind], o.a, o.b, shift)
+            top = np.zeros((L, B))
+        else:
+            shift = o.mean if channel == "fluct" else 0.0
+            top = overload_rows(self.overload_key, rid0, L, B, _DIST_CODES[o.kind], o.a, o.b, shift)
+        if channel == "perturbed":
+            top += self.point_profile()[:, None]
+        return top
 
     def point_profile(self):
         """The point load on the top row: F at the centre site, or a Gaussian of rms

@@ -27,6 +27,7 @@ class Model:
     only_observables = None   # None: every registered observable whose `kinds` allow this model
     n_fields = 1
     has_rays = True
+    rearranged = False      # a nonlinear contact rule acts (three-leg model.rearrange, docs/physics.md 3.6)
     negative_quantities = ("stress",)
 
     def __init__(self, scene):

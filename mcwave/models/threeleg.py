@@ -314,11 +314,14 @@ class ThreeLegModel(Model):
         if load.overload is not None and load.overload.a < 0.0:
             raise SceneError(f"load.overload: takes negative values (down to {load.overload.a:g}); {rule} needs "
                              f"compressive loads ({why})")
-        if self.scene.observables.correlation:
-            raise SceneError(f"observables.correlation: reads the response to the zero-mean part of the overload, "
-                             f"half of it pulls; with {rule} the lattice is nonlinear and that response is neither "
-                             f"physical nor the fluctuation of the full one; compare the histograms and tensile "
-                             f"fractions instead")
+        corr = self.scene.observables.correlation
+        if corr and "fluct" in corr.channels:
+            where = "observables.correlation" if corr.channels == ("fluct",) else \
+                'observables.correlation.channels: "fluct"'
+            raise SceneError(f"{where}: reads the response to the zero-mean part of the overload, half of it "
+                             f"pulls; with {rule} the lattice is nonlinear and that response is neither physical "
+                             f"nor the fluctuation of the full one; correlate the full weights instead "
+                             f"(observables.correlation = {{ channels = [\"body\"] }}, C_total)")
 
     def reach_cells(self, depth):
         if not self.rearranged:

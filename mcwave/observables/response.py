@@ -31,6 +31,7 @@ per-site variances), its growth rate per layer (parametric growth under noise re
 time, docs/physics.md section 8.3), and the signal-to-noise ratio of the mean,
 ||<G>|| / ||stderr||. Below SNR_BURIED the mean is buried in noise and the peak estimates refuse (NaN and a note)."""
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -52,22 +53,56 @@ def growth_rate(depths, spread):
     return float(np.polyfit(n[ok], 2.0 * np.log(spread[ok]), 1)[0])
 
 
+BACKGROUNDS = ("none", "body")   # observables.response.background
+
+
+@dataclass(frozen=True)
+class Options:
+    """What the point load is added to: nothing (the point channel), or the body channel's
+    load, gravity plus the overload if any (the differential response, module docstring)."""
+
+    background: str = "none"
+
+
 class Response(Observable):
     """<G(x, z)>: stress per site at the recorded depths per unit point load."""
 
     name = "response"
-    reads = ("point",)
     baseline = True
     tally_dims = {"G": ("x",), "J": ("scalar",)}
 
     @classmethod
+    def option(cls, t):
+        """`response = true` (the point channel) or a table {background = "none" | "body"}."""
+        if not t.has(cls.name):
+            return None
+        if isinstance(t.raw(cls.name), bool):
+            return Options() if t.boolean(cls.name, False) else None
+        sub = t.sub(cls.name)
+        o = Options(sub.string("background", "none", choices=BACKGROUNDS))
+        sub.finish()
+        return o
+
+    @classmethod
+    def channels(cls, scene):
+        return ("point",) if scene.observables.response.background == "none" else ("body", "perturbed")
+
+    @classmethod
     def check(cls, scene):
-        if scene.load.point == 0.0:
+        load = scene.load
+        if load.point == 0.0:
             raise SceneError("observables.response: needs a point load (set load.point, e.g. 1.0)")
+        if scene.observables.response.background == "body" and load.gravity == 0.0 and load.overload is None:
+            raise SceneError('observables.response.background: "body" needs a load on the body channel to add '
+                             'the point load to (set load.gravity > 0 or load.overload)')
 
     def __init__(self, plan):
         super().__init__(plan)
         m = self.model
+        self.background = self.scene.observables.response.background
+        # the differential response of a nonlinear lattice depends on the point load's size relative
+        # to the background: no exact reference (the baseline is the same scheme, same loads, no disorder)
+        self.exact = m.mean_equals_baseline() and not (self.background != "none" and m.rearranged)
         if m.has_rays:
             self.windows = self._windows()
             self.c_window = self._c_window()
@@ -89,10 +124,18 @@ class Response(Observable):
         return 16 * len(self.depths) * (self.model.L + 1)
 
     def accumulate(self, tally, di, n, batch):
-        k, F = batch.channel("point"), self.scene.load.point
-        tally[key("G", di)].add(batch.stress(n)[k] / F)
-        if self.model.has_rays:
-            tally[key("J", di)].add(self.model.horizontal_moment(batch.state, k)[None, :] / F)
+        F, s, m = self.scene.load.point, batch.stress(n), self.model
+        if self.background == "none":
+            k = batch.channel("point")
+            tally[key("G", di)].add(s[k] / F)
+            if m.has_rays:
+                tally[key("J", di)].add(m.horizontal_moment(batch.state, k)[None, :] / F)
+            return
+        k, b = batch.channel("perturbed"), batch.channel("body")     # same medium, same overload
+        tally[key("G", di)].add((s[k] - s[b]) / F)
+        if m.has_rays:
+            J = m.horizontal_moment(batch.state, k) - m.horizontal_moment(batch.state, b)
+            tally[key("J", di)].add(J[None, :] / F)
 
     # ---- the ray speed from second moments
     def _windows(self):
@@ -194,11 +237,12 @@ class Response(Observable):
                     note="BURIED IN NOISE: the mean is not resolved" if buried else "")]
         if np.isfinite(rate) and rate > 1e-3:
             rows.append(Row("variance growth rate per layer", rate))
-        attrs = {"channel": "point", "point_load": self.scene.load.point,
+        attrs = {"channel": "point" if self.background == "none" else "perturbed - body",
+                 "background": self.background, "point_load": self.scene.load.point,
                  "point_width": self.scene.load.point_width, "mean_buried_in_noise": buried,
                  "snr_buried_below": SNR_BURIED}
         base = self.plan.baseline()["response"]
-        exact = m.mean_equals_baseline()
+        exact = self.exact
         if m.has_rays:
             self._finalize_rays(total, blocks, q, rows, attrs, base, buried, exact)
         else:
@@ -286,9 +330,10 @@ class Response(Observable):
                                     dims=("depth",), scene_units="length")
         what = m.baseline_name() + (", exact" if exact else "")
         ok = bool(head) and not c_refused
+        ref_c, ref_c_name = self._c_reference(base, head)
         rows.append(Row(f"c_R ({c_note})" if ok else "c_R (second moments)", val["c_R"][0], err["c_R"][0],
-                        m.mean_ray_speed(*self.c_window) if ok else math.nan,
-                        f"reference: {m.mean_ray_speed_name}, {what}" if ok else c_refused or "REFUSED: " + c_note,
+                        ref_c if ok else math.nan,
+                        f"reference: {ref_c_name}, {what}" if ok else c_refused or "REFUSED: " + c_note,
                         exact and ok))
         if ok and self.scene.kind == "wave":      # a refused c_R has nothing to compare
             rows += self._theory_rows(val["c_R"][0], err["c_R"][0])
@@ -302,6 +347,13 @@ class Response(Observable):
             rows.append(Row(f"peak width at n={self.depths[deepest]}", w,
                             0.5 * math.hypot(table_err[deepest, 2], table_err[deepest, 3]),
                             float(q["width_clean"].data[deepest]), f"reference: {what}", exact))
+
+    def _c_reference(self, base, head):
+        """(value, name) of the c_R the row compares with: the model's mean ray speed, or, for
+        the differential response of a nonlinear lattice, which has none, the baseline's own."""
+        if self.background != "none" and self.model.rearranged:
+            return (float(self.speeds(base, head)[0]) if head else math.nan), "c_R of the baseline"
+        return self.model.mean_ray_speed(*self.c_window), self.model.mean_ray_speed_name
 
     def _c_refusal(self, total, head, c, c_err, buried, n_blocks):
         """'REFUSED: ...' when the headline c_R must not be stored as a number: the mean is
@@ -321,7 +373,7 @@ class Response(Observable):
         return ""
 
     def headline(self, section):
-        q, exact = section.quantities, self.model.mean_equals_baseline()
+        q, exact = section.quantities, self.exact
         if not self.model.has_rays:
             return [("width", -1, float(q["width_clean"].data[-1]) if exact else math.nan)]
         head = self.c_window[0] is not None
