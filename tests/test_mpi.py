@@ -59,10 +59,14 @@ def run_on(tmp_path, text, nps):
 
 
 THREELEG_DROP = THREELEG.replace('hi = 1.0}\n', 'hi = 1.0}\nrearrange = "drop_tensile"\n', 1)
+# the rule's differential response on top of gravity and its C_total (channels body, perturbed, point)
+THREELEG_DROP_DIFF = THREELEG_DROP.replace("width = 160", "width = 260", 1).replace(
+    "response = true", 'response = {background = "body"}\ncorrelation = {channels = ["body"]}', 1)
 
 
-@pytest.mark.parametrize("text", [THREELEG, THREELEG_DROP, QMODEL, MEAN_FIELD, WAVE],
-                         ids=["threeleg", "threeleg-drop_tensile", "qmodel", "mean_field", "wave"])
+@pytest.mark.parametrize("text", [THREELEG, THREELEG_DROP, THREELEG_DROP_DIFF, QMODEL, MEAN_FIELD, WAVE],
+                         ids=["threeleg", "threeleg-drop_tensile", "threeleg-drop_tensile-differential", "qmodel",
+                              "mean_field", "wave"])
 def test_rank_invariance(tmp_path, text):
     """n = 1, 2, 3 ranks (uneven last rounds) give identical datasets, bit for bit, for
     every model with every observable and all three load channels (the correlation of

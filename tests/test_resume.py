@@ -174,10 +174,16 @@ CORRELATION_SCENE = scene_text('kind = "threeleg"\np = {dist = "uniform", lo = 0
 # the rearrangement rule, on a quarter of the ensemble: still stopped part-way at 0.5 s, and a shorter test
 SLOW_DROP_SCENE = SLOW_SCENE.replace('hi = 1.0}\n', 'hi = 1.0}\nrearrange = "drop_tensile"\n', 1).replace(
     "realisations = 24000", "realisations = 6000", 1)
+# its differential response on top of gravity (response.background = "body"), and C_total under the rule
+SLOW_DIFF_SCENE = SLOW_DROP_SCENE.replace("response = true", 'response = {background = "body"}', 1)
+CORRELATION_DROP_SCENE = CORRELATION_SCENE.replace('hi = 0.5}\n', 'hi = 0.5}\nrearrange = "drop_tensile"\n', 1).replace(
+    '["fluct", "body"]', '["body"]', 1)
 
 
-@pytest.mark.parametrize("text", [SLOW_SCENE, SLOW_DROP_SCENE, CORRELATION_SCENE, MEAN_FIELD_SCENE],
-                         ids=["threeleg", "threeleg-drop_tensile", "correlation", "qmodel_mean_field"])
+@pytest.mark.parametrize("text", [SLOW_SCENE, SLOW_DROP_SCENE, SLOW_DIFF_SCENE, CORRELATION_SCENE,
+                                  CORRELATION_DROP_SCENE, MEAN_FIELD_SCENE],
+                         ids=["threeleg", "threeleg-drop_tensile", "threeleg-drop_tensile-differential", "correlation",
+                              "correlation-drop_tensile", "qmodel_mean_field"])
 def test_max_time_then_resume(tmp_path, text):
     ref = reference_file(tmp_path, text)
     d = tmp_path / "maxtime"
