@@ -70,20 +70,21 @@ def engine(tmp_path, name, rule, background, point=1.0, overload=True, seed=13):
     resp = "response = true" if background == "none" else f'response = {{ background = "{background}" }}'
     text = scene_text(f'kind = "threeleg"\np = {{dist = "uniform", lo = 0.0, hi = 1.0}}\nrearrange = "{rule}"',
                       lattice="width = 160\ndepth = 40", load=load,
-                      observables=f"depths = [10, 20, 40]\n{resp}",
+                      observables=f"depths = [10, 20, 40]\n{resp}\nnegative = true",
                       ensemble=f"realisations = 512\nblock = 32\nseed = {seed}", output=str(tmp_path / f"{name}.h5"))
     _, _, sections = run_in_process(parse_scene(text))
-    return sections[0].quantities, sections[0].attrs
+    return sections[0].quantities, sections[0].attrs, sections[1].quantities
 
 
 def test_engine_linear_differential_equals_point_response_and_E6(tmp_path):
     """Through the engine (gravity plus a random overload, random p): the stored <G>, c_R and
     peaks of the differential response equal those of the plain point response to round-off,
     and <G> is the pure lattice's (G_clean, E6) within 5 standard errors at every site."""
-    a, _ = engine(tmp_path, "point", "none", "none")
-    b, attrs = engine(tmp_path, "diff", "none", "body")
+    a, _, na = engine(tmp_path, "point", "none", "none")
+    b, attrs, nb = engine(tmp_path, "diff", "none", "body")
     assert attrs["background"] == "body"
-    np.testing.assert_allclose(b["G"].data, a["G"].data, rtol=0, atol=1e-11)
+    # round-off of the difference per realisation: n eps max F[body], F[body] <= 2 + n g (overload <= 2)
+    np.testing.assert_allclose(b["G"].data, a["G"].data, rtol=0, atol=40 * EPS * (2 + 40))
     assert float(b["c_R"].data) == pytest.approx(float(a["c_R"].data), rel=1e-10)
     assert float(b["c_R"].stderr) == pytest.approx(float(a["c_R"].stderr), rel=1e-6)
     np.testing.assert_allclose(b["peak_right"].data, a["peak_right"].data, rtol=1e-9)
@@ -91,16 +92,22 @@ def test_engine_linear_differential_equals_point_response_and_E6(tmp_path):
     z = np.abs(b["G"].data - b["G_clean"].data)[ok] / b["G"].stderr[ok]
     assert z.max() < 5.0
     assert abs(float(b["c_R"].data) - float(b["c0"].data)) < 4 * float(b["c_R"].stderr)
+    # the sign of G is the point response's wherever |G| exceeds the difference's round-off
+    for s in ("", "_1pc", "_10pc"):
+        np.testing.assert_allclose(nb["perturbed_stress" + s].data, na["point_stress" + s].data, rtol=0, atol=1e-4)
+    assert na["point_stress"].data[-1] > 0.05
 
 
 def test_engine_rule_differential_depends_on_size(tmp_path):
     """drop_tensile, gravity alone: the differential c_R for point = 1 and point = 30 grains'
     weight differ by many standard errors (the response is not linear in the perturbation), and
     neither is the plain point response's front speed (c_R near 1)."""
-    small, _ = engine(tmp_path, "small", "drop_tensile", "body", point=1.0, overload=False)
-    large, _ = engine(tmp_path, "large", "drop_tensile", "body", point=30.0, overload=False)
+    small, _, neg = engine(tmp_path, "small", "drop_tensile", "body", point=1.0, overload=False)
+    large, _, _ = engine(tmp_path, "large", "drop_tensile", "body", point=30.0, overload=False)
     c1, e1 = float(small["c_R"].data), float(small["c_R"].stderr)
     c2, e2 = float(large["c_R"].data), float(large["c_R"].stderr)
     assert 0 < e1 < 0.01 and 0 < e2 < 0.01
     assert abs(c2 - c1) > 6 * np.hypot(e1, e2)
     assert max(c1, c2) < 0.95
+    assert (neg["perturbed_tensile_legs"].data == 0).all() and (neg["body_tensile_legs"].data == 0).all()
+    assert neg["perturbed_rearranged"].data[-1] > 0.1

@@ -318,10 +318,9 @@ class ThreeLegModel(Model):
         if corr and "fluct" in corr.channels:
             where = "observables.correlation" if corr.channels == ("fluct",) else \
                 'observables.correlation.channels: "fluct"'
-            raise SceneError(f"{where}: reads the response to the zero-mean part of the overload, half of it "
-                             f"pulls; with {rule} the lattice is nonlinear and that response is neither physical "
-                             f"nor the fluctuation of the full one; correlate the full weights instead "
-                             f"(observables.correlation = {{ channels = [\"body\"] }}, C_total)")
+            raise SceneError(f"{where}: the response to the zero-mean part of the overload pulls, and under "
+                             f"{rule} (nonlinear) it is not physical; correlate the full weights instead "
+                             f"(channels = [\"body\"], C_total)")
 
     def reach_cells(self, depth):
         if not self.rearranged:

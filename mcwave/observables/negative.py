@@ -5,6 +5,14 @@ unaveraged response is negative (models without rays: inside the stencil cone |i
 Body channel (gravity and/or overload): the fraction of all sites. The three-leg lattice
 adds the fraction of tensile diagonal legs (docs/physics.md section 3.5).
 
+With the differential response (observables.response.background = "body") the point
+channel's place is taken by `perturbed` (the body load plus the point load), in the same
+light cone: `perturbed_stress` counts the sites where the differential response
+F[perturbed] - F[body] is negative (the point load lowers the stress there), beyond the
+difference's round-off (n eps max F[body] per realisation, tests/test_differential.py);
+`perturbed_tensile_legs` and `perturbed_rearranged` count the loaded packing's own legs and
+grains in the cone, to set beside the body channel's (docs/physics.md section 3.7).
+
 Each fraction comes at three levels: any tension beyond round-off (below -1e-12 times the
 region's mean |stress|, per realisation), and below -1% and -10% of the mean stress of the
 region, which is exact and fixed by the scene: F / (sites in the cone) for the point load,
@@ -19,6 +27,7 @@ import math
 import numpy as np
 
 from ..errors import SceneError
+from ..models.base import tension_floor
 from ..results import Quantity, Row
 from .base import Moments, Observable, key
 
@@ -36,7 +45,8 @@ class Negative(Observable):
     @classmethod
     def channels(cls, scene):
         load = scene.load
-        return (("point",) if load.point != 0.0 else ()) + (("body",) if _body_load(load) else ())
+        point = "perturbed" if _differential(scene) else "point"
+        return ((point,) if load.point != 0.0 else ()) + (("body",) if _body_load(load) else ())
 
     @classmethod
     def check(cls, scene):
@@ -45,7 +55,7 @@ class Negative(Observable):
 
     def __init__(self, plan):
         super().__init__(plan)
-        self.channels = tuple(c for c in ("point", "body") if c in plan.channel_names)
+        self.channels = self.channels(self.scene)
         self.quantities = self.model.negative_quantities
 
     @property
@@ -67,7 +77,7 @@ class Negative(Observable):
     def region(self, channel, n):
         m = self.model
         if channel == "body":
-            return 0, m.L
+            return 0, m.L     # point, perturbed: the light cone
         h = m.cone_halfwidth(n) if m.has_rays else n
         return m.centre - h, m.centre + h + 1
 
@@ -84,6 +94,9 @@ class Negative(Observable):
             i0, i1 = self.region(c, n)
             cuts = np.asarray(LEVELS) * self.mean_stress(c, n)
             fractions = self.model.negative_fractions(batch.state, batch.rid0, n, batch.channel(c), i0, i1, cuts)
+            if c == "perturbed":
+                fractions["stress"] = differential_levels(batch.stress(n), batch.channel(c), batch.channel("body"),
+                                                          n, i0, i1, cuts)
             for q in self.quantities:
                 tally[key(f"{c}.{q}", di)].add(fractions[q])
 
@@ -93,12 +106,12 @@ class Negative(Observable):
         rows = []
         what = self.model.baseline_name()
         for c in self.channels:
-            where = "inside the light cone, point load" if c == "point" else "all sites, gravity/overload"
+            where = WHERE[c]
             for name in self.quantities:
                 n, mean, err = self.moments(total, f"{c}.{name}")
                 nb, bmean, berr = self.moments(base, f"{c}.{name}")
                 berr = np.where(np.isfinite(berr), berr, 0.0)     # a deterministic baseline: exact
-                noun = NOUNS[name]
+                noun = "negative differential response" if (c, name) == ("perturbed", "stress") else NOUNS[name]
                 for j, (suffix, level) in enumerate(zip(SUFFIXES, ("any",) + LEVELS)):
                     cut = "" if level == "any" else f"{CUTS[name]} below -{level:.0%} of the mean " + \
                         ("stress" if name == "stress" else "leg force")
@@ -123,6 +136,25 @@ class Negative(Observable):
 
     def headline(self, section):
         return [(f"{c}_{q}{s}", -1, math.nan) for c in self.channels for q in self.quantities for s in ("", "_10pc")]
+
+
+WHERE = {"point": "inside the light cone, point load", "body": "all sites, gravity/overload",
+         "perturbed": "inside the light cone, body load plus point load"}
+
+
+def differential_levels(s, k, b, n, i0, i1, cuts):
+    """negative_levels of the differential response s[k] - s[b] on sites [i0, i1), with the
+    any-tension floor raised to the difference's round-off, n eps max |s[b]| per realisation."""
+    d = np.ascontiguousarray(s[k, i0:i1] - s[b, i0:i1])
+    floor = np.maximum(tension_floor(d, 0, i1 - i0), n * np.finfo(np.float64).eps * np.abs(s[b, i0:i1]).max(axis=0))
+    rows = [d < -floor[None, :]] + [d < -cut for cut in cuts]
+    return np.stack([np.count_nonzero(r, axis=0) for r in rows]) / (i1 - i0)
+
+
+def _differential(scene):
+    """Whether the scene's response is the differential one (on top of the body load)."""
+    r = scene.observables.response
+    return bool(r) and r.background != "none"
 
 
 def _body_load(load):
