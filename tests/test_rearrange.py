@@ -163,3 +163,27 @@ def test_paired_differences_over_common_groups(tmp_path):
         mcwave.paired(paths, "negative.no_such_thing")
     with pytest.raises(RunError, match="same ensemble"):
         mcwave.paired(paths[:1], "histogram.v2")
+
+
+def test_total_correlation_under_the_rule(tmp_path):
+    """correlation of the body channel (C_total) runs under the rule: conservation holds per
+    realisation, so sum_D C_total(D) = (1/L) (sum_i w_i - L m_n)^2 = 0 under gravity alone (to
+    round-off), and C_total(0) / m_n^2 + 1 is the histogram's <v^2> of the same realisations to
+    round-off. In the same media the rule lowers C_total(0) (it narrows the distribution), by
+    many standard errors."""
+    out = {}
+    for rule in ("none", "drop_tensile"):
+        text = scene_text(f'kind = "threeleg"\np = {{dist = "uniform", lo = 0.0, hi = 1.0}}\nrearrange = "{rule}"',
+                          lattice="width = 160\ndepth = 24", load="gravity = 1.0",
+                          observables='depths = [12, 24]\ncorrelation = { channels = ["body"] }\nhistogram = true',
+                          ensemble="realisations = 256\nblock = 16\nseed = 31", output=str(tmp_path / f"{rule}.h5"))
+        _, _, sections = run_in_process(parse_scene(text))
+        q = {s.name: s.quantities for s in sections}
+        C, v2 = q["correlation"]["C_total"], q["histogram"]["v2"]
+        m = np.array([12.0, 24.0])
+        # FFT round-off: ~ eps per term of size m_n^2 over 160 offsets
+        assert (np.abs(C.data.sum(axis=1)) < 1e-12 * m**2 * 160).all(), C.data.sum(axis=1)
+        np.testing.assert_allclose(C.data[:, C.data.shape[1] // 2] / m**2 + 1, v2.data, rtol=1e-12)
+        out[rule] = (C.data[-1, 80], C.stderr[-1, 80])
+    (a, ea), (b, eb) = out["none"], out["drop_tensile"]
+    assert a - b > 5 * np.hypot(ea, eb), (a, ea, b, eb)
