@@ -79,6 +79,7 @@ from .core import (  # noqa: F401
 )
 from .lattice import (  # noqa: F401
     CORRELATION_DIMS,
+    DIFFERENTIAL_DIMS,
     MEAN_FIELD_DIMS,
     MIN_BIN_COUNT,
     MIN_BINS,
@@ -88,6 +89,7 @@ from .lattice import (  # noqa: F401
     TAILS_DIMS,
     THREELEG_DIMS,
     _analyse_correlation,
+    _analyse_differential,
     _analyse_mean_field,
     _analyse_negative,
     _analyse_qmodel,
@@ -96,6 +98,7 @@ from .lattice import (  # noqa: F401
     _analyse_threeleg,
     _binned_E1,
     _scenes_correlation,
+    _scenes_differential,
     _scenes_mean_field,
     _scenes_negative,
     _scenes_qmodel,
@@ -132,6 +135,8 @@ SUITE = [
           THREELEG_DIMS),
     Check("rearrange", "three-leg lattice, rearrangement of tensile contacts: exact point response (3.6)",
           _scenes_rearrange, _analyse_rearrange, REARRANGE_DIMS),
+    Check("differential", "three-leg lattice, differential response on top of gravity: the point response (3.7)",
+          _scenes_differential, _analyse_differential, DIFFERENTIAL_DIMS),
     Check("peaks", "ray peaks and their broadening against the same scheme without noise",
           _scenes_peaks, _analyse_peaks, PEAKS_DIMS),
     Check("correlation", "correlation side peak and its width; none in the q-model, whose C_total is exact "

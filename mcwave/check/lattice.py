@@ -126,6 +126,37 @@ def _analyse_rearrange(runs, mode):
     return rows, data
 
 
+# ---- the differential response on top of gravity (docs/physics.md section 3.7)
+
+DIFFERENTIAL_DIMS = dims_table({("x",): "x G G_se G_clean"})
+
+
+def _scenes_differential(mode):
+    return [("threeleg_differential", "threeleg_differential.toml", {})]
+
+
+def _analyse_differential(runs, mode):
+    from .. import theory as T
+
+    run, ok, why, plan, m, resp = _response_run(runs, "threeleg_differential")
+    p, n, last = plan.scene.model.p.mean, plan.depths[-1], len(plan.depths) - 1
+    tag = f"p ~ U[{m.p_lo:g}, {m.p_hi:g}], on gravity + overload"
+    windows, val, err, headline = ray_speeds(run)
+    a, b = windows[-1]
+    rows = [Row("differential", f"c_R/c0 (second moments, layers {a}-{b - 1}), {tag}", float(val[-1]),
+                float(err[-1]), 1.0, "3.7: linear lattice, the point response; E6: c_R = c0 exactly",
+                valid=ok and headline, scene="threeleg_differential",
+                reason=why or ("" if headline else resp.c_window[1]))]
+    i2 = (np.arange(m.L) - m.centre).astype(float) ** 2
+    v, e = jackknife(run.result, "response", lambda t: np.array([i2 @ t[key("G", last)].mean / n**2]))
+    rows.append(Row("differential", f"sum_i i^2 <G> / n^2, n={n}, {tag}", float(v[0]), float(e[0]),
+                    float(T.threeleg_second_moment(p, n) / n**2), "3.7 + E5 + E6: 1 - <p>", valid=ok,
+                    reason=why, scene="threeleg_differential"))
+    q = _section(run.sections, "response").quantities
+    data = {"x": q["x"].data, "G": q["G"].data[-1], "G_se": q["G"].stderr[-1], "G_clean": q["G_clean"].data[-1]}
+    return rows, data
+
+
 # ---- correlation
 
 def _scenes_correlation(mode):
