@@ -76,7 +76,7 @@ class Response(Observable):
         """`response = true` (the point channel) or a table {background = "none" | "body"}."""
         if not t.has(cls.name):
             return None
-        if isinstance(t.raw(cls.name), bool):
+        if not isinstance(t.raw(cls.name), dict):          # true or false, or one line naming the key
             return Options() if t.boolean(cls.name, False) else None
         sub = t.sub(cls.name)
         o = Options(sub.string("background", "none", choices=BACKGROUNDS))
