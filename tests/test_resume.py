@@ -174,10 +174,11 @@ CORRELATION_SCENE = scene_text('kind = "threeleg"\np = {dist = "uniform", lo = 0
 # the rearrangement rule, on a quarter of the ensemble: still stopped part-way at 0.5 s, and a shorter test
 SLOW_DROP_SCENE = SLOW_SCENE.replace('hi = 1.0}\n', 'hi = 1.0}\nrearrange = "drop_tensile"\n', 1).replace(
     "realisations = 24000", "realisations = 6000", 1)
-# its differential response on top of gravity (response.background = "body"), and C_total under the rule
+# its differential response on top of gravity (response.background = "body"), and C_total under the rule (on
+# four times the realisations: with one channel it must still be stopped part-way at 0.5 s)
 SLOW_DIFF_SCENE = SLOW_DROP_SCENE.replace("response = true", 'response = {background = "body"}', 1)
 CORRELATION_DROP_SCENE = CORRELATION_SCENE.replace('hi = 0.5}\n', 'hi = 0.5}\nrearrange = "drop_tensile"\n', 1).replace(
-    '["fluct", "body"]', '["body"]', 1)
+    '["fluct", "body"]', '["body"]', 1).replace("realisations = 12000", "realisations = 48000", 1)  # one channel
 
 
 @pytest.mark.parametrize("text", [SLOW_SCENE, SLOW_DROP_SCENE, SLOW_DIFF_SCENE, CORRELATION_SCENE,
