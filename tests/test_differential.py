@@ -111,3 +111,18 @@ def test_engine_rule_differential_depends_on_size(tmp_path):
     assert max(c1, c2) < 0.95
     assert (neg["perturbed_tensile_legs"].data == 0).all() and (neg["body_tensile_legs"].data == 0).all()
     assert neg["perturbed_rearranged"].data[-1] > 0.1
+
+
+def test_rule_differential_tangent_limit():
+    """drop_tensile, gravity plus an overload: each grain is linear on either side of its switch,
+    so once P is too small to move any grain of the background across it, G no longer depends on
+    P (the tangent lattice, docs/physics.md 3.7): G at P = 1e-3 and 1e-5 agree within the round-off
+    bound of the smaller one. A point load of one grain's weight does move grains: its G differs."""
+    L, B, n, g = 96, 8, 30, 1.0
+    G = {}
+    for P in (1.0, 1e-3, 1e-5):
+        F = three_channels(L, B, n, P, g, DROP)
+        G[P] = (F[2] - F[1]) / P
+        bound = n * EPS * np.abs(F[1]).max() / P
+    assert np.abs(G[1e-3] - G[1e-5]).max() < bound
+    assert np.abs(G[1.0] - G[1e-5]).max() > 1e3 * bound
