@@ -118,7 +118,9 @@ scene_dicts = st.fixed_dictionaries(
      "load": st.fixed_dictionaries({}, optional={"point": unit, "gravity": unit, "point_width": unit,
                                                  "overload": dist}),
      "observables": st.fixed_dictionaries({}, optional={
-         "response": st.one_of(st.booleans(), junk), "negative": st.booleans(),
+         "response": st.one_of(st.booleans(), junk, st.fixed_dictionaries({}, optional={
+             "background": st.one_of(st.sampled_from(["none", "body", "gravity"]), junk)})),
+         "negative": st.booleans(),
          "histogram": st.one_of(st.booleans(), st.fixed_dictionaries({}, optional={"bins": small_int})),
          "correlation": st.one_of(st.booleans(), st.fixed_dictionaries({}, optional={
              "channels": st.one_of(st.lists(st.sampled_from(["fluct", "body", "point"]), max_size=3), junk)})),
