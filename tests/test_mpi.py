@@ -71,12 +71,16 @@ def run_on(tmp_path, text, nps):
 
 THREELEG_DROP = THREELEG.replace('hi = 1.0}\n', 'hi = 1.0}\nrearrange = "drop_tensile"\n', 1)
 THREELEG_OSL = THREELEG.replace('hi = 1.0}\n', 'hi = 1.0}\nmu = 0.3\n', 1)
+# the rule's differential response on top of gravity and its C_total (channels body, perturbed, point)
+THREELEG_DROP_DIFF = THREELEG_DROP.replace("width = 160", "width = 260", 1).replace(
+    "response = true", 'response = {background = "body"}\ncorrelation = {channels = ["body"]}', 1)
 
 
-@pytest.mark.parametrize("text", [THREELEG, THREELEG_DROP, THREELEG_OSL, QMODEL, MEAN_FIELD, WAVE, THREELEG_BIMODAL,
-                                  QMODEL_BETA, WAVE_GAUSSIAN, WAVE_TELEGRAPH],
-                         ids=["threeleg", "threeleg-drop_tensile", "threeleg-mu", "qmodel", "mean_field", "wave",
-                              "threeleg_bimodal", "qmodel_beta", "wave_gaussian", "wave_telegraph"])
+@pytest.mark.parametrize("text", [THREELEG, THREELEG_DROP, THREELEG_DROP_DIFF, THREELEG_OSL, QMODEL, MEAN_FIELD, WAVE,
+                                  THREELEG_BIMODAL, QMODEL_BETA, WAVE_GAUSSIAN, WAVE_TELEGRAPH],
+                         ids=["threeleg", "threeleg-drop_tensile", "threeleg-drop_tensile-differential", "threeleg-mu",
+                              "qmodel", "mean_field", "wave", "threeleg_bimodal", "qmodel_beta", "wave_gaussian",
+                              "wave_telegraph"])
 def test_rank_invariance(tmp_path, text):
     """n = 1, 2, 3 ranks (uneven last rounds) give identical datasets, bit for bit, for
     every model with every observable and all three load channels (the correlation of

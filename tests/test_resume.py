@@ -179,6 +179,13 @@ SLOW_OSL_SCENE = SLOW_SCENE.replace('hi = 1.0}\n', 'hi = 1.0}\nmu = 0.3\n', 1).r
     "realisations = 24000", "realisations = 6000", 1)
 
 
+# its differential response on top of gravity (response.background = "body"), and C_total under the rule (on
+# four times the realisations: with one channel it must still be stopped part-way at 0.5 s)
+SLOW_DIFF_SCENE = SLOW_DROP_SCENE.replace("response = true", 'response = {background = "body"}', 1)
+CORRELATION_DROP_SCENE = CORRELATION_SCENE.replace('hi = 0.5}\n', 'hi = 0.5}\nrearrange = "drop_tensile"\n', 1).replace(
+    '["fluct", "body"]', '["body"]', 1).replace("realisations = 12000", "realisations = 48000", 1)  # one channel
+
+
 # the quantile-table draws (docs/physics.md 9.5): discrete and beta p, truncated gaussian wave noise
 SLOW_WAVE = scene_text('kind = "wave"\ncourant = 0.5\nnoise = {dist = "gaussian", sigma = 0.2, margin = 0.3, '
                        'ell = 2, tau = 4}', lattice="width = 512\ndepth = 200",
@@ -197,6 +204,8 @@ SLOW_SCENES = {
     "threeleg-mu": SLOW_OSL_SCENE,
     "correlation": CORRELATION_SCENE,
     "qmodel_mean_field": MEAN_FIELD_SCENE,
+    "threeleg-drop_tensile-differential": SLOW_DIFF_SCENE,
+    "correlation-drop_tensile": CORRELATION_DROP_SCENE,
 }
 
 

@@ -360,11 +360,13 @@ class ThreeLegModel(Model):
         if load.overload is not None and load.overload.a < 0.0:
             raise SceneError(f"load.overload: takes negative values (down to {load.overload.a:g}); {rule} needs "
                              f"compressive loads ({why})")
-        if self.scene.observables.correlation:
-            raise SceneError(f"observables.correlation: reads the response to the zero-mean part of the overload, "
-                             f"half of it pulls; with {rule} the lattice is nonlinear and that response is neither "
-                             f"physical nor the fluctuation of the full one; compare the histograms and tensile "
-                             f"fractions instead")
+        corr = self.scene.observables.correlation
+        if corr and "fluct" in corr.channels:
+            where = "observables.correlation" if corr.channels == ("fluct",) else \
+                'observables.correlation.channels: "fluct"'
+            raise SceneError(f"{where}: the response to the zero-mean part of the overload pulls, and under "
+                             f"{rule} (nonlinear) it is not physical; correlate the full weights instead "
+                             f"(channels = [\"body\"], C_total)")
 
     def _check_lean(self):
         """|mu| <= <p>: otherwise the faster ray of the mean lattice, |l| = 1 at |mu| = <p>,
