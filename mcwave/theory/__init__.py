@@ -19,7 +19,8 @@ The sandpile (section 7): `pile` (closed-form wedge stresses, characteristic slo
 names; the cone's hoop closures, its quadrature and the FPA cone in closed form), `arching`
 (Edwards' scalar arching) and `pile_numerics` (the wedge and cone solver built on the numpy
 march of mcwave/reference/pile.py, its convergence study, the cone's self-similar solution by
-scipy, the IFE solution).
+scipy, the active IFE solution) and `pile_ife` (the IFE limit states in principal-axis form: the
+passive solution with its matching planes, and the comparison of both with BCC, section 7.9).
 """
 from .arching import arching_profile_nodiff, solve_arching  # noqa: F401
 from .bourret import (  # noqa: F401
@@ -116,6 +117,7 @@ from .pile import (  # noqa: F401
     yield_function,
     yield_function_3d,
 )
+from .pile_ife import ife_bounds, ife_passive_profile, ife_passive_similarity, ife_wing  # noqa: F401
 from .pile_numerics import (  # noqa: F401
     cone_cell_averages,
     cone_profile,

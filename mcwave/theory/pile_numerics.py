@@ -326,15 +326,20 @@ def ife_active_similarity(phi: float, npts: int = 2001) -> dict:
     return dict(out)
 
 
-def ife_active_profile(x, z: float, phi: float, rho: float):
-    """Active IFE stresses ``(szz, sxz)`` at ``x``, depth ``z`` (interpolated, RSF-scaled)."""
-    sim = ife_active_similarity(phi)
+def similarity_args(x, z, rho):
+    """Checked arguments of an RSF profile: ``(x, |x|/z, z, rho)`` (``x`` as an array)."""
     rho = _check_rho(rho)
     z = _finite("z", z)
     if z <= 0.0:
         raise ValueError(f"depth z must be > 0, got {z!r}")
     x = np.asarray(x, dtype=float)
-    sig = np.abs(x) / z
+    return x, np.abs(x) / z, z, rho
+
+
+def ife_active_profile(x, z: float, phi: float, rho: float):
+    """Active IFE stresses ``(szz, sxz)`` at ``x``, depth ``z`` (interpolated, RSF-scaled)."""
+    sim = ife_active_similarity(phi)
+    x, sig, z, rho = similarity_args(x, z, rho)
     inside = sig < sim["c"]
     p = np.where(inside, np.interp(sig, sim["sigma"], sim["p"]), 0.0)
     q = np.where(inside, np.interp(sig, sim["sigma"], sim["q"]), 0.0)
@@ -481,11 +486,7 @@ def cone_similarity(c: float, c0sq: float, mu: float, hoop: str = "uniaxial") ->
 def cone_profile(x, z: float, c: float, c0sq: float, mu: float, rho: float, hoop: str = "uniaxial"):
     """Cone stresses ``(szz, srz)`` at signed distances ``x`` from the axis (``srz`` odd), depth ``z``."""
     sim = cone_similarity(c, c0sq, mu, hoop)
-    rho = _check_rho(rho)
-    z = _finite("z", z)
-    if z <= 0.0:
-        raise ValueError(f"depth z must be > 0, got {z!r}")
-    x = np.asarray(x, dtype=float)
+    x, _, z, rho = similarity_args(x, z, rho)
     p, q = sim["pq"](x / z)
     return rho * z * p, rho * z * np.sign(x) * q
 
