@@ -93,7 +93,8 @@ cost: $(STAMP)
 	$(BIN)/mcwave plot results/cost-$(basename $(notdir $(SCENE))).h5
 
 # The README's figures (docs/figures/): the default job's peaks, a sweep's c_R against eps, and
-# the pile profiles of wedges and cones with their yield functions.
+# the pile profiles of wedges and cones with their yield functions, and BCC against the IFE
+# limit states (the seed's figure "bounds").
 PILES = results/pile_fpa.h5 results/pile_cone_fpa.h5 results/pile_bcc.h5 results/pile_cone_bcc.h5
 figures: $(STAMP)
 	$(BIN)/mpirun -n $(NP) $(BIN)/mcwave run --force --quiet jobs/default.toml jobs/sweep_wave_cR.toml
@@ -102,6 +103,7 @@ figures: $(STAMP)
 		jobs/pile_bcc.toml jobs/pile_cone_bcc.toml
 	mkdir -p docs/figures
 	$(BIN)/python analysis/plot_pile.py $(PILES) --yield -o docs/figures/pile-cone-wedge.png
+	$(BIN)/python analysis/plot_pile.py results/pile_bcc.h5 --bounds -o docs/figures/pile-ife-bounds.png
 	cp results/figures/default-peaks.png results/figures/sweep_wave_cR-sweep.png docs/figures/
 
 clean:

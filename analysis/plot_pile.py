@@ -2,6 +2,7 @@
 
     python analysis/plot_pile.py results/pile_bcc.h5 results/pile_fpa.h5 [-o comp.png]
            [--depth N] [--ife] [--yield]
+    python analysis/plot_pile.py --bounds [results/pile_bcc.h5] [--phi 30] [-o bounds.png]
 
 Upper panel: the reduced normal stress szz/(rho z) at the base against x/(c z); lower panel:
 the reduced shear sxz/(rho z). Each file is drawn as points (every few cells) with its
@@ -15,6 +16,10 @@ Mohr-Coulomb yield function Y of each file's mean stresses (points) and closed f
 the plastic zone's edge (dotted), like the seed's inset. Wedges and cones (geometry = "cone",
 the closed form then the self-similar solution of docs/physics.md section 7.7) can be drawn
 together: the horizontal axis is x/(c z), the distance from the axis over the base's half-width.
+`--bounds` draws the seed's figure "bounds" instead: BCC at the slip plane against the active and
+passive IFE limit states (docs/physics.md section 7.9) at the repose angle `--phi` (degrees,
+default 30, or the first file's), the band between the two shaded and the stretches where BCC
+lies outside it marked; a BCC result file given with it adds its points.
 Prints the path it wrote.
 """
 import argparse
@@ -30,7 +35,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-from mcwave.theory.pile import osl_profile  # noqa: E402
+from mcwave.theory.pile import osl_profile, slip_plane_c0sq  # noqa: E402
+from mcwave.theory.pile_ife import ife_bounds, ife_passive_profile, ife_passive_similarity  # noqa: E402
 from mcwave.theory.pile_numerics import cone_profile, ife_active_profile  # noqa: E402
 
 MARKERS = "osD^v<>p"
@@ -169,16 +175,81 @@ def plot(profiles, out, ife=False, yield_map=False):
     return out
 
 
+def plot_bounds(out, phi_deg, profiles=()):
+    """The seed's figure "bounds": szz and sxz of BCC (slip plane), active and passive IFE."""
+    phi = math.radians(phi_deg)
+    b = ife_bounds(phi)
+    sim = ife_passive_similarity(phi)
+    c = 1.0 / math.tan(phi)
+    xi = np.linspace(-1.0, 1.0, 4001)
+    x = xi * c
+    act = ife_active_profile(x, 1.0, phi, 1.0)
+    pas = ife_passive_profile(x, 1.0, phi, 1.0)
+    c0 = math.sqrt(slip_plane_c0sq(phi))
+    bcc = osl_profile(x, 1.0, c, c0, 0.0, 1.0)
+    fig, axes = plt.subplots(2, 1, figsize=(7.5, 6.6), sharex=True)
+    for k, ax in enumerate(axes):
+        ax.fill_between(xi, np.minimum(act[k], pas[k]), np.maximum(act[k], pas[k]), color="0.85", lw=0,
+                        label="between the IFE limit states" if k == 0 else None)
+        ax.plot(xi, bcc[k], "-", color="C0", lw=1.6, label=f"BCC, slip plane (c0^2 = {c0 * c0:.3g})")
+        ax.plot(xi, act[k], "--", color="C3", lw=1.3, label="IFE active (hump)")
+        ax.plot(xi, pas[k], "-.", color="C2", lw=1.3, label="IFE passive (dip, matching planes)")
+        for sgn in (-1, 1):
+            ax.axvline(sgn * sim["sigma_m"] / c, color="C2", ls=":", lw=0.9)
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.grid(alpha=0.25)
+    for a0, a1 in b["outside"]:
+        for sgn in (-1, 1):
+            sel = (sgn * xi >= a0) & (sgn * xi <= a1)
+            axes[0].plot(xi[sel], bcc[0][sel], "-", color="k", lw=3.2, alpha=0.6,
+                         label="BCC outside the band" if (sgn, a0) == (1, b["outside"][0][0]) else None)
+    for k, p in enumerate(profiles):
+        rz = p["attrs"]["rho"] * float(p["z"])
+        inside = np.abs(p["xi"]) <= 1.0
+        pick = slice(None, None, max(1, int(np.count_nonzero(inside) / 60)))
+        axes[0].plot(p["xi"][inside][pick], p["szz"][inside][pick] / rz, MARKERS[k], ms=3.5, mfc="none",
+                     color="C0", label=f"mcwave: {label_of(p)}")
+        axes[1].plot(p["xi"][inside][pick], p["sxz"][inside][pick] / rz, MARKERS[k], ms=3.5, mfc="none",
+                     color="C0")
+    axes[0].set_ylabel("szz / (rho z)")
+    axes[1].set_ylabel("sxz / (rho z)")
+    out_txt = ", ".join(f"{a0:.3f}-{a1:.3f}" for a0, a1 in b["outside"])
+    axes[0].set_title(f"phi = {phi_deg:g} deg: BCC against the IFE limit states; BCC below both at "
+                      f"|x|/(c z) = {out_txt}", fontsize=9)
+    axes[1].legend(*axes[0].get_legend_handles_labels(), fontsize=7, loc="lower right")
+    axes[-1].set_xlabel("x / (c z)   (free surfaces at +-1; dotted: the passive matching planes)")
+    axes[-1].set_xlim(-1.0, 1.0)
+    fig.tight_layout()
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("files", nargs="+", help="pile result files (HDF5)")
+    ap.add_argument("files", nargs="*", help="pile result files (HDF5; optional with --bounds)")
     ap.add_argument("-o", "--out", help="output PNG (default: beside the first file, "
                     "<stem>_profile.png)")
     ap.add_argument("--depth", type=int, help="recorded depth in layers (default: the deepest)")
     ap.add_argument("--ife", action="store_true", help="add the active IFE hump")
     ap.add_argument("--yield", dest="yield_map", action="store_true",
                     help="add a panel of the yield function Y and the plastic edge")
+    ap.add_argument("--bounds", action="store_true",
+                    help="draw BCC against the active and passive IFE limit states (figure 'bounds')")
+    ap.add_argument("--phi", type=float, help="repose angle in degrees for --bounds (default: the "
+                    "first file's, else 30)")
     args = ap.parse_args(argv)
+    if args.bounds:
+        profiles = [read_profile(p, args.depth) for p in args.files]
+        phi = args.phi if args.phi is not None else (float(profiles[0]["attrs"]["phi_deg"]) if profiles else 30.0)
+        if not 0.0 < phi < 90.0:
+            ap.error(f"--phi must be in (0, 90) degrees, got {phi!r}")
+        out = args.out or (os.path.splitext(args.files[0])[0] + "_bounds.png" if args.files else "ife_bounds.png")
+        os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+        print(plot_bounds(out, phi, profiles))
+        return 0
+    if not args.files:
+        ap.error("give at least one pile result file (or --bounds)")
     profiles = [read_profile(p, args.depth) for p in args.files]
     out = args.out or os.path.splitext(args.files[0])[0] + "_profile.png"
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)

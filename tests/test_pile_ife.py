@@ -181,3 +181,19 @@ def test_passive_solution_at_other_repose_angles(deg):
 def test_passive_refuses_a_bad_angle():
     with pytest.raises(ValueError):
         ife_passive_similarity(-0.1)
+
+
+def test_plot_script_draws_the_bounds_and_refuses_a_bad_angle(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    script = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "analysis", "plot_pile.py")
+    out = tmp_path / "bounds.png"
+    r = subprocess.run([sys.executable, script, "--bounds", "-o", str(out)], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == str(out) and os.path.getsize(out) > 20000
+    r = subprocess.run([sys.executable, script, "--bounds", "--phi", "95", "-o", str(tmp_path / "x.png")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0 and "--phi" in r.stderr and not (tmp_path / "x.png").exists()
