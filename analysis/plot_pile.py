@@ -167,8 +167,13 @@ def plot(profiles, out, ife=False, yield_map=False):
         axes[2].set_ylabel("frequency of szz < 0")
         axes[2].set_ylim(bottom=0.0)
         axes[2].legend(fontsize=7)
-    axes[-1].set_xlabel("x / (c z)   (free surfaces at +-1)")
-    axes[-1].set_xlim(-1.08, 1.08)
+    return finish(fig, axes, out, "x / (c z)   (free surfaces at +-1)", 1.08)
+
+
+def finish(fig, axes, out, xlabel, xmax):
+    """Label the shared x axis, save the figure to ``out`` and return the path."""
+    axes[-1].set_xlabel(xlabel)
+    axes[-1].set_xlim(-xmax, xmax)
     fig.tight_layout()
     fig.savefig(out, dpi=130)
     plt.close(fig)
@@ -217,12 +222,7 @@ def plot_bounds(out, phi_deg, profiles=()):
     axes[0].set_title(f"phi = {phi_deg:g} deg: BCC against the IFE limit states; BCC below both at "
                       f"|x|/(c z) = {out_txt}", fontsize=9)
     axes[1].legend(*axes[0].get_legend_handles_labels(), fontsize=7, loc="lower right")
-    axes[-1].set_xlabel("x / (c z)   (free surfaces at +-1; dotted: the passive matching planes)")
-    axes[-1].set_xlim(-1.0, 1.0)
-    fig.tight_layout()
-    fig.savefig(out, dpi=130)
-    plt.close(fig)
-    return out
+    return finish(fig, axes, out, "x / (c z)   (free surfaces at +-1; dotted: the passive matching planes)", 1.0)
 
 
 def main(argv=None):
