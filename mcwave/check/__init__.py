@@ -104,6 +104,7 @@ from .lattice import (  # noqa: F401
     _scenes_threeleg,
     neighbour_mean,
 )
+from .pile import PILE_DIMS, _analyse_pile, _scenes_pile
 from .report import read_table, report, write_check  # noqa: F401
 from .wave import (
     CR_BLOCK_DIMS,
@@ -145,6 +146,8 @@ SUITE = [
           _scenes_mean_field, _analyse_mean_field, MEAN_FIELD_DIMS),
     Check("negative", "negative-force frequency against disorder (no theory)", _scenes_negative, _analyse_negative,
           NEGATIVE_DIMS, ("p_M",)),
+    Check("pile", "BCC wedge at the slip plane: exact load and plastic edge; the IFE limit states (7.9)",
+          _scenes_pile, _analyse_pile, PILE_DIMS),
 ]
 
 
