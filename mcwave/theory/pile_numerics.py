@@ -19,6 +19,7 @@ self-similar equations with scipy (the reference for the march), ``cone_profile`
 
 Stretch: the active IFE (Mohr-Coulomb everywhere, seed eq. ife) wedge solution, which is
 nonlinear, is found by shooting the similarity ODE from the axis (``ife_active_similarity``).
+The passive one, with its matching planes, is in theory/pile_ife.py (docs/physics.md 7.9).
 """
 
 from __future__ import annotations
