@@ -209,7 +209,12 @@ SLOW_SCENES = {
 }
 
 
-@pytest.mark.parametrize("kind", list(SLOW_SCENES))
+# the tabled p kinds draw a layer at a time and take 20-25 s each here: in the slow target
+SLOW_ONLY = ("discrete", "beta")
+
+
+@pytest.mark.parametrize("kind", [pytest.param(k, marks=pytest.mark.slow) if k in SLOW_ONLY else k
+                                  for k in SLOW_SCENES])
 def test_max_time_then_resume(tmp_path, kind):
     text = SLOW_SCENES[kind]
     ref = reference_file(tmp_path, text)
