@@ -418,10 +418,20 @@ class Response(Observable):
         head = self.c_window[0] is not None
         out = [("c_R", 0, self.model.mean_ray_speed(*self.c_window) if exact and head else math.nan),
                ("peak_speed", 0, float(q["peak_speed_clean"].data) if exact else math.nan)]
+        if "weight_right" in q:        # a leaning middle leg: the weight is linear in <G> (E6 exact)
+            from ..theory import threeleg_pure_response
+
+            m = self.model
+            G = threeleg_pure_response(m.spec.p.mean, self.depths[-1], m.L, m.dx, m.spec.mu)
+            w = float(G[m.centre + 1:].sum() + 0.5 * G[m.centre])
+            out += [("ray_slope_right", 0, math.nan), ("ray_slope_left", 0, math.nan),
+                    ("weight_right", -1, w if exact else math.nan)]
         used = section.attrs["peak_speed_depths"]
         if used:                        # the deepest depth whose peaks were fitted
             i = list(self.depths).index(used[-1])
-            out.append(("width_right", i, float(q["width_clean"].data[i]) if exact else math.nan))
+            # the baseline's own right peak: the two rays' widths differ when the middle leg leans
+            w_ref = peaks.two_peaks(q["G_clean"].data[i], self.model.centre)[2] * self.model.dx
+            out.append(("width_right", i, float(w_ref) if exact else math.nan))
         return out
 
     def _peak_note(self, use, resolved, failed, buried):
