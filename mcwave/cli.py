@@ -344,7 +344,9 @@ def _run_queue(args, comm, plans, locks, after=None):
     t0 = time.perf_counter()
     scenes = [p.scene for p in plans]
     for i, s in enumerate(scenes):
-        left = None if args.max_time is None else args.max_time - (time.perf_counter() - t0)
+        # root's clock decides for every rank: a rank that saw the time up while another started
+        # the next job would leave that one waiting in the job's first collective for ever
+        left = None if args.max_time is None else comm.bcast(args.max_time - (time.perf_counter() - t0), root=0)
         why = signals.caught_anywhere(comm) or ("--max-time used up" if left is not None and left <= 0 else None)
         if why:
             if root:

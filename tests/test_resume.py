@@ -209,8 +209,10 @@ SLOW_SCENES = {
 }
 
 
-# the tabled p kinds draw a layer at a time and take 20-25 s each here: in the slow target
-SLOW_ONLY = ("discrete", "beta")
+# in the slow target: the tabled p kinds (they draw a layer at a time, 20-25 s each here), and the
+# variants whose kernels the default run already resumes in another case (the rule in the
+# differential case, the quantile draws in discrete/beta, the leaning kernel's path in drop_tensile's)
+SLOW_ONLY = ("discrete", "beta", "threeleg-drop_tensile", "threeleg-mu", "correlation-drop_tensile")
 
 
 @pytest.mark.parametrize("kind", [pytest.param(k, marks=pytest.mark.slow) if k in SLOW_ONLY else k
