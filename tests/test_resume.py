@@ -209,9 +209,9 @@ SLOW_SCENES = {
 }
 
 
-# in the slow target: the tabled p kinds (they draw a layer at a time, 20-25 s each here), and the
-# variants whose kernels the default run already resumes in another case (the rule in the
-# differential case, the quantile draws in discrete/beta, the leaning kernel's path in drop_tensile's)
+# in the slow target (make test-slow): the tabled p kinds (they draw a layer at a time, 20-25 s each
+# here) and the variants whose kernel path another default case resumes: drop_tensile's and mu's
+# _layer_middle runs in the differential case, which also resumes C_total under the rule
 SLOW_ONLY = ("discrete", "beta", "threeleg-drop_tensile", "threeleg-mu", "correlation-drop_tensile")
 
 
