@@ -223,7 +223,9 @@ def test_max_time_then_resume(tmp_path, kind):
     d = tmp_path / "maxtime"
     d.mkdir()
     (d / "scene.toml").write_text(text)
-    r = mcwave(["run", "--quiet", "--max-time", "0.5", "scene.toml"], cwd=d, np_=2)
+    # 0.02 s: far below any of these scenes' run time (0.3 s and up), so the stop is part-way on a
+    # fast machine too (at 0.5 s a quiet machine once finished the correlation scene: exit 0)
+    r = mcwave(["run", "--quiet", "--max-time", "0.02", "scene.toml"], cwd=d, np_=2)
     assert r.returncode == 3 and "max_time" in r.stderr
     assert status(d / "out.h5")[0] == "partial"
     r = mcwave(["run", "--quiet", "--resume", "scene.toml"], cwd=d, np_=1)

@@ -103,7 +103,7 @@ def test_stop_resume_and_load_on_two_ranks(tmp_path):
         x.mkdir()
         (x / "sw.toml").write_text(SWEEP)
     assert mcwave(["run", "--quiet", "sw.toml"], cwd=ref).returncode == 0
-    r = mcwave(["run", "--quiet", "--max-time", "0.5", "sw.toml"], cwd=d, np_=2)
+    r = mcwave(["run", "--quiet", "--max-time", "0.02", "sw.toml"], cwd=d, np_=2)   # part-way on any machine
     assert r.returncode == 3, r.stderr
     cols = index_columns(d / "out" / "sw.h5")
     assert b"complete" not in set(cols["status"][-1:]) and len(cols["status"]) == 4
