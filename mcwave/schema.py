@@ -73,6 +73,18 @@ class Table:
         """A sub-table; `default` (usually {}) when absent."""
         return Table(self.raw(name, default), self.key(name))
 
+    def switch_or_table(self, name):
+        """A key that is true, false or a table of options: None when absent or false, else
+        the table (empty for true), which the caller reads and finishes."""
+        if not self.has(name):
+            return None
+        value = self.raw(name)
+        if isinstance(value, bool):
+            return Table({}, self.key(name)) if value else None
+        if not isinstance(value, dict):
+            raise SceneError(f"{self.key(name)}: expected true, false or a table of options, got {_describe(value)}")
+        return self.sub(name)
+
     def string(self, name, default=_MISSING, choices=None, multiline=False):
         """A string without control characters (no NUL, newline, escape, ...: they would end a
         path early, or rewrite the terminal a summary is printed on; a tab is allowed, and

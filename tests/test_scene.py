@@ -44,7 +44,7 @@ def test_defaults_filled_in():
     (scene_text(THREELEG, ensemble="seed = -1"), "ensemble.seed"),
     (scene_text(THREELEG, observables="depths = [10, 5]\nresponse = true"), "observables.depths"),
     (scene_text(THREELEG, observables="depths = [50]\nresponse = true"), "observables.depths"),
-    (scene_text(THREELEG, observables="response = 1"), "observables.response: expected true or false"),
+    (scene_text(THREELEG, observables="response = 1"), "observables.response: expected true, false or a table"),
     (scene_text(THREELEG, observables="response = false"), "observables: none requested"),
     (scene_text(THREELEG, load="gravity = 1.0"), "observables.response: needs a point load"),
     (scene_text(THREELEG, observables="histogram = true"), "observables.histogram: needs gravity"),

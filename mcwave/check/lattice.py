@@ -88,19 +88,26 @@ def _response_run(runs, label):
     return (run, *_common_validity(run), run.plan, run.plan.model, _obs(run.plan, "response"))
 
 
+def _moments(run, k):
+    """sum_i i^k <G>(i) (cells^k) at every recorded depth of the run's response, with its
+    jackknife error over groups."""
+    m, nd = run.plan.model, len(run.plan.depths)
+    ik = (np.arange(m.L) - m.centre).astype(float) ** k
+    return jackknife(run.result, "response", lambda t: np.array([ik @ t[key("G", di)].mean for di in range(nd)]))
+
+
 def _analyse_threeleg(runs, mode):
     from .. import theory as T
 
     run = runs["threeleg_cR"]
     ok, why = _common_validity(run)
-    plan, m = run.plan, run.plan.model
+    plan = run.plan
     p = plan.scene.model.p.mean
     rows, (windows, val, err, pure, q) = _ray_rows(run, "threeleg_cR")
     rows += _ray_rows(runs["threeleg_cR_bimodal"], "threeleg_cR_bimodal")[0]
-    i2 = (np.arange(m.L) - m.centre).astype(float) ** 2
-    n, last = plan.depths[-1], len(plan.depths) - 1
-    v, e = jackknife(run.result, "response", lambda t: np.array([i2 @ t[key("G", last)].mean / n**2]))
-    rows.append(Row("threeleg", f"sum_i i^2 <G> / n^2, n={n}", float(v[0]), float(e[0]),
+    n = plan.depths[-1]
+    v, e = _moments(run, 2)
+    rows.append(Row("threeleg", f"sum_i i^2 <G> / n^2, n={n}", float(v[-1] / n**2), float(e[-1] / n**2),
                     float(T.threeleg_second_moment(p, n) / n**2), "E5+E6: 1 - <p>", valid=ok, reason=why,
                     scene="threeleg_cR"))
     data = {"depth": np.asarray(plan.depths), "G": q["G"].data[-1], "G_se": q["G"].stderr[-1],
@@ -123,7 +130,7 @@ def _analyse_rearrange(runs, mode):
 
     run, ok, why, plan, m, resp = _response_run(runs, "threeleg_rearrange")
     p, n = plan.scene.model.p.mean, plan.depths[-1]
-    tag = f"p ~ U[{m.p_lo:g}, {m.p_hi:g}], drop_tensile"
+    tag = f"p ~ {plan.scene.model.p.label}, drop_tensile"
     windows, val, err, headline = ray_speeds(run)
     a, b = windows[-1]
     exact = math.sqrt(float(T.threeleg_dropped_c2(p, a, b))) / math.sqrt(1.0 - p)
@@ -160,17 +167,16 @@ def _analyse_differential(runs, mode):
     from .. import theory as T
 
     run, ok, why, plan, m, resp = _response_run(runs, "threeleg_differential")
-    p, n, last = plan.scene.model.p.mean, plan.depths[-1], len(plan.depths) - 1
-    tag = f"p ~ U[{m.p_lo:g}, {m.p_hi:g}], on gravity + overload"
+    p, n = plan.scene.model.p.mean, plan.depths[-1]
+    tag = f"p ~ {plan.scene.model.p.label}, on gravity + overload"
     windows, val, err, headline = ray_speeds(run)
     a, b = windows[-1]
     rows = [Row("differential", f"c_R/c0 (second moments, layers {a}-{b - 1}), {tag}", float(val[-1]),
                 float(err[-1]), 1.0, "3.8: linear lattice, the point response; E6: c_R = c0 exactly",
                 valid=ok and headline, scene="threeleg_differential",
                 reason=why or ("" if headline else resp.c_window[1]))]
-    i2 = (np.arange(m.L) - m.centre).astype(float) ** 2
-    v, e = jackknife(run.result, "response", lambda t: np.array([i2 @ t[key("G", last)].mean / n**2]))
-    rows.append(Row("differential", f"sum_i i^2 <G> / n^2, n={n}, {tag}", float(v[0]), float(e[0]),
+    v, e = _moments(run, 2)
+    rows.append(Row("differential", f"sum_i i^2 <G> / n^2, n={n}, {tag}", float(v[-1] / n**2), float(e[-1] / n**2),
                     float(T.threeleg_second_moment(p, n) / n**2), "3.8 + E5 + E6: 1 - <p>", valid=ok,
                     reason=why, scene="threeleg_differential"))
     q = _section(run.sections, "response").quantities
@@ -737,7 +743,7 @@ def _analyse_osl(runs, mode):
     use, note = resolved_depths(run)
     pure = [T.threeleg_pure_response(p, n, m.L, m.dx, mu) for n in plan.depths]
     ref = resp._ray_slopes_and_weights(_fake("G", pure), use)
-    tag = f"mu={mu:g}, p ~ U[{m.p_lo:g}, {m.p_hi:g}]"
+    tag = f"mu={mu:g}, p ~ {plan.scene.model.p.label}"
     rows = []
     for j, (side, closure) in enumerate((("right", lp), ("left", lm))):
         v, e = float(q[f"ray_slope_{side}"].data), float(q[f"ray_slope_{side}"].stderr)
@@ -754,9 +760,7 @@ def _analyse_osl(runs, mode):
     rows.append(Row("osl", f"right ray weight, n={n}, {tag}", float(w[-1]), float(we[-1]), wp,
                     "OSL closure -l-/(l+ - l-) (continuum)", role="reference", valid=ok, reason=why,
                     scene="threeleg_osl"))
-    i3 = (np.arange(m.L) - m.centre).astype(float) ** 3
-    M3, M3e = jackknife(run.result, "response", lambda t: np.array([i3 @ t[key("G", di)].mean
-                                                                  for di in range(len(plan.depths))]))
+    M3, M3e = _moments(run, 3)
     M3x = np.array([float(T.threeleg_third_moment(p, mu, d)) for d in plan.depths])
     rows.append(Row("osl", f"sum_i i^3 <G> / n^3, n={n}, {tag}", float(M3[-1] / n**3), float(M3e[-1] / n**3),
                     float(M3x[-1] / n**3), "exact: mu (1 - <p>) (n - 1) n (2n - 1) / (2 n^3)", valid=ok, reason=why,

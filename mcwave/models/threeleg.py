@@ -335,6 +335,11 @@ class ThreeLegModel(Model):
         return 0.5 * (mu + d), 0.5 * (mu - d)
 
     @property
+    def max_slope(self):
+        """The faster ray's |slope| in cells per layer (c0 when the middle leg does not lean)."""
+        return max(abs(x) for x in self.ray_slopes)
+
+    @property
     def leaning(self):
         return self.spec.mu != 0.0
 
@@ -375,18 +380,18 @@ class ThreeLegModel(Model):
         mu, p = self.spec.mu, self.spec.p.mean
         if abs(mu) > p:
             raise SceneError(f"model.mu: |mu| = {abs(mu):g} exceeds <p> = {p:g}: the mean lattice's ray of slope "
-                             f"{max(abs(x) for x in self.ray_slopes):.4g} cells per layer would outrun the lattice's "
+                             f"{self.max_slope:.4g} cells per layer would outrun the lattice's "
                              f"one cell per layer, and the recursion is unstable; need |mu| <= <p>")
         if self.rearranged:
             raise SceneError(f"model.mu: the rule model.rearrange = {self.spec.rearrange!r} is derived for a "
                              f"middle leg that does not lean; use mu = 0 with it")
 
     def cone_halfwidth(self, depth):
-        return int(math.floor(max(abs(x) for x in self.ray_slopes) * depth + 1e-9))
+        return int(math.floor(self.max_slope * depth + 1e-9))
 
     def reach_cells(self, depth):
         if self.leaning:
-            return super().reach_cells(depth) + (max(abs(x) for x in self.ray_slopes) - self.c0_cells) * depth
+            return super().reach_cells(depth) + (self.max_slope - self.c0_cells) * depth
         if not self.rearranged:
             return super().reach_cells(depth)
         # a grain fed from one side only has Ft = |X| and sends it all on: fronts at one cell per layer

@@ -61,12 +61,9 @@ class Correlation(Observable):
     @classmethod
     def option(cls, t):
         """`correlation = true` (the fluct channel) or a table {channels = ["fluct", "body"]}."""
-        if not t.has(cls.name):
+        sub = t.switch_or_table(cls.name)
+        if sub is None:
             return None
-        raw = t.raw(cls.name)
-        if isinstance(raw, bool):
-            return Options() if raw else None
-        sub = t.sub(cls.name)
         chosen = sub.string_list("channels", ["fluct"], choices=CHANNELS)
         sub.finish()
         return Options(tuple(c for c in CHANNELS if c in chosen))

@@ -22,7 +22,6 @@ import numpy as np
 from .. import tails
 from ..errors import SceneError
 from ..results import Quantity, Row
-from ..schema import Table
 from ..theory.rays import TRUNCATION_FRACTION
 from .base import Counts, Moments, Observable, jackknife_groups, key
 
@@ -47,12 +46,8 @@ class Histogram(Observable):
     @classmethod
     def option(cls, t):
         """`histogram = true` (the defaults) or a table {bins, range, tail, prefactor}."""
-        if not t.has(cls.name):
-            return None
-        h = t.raw(cls.name)
-        if isinstance(h, bool):
-            return cls._options(Table({}, t.key(cls.name))) if h else None
-        return cls._options(t.sub(cls.name))
+        sub = t.switch_or_table(cls.name)
+        return None if sub is None else cls._options(sub)
 
     @staticmethod
     def _options(t):
@@ -125,7 +120,7 @@ class Histogram(Observable):
             return None
         return [self.depths.index(d // 16), self.depths.index(d // 4), len(self.depths) - 1]
 
-    def beta_extrapolated(self, total, blocks, prefactor=None):
+    def beta_extrapolated(self, total, blocks, prefactor=None, starts=None):
         """beta at infinite depth, from the fits at depths j, 4j, 16j by tails.richardson,
         which assumes corrections in powers of j^-1/2 (derived for the q-model's P(v),
         docs/physics.md 10.6; assumed for the others, the residual being its self-check).
@@ -136,7 +131,8 @@ class Histogram(Observable):
         if idx is None:
             return (math.nan, math.nan, math.nan,
                     f"REFUSED: needs depths j, 4j, 16j with 16j = {self.depths[-1]} the deepest recorded")
-        starts = self.tail_fits(total, prefactor=prefactor)
+        if starts is None:      # the replicates start from the full sample's fit (finalize has it)
+            starts = self.tail_fits(total, prefactor=prefactor)
         val, err = jackknife_groups(
             blocks, lambda t: np.array(tails.richardson(*self.betas(t, starts, prefactor)[idx])))
         (b, res), se = val, err[0]
@@ -165,7 +161,7 @@ class Histogram(Observable):
         v2_exact = self.model.exact_v2(self.depths)
         starts = self.tail_fits(total)      # every jackknife replicate starts from the full fit
         beta, beta_err = jackknife_groups(blocks, lambda t: self.betas(t, starts))
-        b_inf, b_inf_err, b_res, b_note = self.beta_extrapolated(total, blocks)
+        b_inf, b_inf_err, b_res, b_note = self.beta_extrapolated(total, blocks, starts=starts)
         grid = tails.local_grid(self.edges, self.h.tail_lo)
         v_local = tails.local_exponent(counts[0], self.edges, grid)[0] if grid.size > 1 else np.zeros(0)
         if grid.size > 1:
@@ -207,8 +203,9 @@ class Histogram(Observable):
         attrs = {"channel": "body", "tail_range": [self.h.tail_lo, self.h.tail_hi], "tail_prefactor": self.h.prefactor,
                  "min_tail_count": tails.MIN_TAIL_COUNT, "min_local_count": tails.MIN_LOCAL_COUNT,
                  "local_dlogv": tails.LOCAL_DLOGV}
-        if self.extrapolation_depths() is not None:
-            j = self.depths[self.extrapolation_depths()[0]]
+        idx = self.extrapolation_depths()
+        if idx is not None:
+            j = self.depths[idx[0]]
             q["beta_extrapolated"] = Quantity(b_inf, "1", f"beta extrapolated to infinite depth from depths {j}, "
                                               f"{4 * j}, {16 * j} (Richardson in j^-1/2: 2 beta(16j) - beta(4j))",
                                               b_inf_err, n, "jackknife over groups")

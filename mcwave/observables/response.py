@@ -74,11 +74,9 @@ class Response(Observable):
     @classmethod
     def option(cls, t):
         """`response = true` (the point channel) or a table {background = "none" | "body"}."""
-        if not t.has(cls.name):
+        sub = t.switch_or_table(cls.name)
+        if sub is None:
             return None
-        if not isinstance(t.raw(cls.name), dict):          # true or false, or one line naming the key
-            return Options() if t.boolean(cls.name, False) else None
-        sub = t.sub(cls.name)
         o = Options(sub.string("background", "none", choices=BACKGROUNDS))
         sub.finish()
         return o
@@ -183,9 +181,10 @@ class Response(Observable):
         fit = (lambda g: peaks.two_peaks(g, m.centre)) if m.has_rays else (lambda g: peaks.central_peak(g, m.centre))
         return np.asarray([fit(g) for g in self._profiles(tally)]) * m.dx
 
-    def peak_speed(self, tally, use):
-        """Slope of the half peak separation against depth over the depth indices `use`."""
-        table = self.peak_table(tally)
+    def peak_speed(self, tally, use, table=None):
+        """Slope of the half peak separation against depth over the depth indices `use`
+        (`table`: this tally's peak_table, when the caller has it already)."""
+        table = self.peak_table(tally) if table is None else table
         z = np.asarray(self.depths, dtype=np.float64)[use] * self.model.dz
         return peaks.ray_speed(z, 0.5 * (table[use, 0] - table[use, 1]))
 
@@ -272,13 +271,14 @@ class Response(Observable):
         head = [self.c_window] if self.c_window[0] is not None else []
 
         def estimate(t):
+            fitted = self.peak_table(t)          # once per replicate: the peak fits are the costly part
             table = np.full((nd, 4), np.nan)
-            table[use] = self.peak_table(t)[use]
+            table[use] = fitted[use]
             out = {"c_R": self.speeds(t, head) if head else np.array([np.nan]),
                    "windows": self.speeds(t, self.windows), "table": table,
-                   "peak_speed": np.array([self.peak_speed(t, use)])}
+                   "peak_speed": np.array([self.peak_speed(t, use, fitted)])}
             if leaning:
-                out.update(self._ray_slopes_and_weights(t, use))
+                out.update(self._ray_slopes_and_weights(t, use, fitted))
             return out
         leaning = getattr(m, "leaning", False)
         val, err = jackknife_groups(blocks, estimate)
@@ -354,12 +354,13 @@ class Response(Observable):
                             0.5 * math.hypot(table_err[deepest, 2], table_err[deepest, 3]),
                             float(q["width_clean"].data[deepest]), f"reference: {what}", exact))
 
-    def _ray_slopes_and_weights(self, tally, use):
+    def _ray_slopes_and_weights(self, tally, use, table=None):
         """Rays of different slopes (a leaning middle leg, docs/physics.md section 3.7): each
         peak's slope of position against depth over the depth indices `use`, and the weight
-        on either side of the load per depth (the centre site shared half and half)."""
+        on either side of the load per depth (the centre site shared half and half).
+        `table`: this tally's peak_table, when the caller has it already."""
         m = self.model
-        table = self.peak_table(tally)
+        table = self.peak_table(tally) if table is None else table
         z = np.asarray(self.depths, dtype=np.float64)[use] * m.dz
         G = self._profiles(tally)
         half = 0.5 * G[:, m.centre]
@@ -419,11 +420,8 @@ class Response(Observable):
         out = [("c_R", 0, self.model.mean_ray_speed(*self.c_window) if exact and head else math.nan),
                ("peak_speed", 0, float(q["peak_speed_clean"].data) if exact else math.nan)]
         if "weight_right" in q:        # a leaning middle leg: the weight is linear in <G> (E6 exact)
-            from ..theory import threeleg_pure_response
-
-            m = self.model
-            G = threeleg_pure_response(m.spec.p.mean, self.depths[-1], m.L, m.dx, m.spec.mu)
-            w = float(G[m.centre + 1:].sum() + 0.5 * G[m.centre])
+            G, c = q["G_clean"].data[-1], self.model.centre      # the baseline: the pure lattice at <p>
+            w = float(G[c + 1:].sum() + 0.5 * G[c])
             out += [("ray_slope_right", 0, math.nan), ("ray_slope_left", 0, math.nan),
                     ("weight_right", -1, w if exact else math.nan)]
         used = section.attrs["peak_speed_depths"]
