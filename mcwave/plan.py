@@ -191,16 +191,8 @@ class Plan:
         return top
 
     def point_profile(self):
-        """The point load on the top row: F at the centre site, or a Gaussian of rms
-        load.point_width sites (cut at 8 widths) normalised to total F."""
-        L, load = self.model.L, self.scene.load
-        top = np.zeros(L)
-        if load.point_width == 0.0:
-            top[self.model.centre] = load.point
-            return top
-        x = np.arange(L) - self.model.centre
-        g = np.where(np.abs(x) <= 8 * load.point_width, np.exp(-0.5 * (x / load.point_width) ** 2), 0.0)
-        return load.point * g / g.sum()
+        """The point load on the top row (Model.point_row)."""
+        return self.model.point_row(self.scene.load)
 
     def new_tallies(self):
         return {o.name: o.new_tally() for o in self.observables}

@@ -75,12 +75,20 @@ THREELEG_OSL = THREELEG.replace('hi = 1.0}\n', 'hi = 1.0}\nmu = 0.3\n', 1)
 THREELEG_DROP_DIFF = THREELEG_DROP.replace("width = 160", "width = 260", 1).replace(
     "response = true", 'response = {background = "body"}\ncorrelation = {channels = ["body"]}', 1)
 
+# a point force at the apex of a disordered OSL wedge, on top of its weight (channels body, perturbed)
+PILE_POINT = scene_text('kind = "pile"\nphi = 30.0\nclosure = "osl"\nmu = -0.5\nslip_plane = true\ncourant = 0.8\n'
+                        'noise = {amplitude = 0.3, ell = 3, tau = 5}', lattice="width = 300\ndepth = 100",
+                        load="gravity = 1.0\npoint = 1.0",
+                        observables='depths = [50, 100]\nresponse = {background = "body"}\nprofile = true\n'
+                                    'negative = true',
+                        ensemble="realisations = 90\nblock = 10\nbatch = 4\nseed = 77", output="result.h5")
+
 
 @pytest.mark.parametrize("text", [THREELEG, THREELEG_DROP, THREELEG_DROP_DIFF, THREELEG_OSL, QMODEL, MEAN_FIELD, WAVE,
-                                  THREELEG_BIMODAL, QMODEL_BETA, WAVE_GAUSSIAN, WAVE_TELEGRAPH],
+                                  THREELEG_BIMODAL, QMODEL_BETA, WAVE_GAUSSIAN, WAVE_TELEGRAPH, PILE_POINT],
                          ids=["threeleg", "threeleg-drop_tensile", "threeleg-drop_tensile-differential", "threeleg-mu",
                               "qmodel", "mean_field", "wave", "threeleg_bimodal", "qmodel_beta", "wave_gaussian",
-                              "wave_telegraph"])
+                              "wave_telegraph", "pile_point"])
 def test_rank_invariance(tmp_path, text):
     """n = 1, 2, 3 ranks (uneven last rounds) give identical datasets, bit for bit, for
     every model with every observable and all three load channels (the correlation of

@@ -319,10 +319,11 @@ def test_bad_pile_models_name_the_key(model, key):
     ("width = 100\ndepth = 100", "gravity = 1.0", "profile = true", "lattice.width: 100 does not cover"),
     ("width = 601\ndepth = 100", "gravity = 1.0", "profile = true", "lattice.width: 601 must be even"),
     ("width = 600\ndepth = 100", "gravity = 0.0", "profile = true", "observables.profile: needs the pile's weight"),
-    ("width = 600\ndepth = 100", "gravity = 1.0\npoint = 1.0", "profile = true", "load.point: a pile"),
+    ("width = 600\ndepth = 100", "gravity = 1.0\npoint = 1.0\npoint_width = 2.0", "response = true",
+     "load.point_width: a pile's point load sits at its apex"),
     ("width = 600\ndepth = 100", "gravity = 1.0\noverload = {dist = \"fixed\", value = 1.0}",
      "profile = true", "load.overload: a pile"),
-    ("width = 600\ndepth = 100", "gravity = 1.0\npoint = 1.0", "response = true", "load.point: a pile"),
+    ("width = 600\ndepth = 100", "gravity = 1.0", "response = true", "observables.response: needs a point load"),
     ("width = 600\ndepth = 100", "gravity = 1.0", "histogram = true", "observables.histogram: not available"),
     ("width = 600\ndepth = 100", "gravity = 1.0", "depths = [2, 100]\nprofile = true", "observables.depths"),
 ])
@@ -344,7 +345,7 @@ def test_profile_needs_a_pile():
 def test_pile_jobs_are_valid():
     from mcwave.scene import load_scene
 
-    for name in ("bcc", "fpa", "osl_dip", "osl_peak", "disordered"):
+    for name in ("bcc", "fpa", "osl_dip", "osl_peak", "disordered", "osl_point"):
         s = load_scene(os.path.join(ROOT, "jobs", f"pile_{name}.toml"))
         assert s.kind == "pile" and s.observables.profile
     assert load_scene(os.path.join(ROOT, "jobs", "pile_disordered.toml")).model.noise > 0

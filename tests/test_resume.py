@@ -192,6 +192,11 @@ SLOW_WAVE = scene_text('kind = "wave"\ncourant = 0.5\nnoise = {dist = "gaussian"
                        load="point = 1.0\npoint_width = 4.0\ngravity = 1.0",
                        observables="depths = [100, 200]\nresponse = true\nnegative = true\nhistogram = true",
                        ensemble="realisations = 12000\nblock = 500\nbatch = 50\nseed = 4", output="out.h5")
+SLOW_PILE_POINT = scene_text('kind = "pile"\nphi = 30.0\nclosure = "osl"\nmu = -0.5\nslip_plane = true\n'
+                             'courant = 0.8\nnoise = {amplitude = 0.3, ell = 3, tau = "frozen"}',
+                             lattice="width = 300\ndepth = 100", load="gravity = 1.0\npoint = 1.0",
+                             observables="depths = [50, 100]\nresponse = true\nprofile = true",
+                             ensemble="realisations = 4000\nblock = 100\nbatch = 20\nseed = 4", output="out.h5")
 SLOW_SCENES = {
     "uniform": SLOW_SCENE,
     "discrete": SLOW_SCENE.replace('p = {dist = "uniform", lo = 0.0, hi = 1.0}',
@@ -206,6 +211,7 @@ SLOW_SCENES = {
     "qmodel_mean_field": MEAN_FIELD_SCENE,
     "threeleg-drop_tensile-differential": SLOW_DIFF_SCENE,
     "correlation-drop_tensile": CORRELATION_DROP_SCENE,
+    "pile_point": SLOW_PILE_POINT,
 }
 
 

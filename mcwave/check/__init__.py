@@ -110,7 +110,7 @@ from .lattice import (  # noqa: F401
     _scenes_threeleg,
     neighbour_mean,
 )
-from .pile import PILE_DIMS, _analyse_pile, _scenes_pile
+from .pile import PILE_DIMS, POINT_DIMS, _analyse_pile, _analyse_pile_point, _scenes_pile, _scenes_pile_point
 from .report import read_table, report, write_check  # noqa: F401
 from .wave import (
     CR_BLOCK_DIMS,
@@ -158,6 +158,8 @@ SUITE = [
           NEGATIVE_DIMS, ("p_M",)),
     Check("pile", "BCC wedge at the slip plane: exact load and plastic edge; the IFE limit states (7.9)",
           _scenes_pile, _analyse_pile, PILE_DIMS),
+    Check("pile_point", "point force at the apex of an OSL wedge: the apex rays, clean and homogenised (7.10)",
+          _scenes_pile_point, _analyse_pile_point, POINT_DIMS),
 ]
 
 

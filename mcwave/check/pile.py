@@ -62,3 +62,80 @@ def _analyse_pile(runs, mode):
                     valid=ok, reason=why, scene="pile_bcc"))
     data = {"xi": xi[right], "szz": szz[right], "ife_active": act, "ife_passive": pas}
     return rows, data
+
+
+POINT_DIMS = dims_table({("x",): "x G G_fine"})
+RICHARDSON_NEXT = 0.25    # the next order of the two-grid extrapolation, as a fraction of the grids' gap
+
+
+def _scenes_pile_point(mode):
+    fine = {"model.dx": 0.5, "lattice.width": 552, "lattice.depth": 200, "observables.depths": [50, 100, 150, 200],
+            "ensemble.realisations": 1}
+    return [("pile_point", "pile_osl_point.toml", {"ensemble.realisations": 1}),
+            ("pile_point_fine", "pile_osl_point.toml", fine),
+            ("pile_point_frozen", "pile_osl_point_frozen.toml", {})]
+
+
+def _c_R(run):
+    q = _section(run.sections, "response").quantities
+    return float(q["c_R"].data), float(q["c_R"].stderr)
+
+
+def _analyse_pile_point(runs, mode):
+    """The apex rays of an OSL wedge (docs/physics.md 7.10): without noise, c_R from two grids
+    extrapolated to dx -> 0 against l+ of the closure; with frozen noise, c_R against the
+    homogenised closure, allowing the scheme's own error on the same grid and window (its
+    baseline without noise against l+); the apex force conserved to round-off (E7)."""
+    from ..theory.pile import characteristic_slopes_c0sq, osl_homogenised_slopes
+    from .core import _obs
+
+    coarse, fine, frozen = runs["pile_point"], runs["pile_point_fine"], runs["pile_point_frozen"]
+    s = coarse.plan.scene.model
+    lp = characteristic_slopes_c0sq(s.c0sq, s.mu)[0]
+    tag = f"OSL wedge mu={s.mu:g}, phi={math.degrees(math.atan(1.0 / s.c)):.3g} deg"
+    ok, why = _common_validity(coarse)
+    ok_f, why_f = _common_validity(fine)
+    c1, c2 = _c_R(coarse)[0], _c_R(fine)[0]
+    rich = 2.0 * c2 - c1
+    rows = [Row("pile_point", f"c_R of the apex rays, no noise, dx -> 0 from dx = {coarse.plan.model.dx:g} and "
+                f"{fine.plan.model.dx:g}, {tag}", rich, 0.0, lp, "7.10: l+ of the closure, exact (continuum)",
+                se_theory=RICHARDSON_NEXT * abs(c2 - c1), valid=ok and ok_f, reason=why or why_f, scene="pile_point"),
+            Row("pile_point", f"c_R of the apex rays, no noise, dx = {coarse.plan.model.dx:g}, {tag}", c1, 0.0, lp,
+                "7.10: l+; se_theory: the gap to dx/2 (first order in dx)", se_theory=abs(c2 - c1),
+                role="reference", valid=ok, reason=why, scene="pile_point")]
+    q = _section(coarse.sections, "response").quantities
+    p1 = float(q["peak_speed"].data)
+    p2 = float(_section(fine.sections, "response").quantities["peak_speed"].data)
+    rows.append(Row("pile_point", f"peak speed of the apex rays, no noise, dx = {coarse.plan.model.dx:g}, {tag}", p1,
+                    0.0, lp, "7.10: l+; se_theory: the gap to dx/2", se_theory=abs(p2 - p1), role="reference",
+                    valid=ok, reason=why, scene="pile_point"))
+    for label, run in (("pile_point", coarse), ("pile_point_frozen", frozen)):
+        worst = float(np.max(_section(run.sections, "diagnostics").quantities["conservation"].data))
+        rows.append(Row("pile_point", f"sum_i szz_i dx + surface loss = rho c z^2 + F: worst relative error, {label}",
+                        worst, 0.0, 0.0, "E7 with the apex force, exact", se_theory=LOAD_ROUNDOFF, scene=label))
+    # frozen noise: the homogenised closure
+    f = frozen.plan.scene.model
+    ok_n, why_n = _common_validity(frozen)
+    resp = _obs(frozen.plan, "response")
+    c, se = _c_R(frozen)
+    hom = osl_homogenised_slopes(f.c0sq, f.mu, f.noise)[0]
+    head = [tuple(resp.c_window)] if resp.c_window[0] is not None else []
+    clean = float(resp.speeds(frozen.plan.baseline()["response"], head)[0]) if head else math.nan
+    grid = abs(clean - characteristic_slopes_c0sq(f.c0sq, f.mu)[0])
+    a, b = resp.c_window if head else (0, 0)
+    t = frozen.plan.model.ray_transient()
+    valid = ok_n and bool(head) and a >= t
+    reason = why_n or ("" if valid else f"the window starts before the transient ({t} layers)")
+    ftag = f"{tag}, eps={f.noise:g}, cells of {f.ell} sites, frozen, layers {a}-{b - 1}"
+    rows.append(Row("pile_point", f"c_R of the apex rays, {ftag}", c, se, hom,
+                    "7.10: homogenised OSL, c0^2 / <(1+v)^-1> (as k -> 0); se_theory: the scheme's own error "
+                    "without noise on this grid and window", se_theory=grid, valid=valid, reason=reason,
+                    scene="pile_point_frozen"))
+    qf = _section(frozen.sections, "response").quantities
+    rows.append(Row("pile_point", f"peak speed of the apex rays, {ftag}", float(qf["peak_speed"].data),
+                    float(qf["peak_speed"].stderr), hom, "7.10: homogenised OSL (a k -> 0 statement, not the peaks')",
+                    role="reference", valid=ok_n, reason=why_n, scene="pile_point_frozen"))
+    m, mf = coarse.plan.model, fine.plan.model
+    g = q["G"].data[-1]
+    gf = np.interp(m.x(), mf.x(), _section(fine.sections, "response").quantities["G"].data[-1])
+    return rows, {"x": m.x() / (lp * m.height), "G": g, "G_fine": gf}

@@ -120,6 +120,21 @@ class Model:
         """Load channel k: stress on the top row, shape (L, B)."""
         state[0][k] = top
 
+    def point_row(self, load):
+        """The point load on the top row, shape (L,): F at the centre site, or a Gaussian of
+        rms load.point_width sites (cut at 8 widths) normalised to total F."""
+        top = np.zeros(self.L)
+        if load.point_width == 0.0:
+            top[self.centre] = load.point
+            return top
+        x = np.arange(self.L) - self.centre
+        g = np.where(np.abs(x) <= 8 * load.point_width, np.exp(-0.5 * (x / load.point_width) ** 2), 0.0)
+        return load.point * g / g.sum()
+
+    def x(self):
+        """Horizontal position of each site (physical units), the load's site at 0."""
+        return (np.arange(self.L) - self.centre) * self.dx
+
     def advance(self, state, gravity, rid0, n_from, n_to):
         """Advance all channels from layer n_from to n_to (gravity: per-channel weights)
         with the model's kernel, `kernel(state, gravity, medium, rid0, n_from, n_to)`:
@@ -183,6 +198,16 @@ class Model:
         """c_R from second moments on the window (a, b] of the baseline (physical units), which
         is the disorder average's where mean_equals_baseline: c0 for a linear scheme."""
         return self.c0
+
+    def ray_transient(self):
+        """Layers before the disorder's shift of the ray speed settles (the headline c_R's
+        window starts past them); none by default."""
+        return 0
+
+    def ray_speed_theory(self, a, b, se):
+        """Predictions of c_R/c0 on the window (a, b] of a run whose c_R/c0 has standard error
+        `se`: a list of (name, value, exact, valid, reason); none by default."""
+        return []
 
     def broadening_cells(self):
         """Extra growth per layer (cells^2) that disorder adds to the variance of a mean

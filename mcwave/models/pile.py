@@ -54,9 +54,10 @@ from ..theory.pile import (
     characteristic_slopes,
     characteristic_slopes_c0sq,
     fpa_params,
+    osl_homogenised_slopes,
     slip_plane_c0sq,
 )
-from .base import Model, negative_levels
+from .base import Model, negative_levels, weighted_site_sums
 from .wave import draw_noise
 
 LIMITER_CODES = {name: code for code, name in enumerate(LIMITERS)}   # the codes of _limiter
@@ -548,7 +549,7 @@ class PileModel(Model):
     kind = "pile"
     kernel = staticmethod(advance)
     parse_spec = staticmethod(parse_spec)
-    only_observables = ("profile", "negative")
+    only_observables = ("profile", "negative", "response")
     n_fields = 2
     has_rays = True
 
@@ -590,6 +591,13 @@ class PileModel(Model):
     def edges(self):
         return (np.arange(self.L + 1) - self.L // 2) * self.dx
 
+    def point_row(self, load):
+        """The point force F at the apex: szz = F / (2 dx) in the two cells beside the axis,
+        so that sum_i szz_i dx = F (docs/physics.md section 7.10)."""
+        top = np.zeros(self.L)
+        top[self.centre - 1:self.centre + 1] = 0.5 * load.point / self.dx
+        return top
+
     def pile_cells(self, n):
         """Sites [i0, i1) whose centres lie inside the pile, |x| < c z, at layer n."""
         h = self.spec.c * n * self.dz / self.dx - 0.5
@@ -599,11 +607,15 @@ class PileModel(Model):
     def check(self):
         s, scene = self.spec, self.scene
         load = scene.load
-        if load.point != 0.0:
-            raise SceneError("load.point: a pile carries only its own weight (load.gravity = rho); "
-                             "set load.point = 0")
+        if load.point != 0.0 and self.cone:
+            raise SceneError("load.point: a point load on a cone is not built (only on a wedge's apex); "
+                             "set load.point = 0 or geometry = \"wedge\"")
+        if load.point_width != 0.0:
+            raise SceneError("load.point_width: a pile's point load sits at its apex, on the axis x = 0 "
+                             "between two cells; set load.point_width = 0")
         if load.overload is not None:
-            raise SceneError("load.overload: a pile carries only its own weight (load.gravity = rho); "
+            raise SceneError("load.overload: a pile carries its own weight (load.gravity = rho) and at most "
+                             "a point load at its apex (load.point); "
                              "remove load.overload")
         if not load.gravity > 0.0:
             raise SceneError("load.gravity: a pile needs its weight density rho > 0 (e.g. gravity = 1.0)")
@@ -686,6 +698,39 @@ class PileModel(Model):
         # the pile's weight spread over its base: rho c z^2 over 2 c z (wedge), rho pi (c z)^2 z / 3
         # over pi (c z)^2 (cone)
         return (1.0 / 3.0 if self.cone else 0.5) * self.rho * n * self.dz
+
+    # ---- the response to a point force at the apex (docs/physics.md section 7.10)
+    def horizontal_moment(self, state, k):
+        # J = sum_i x_i sxz_i dx grows by int sxx dx per unit depth, l+^2 F for the two apex rays;
+        # in the units of observables/response.py (cells, per layer): dz/dx^2 times that
+        if not hasattr(self, "_moment_x"):
+            self._moment_x = self.x() * (self.dz / self.dx)
+        return weighted_site_sums(state[1][k], self._moment_x)
+
+    mean_ray_speed_name = "l+ of the closure (continuum)"
+
+    def mean_equals_baseline(self):
+        # no exact statement for the scheme: its c_R and peaks tend to l+ as dx -> 0
+        return False
+
+    def broadening_cells(self):
+        # frozen-noise broadening of the wave equation's rays (docs/physics.md 6.5), Gamma =
+        # c vbar2 ell / 4 with c the apex ray in cells per layer: a rough estimate
+        return 0.5 * self.c0_cells * self.spec.noise ** 2 / 3.0 * self.noise_cells()[0] if self.spec.noise else 0.0
+
+    def ray_transient(self):
+        # four crossings of a noise cell by the apex ray (frozen cells; as theory.ray_transient)
+        s = self.spec
+        return int(math.ceil(4.0 * s.ell / self.c0_cells)) if s.noise > 0 and s.tau == 0 else 0
+
+    def ray_speed_theory(self, a, b, se):
+        s = self.spec
+        if s.noise == 0.0 or s.tau != 0:      # no noise: the reference row is l+ already
+            return []
+        lp = osl_homogenised_slopes(s.c0sq, s.mu, s.noise)[0]
+        t = self.ray_transient()
+        return [("homogenised OSL, c0^2 / <(1+v)^-1> (as k -> 0)", lp / self.lp, False, a >= t,
+                 "" if a >= t else f"the window starts before the transient, 4 ell / l+ = {t} layers")]
 
     def clean_spec(self):
         return dataclasses.replace(self.spec, noise=0.0)

@@ -327,5 +327,17 @@ class WaveModel(Model):
         # E9: noise redrawn every layer is independent of the state it multiplies
         return self.spec.noise == 0.0 or self.spec.tau == 1
 
+    def ray_transient(self):
+        from ..theory import ray_transient
+
+        s = self.spec
+        return ray_transient(s.law, s.courant, s.ell, s.tau)
+
+    def ray_speed_theory(self, a, b, se):
+        from ..theory import wave_ray_speed
+
+        s = self.spec
+        return wave_ray_speed(s.law, s.courant, s.ell, s.tau, a, b, se)
+
     def broadening_cells(self):
         return self.diffusion_cells()

@@ -396,9 +396,16 @@ class Profile(Observable):
 
 
 class PileDiagnostics(Diagnostics):
-    """E7 for a pile: sum_i szz_i dx + surface_loss = rho c z^2 per realisation, to round-off."""
+    """E7 for a pile: sum_i szz_i dx + surface_loss = rho c z^2 (+ F, a point force at the apex)
+    per realisation, to round-off."""
 
     tally_dims = {"conservation": ("channel",), "surface_loss": ("channel",)}
+
+    @property
+    def apex_load(self):
+        """Per channel, the point force at the apex it carries besides the weight."""
+        F = self.plan.scene.load.point
+        return np.array([F if c in ("point", "perturbed") else 0.0 for c in self.channels])
 
     def new_tally(self):
         t = {}
@@ -412,7 +419,7 @@ class PileDiagnostics(Diagnostics):
 
     def accumulate(self, tally, di, n, batch):
         m = self.model
-        weight = m.weight(n * m.dz, self.plan.gravity[:, None])
+        weight = m.weight(n * m.dz, self.plan.gravity[:, None]) + self.apex_load[:, None]
         loss = m.surface_loss(batch.state)
         total = m.base_load(batch.state)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -433,12 +440,13 @@ class PileDiagnostics(Diagnostics):
         dc = ("depth", "channel")
         q = {**self.axes(),
              "conservation": Quantity(worst, "1", f"worst relative error of {wsum} + "
-                                      f"surface_loss = {wt} over realisations (rows: depths, "
+                                      f"surface_loss = {wt} (+ the apex load F) over realisations (rows: depths, "
                                       f"columns: channels {cols})", dims=dc),
              "surface_loss": Quantity(lost, "1", "largest weight removed at the free surfaces, "
                                       f"relative to {wt}, over realisations", dims=dc)}
         rows = [Row("conservation (E7): worst relative error", float(worst.max()),
-                    note=f"load + surface loss = {wt}; round-off ~1e-15"),
+                    note=f"load + surface loss = {wt}{' (+ F at the apex)' if self.apex_load.any() else ''}; "
+                         "round-off ~1e-15"),
                 Row(f"surface loss / ({wt}): worst", float(lost.max()),
                     note="O(dx): the scheme's smearing past the free surfaces")]
         return self.section(q, {"channels": list(self.channels)}, rows)

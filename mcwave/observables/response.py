@@ -143,10 +143,8 @@ class Response(Observable):
 
     def _c_window(self):
         """(a, b) of the headline c_R, or (None, reason) when the depths do not allow it."""
-        from ..theory import ray_transient
-
-        s, b = self.scene.model, self.depths[-1]
-        t = ray_transient(s.law, s.courant, s.ell, s.tau) if self.scene.kind == "wave" else 0
+        b = self.depths[-1]
+        t = self.model.ray_transient()
         if t == 0:
             return (0, b) if b > 0 else (None, "no recorded depth below the top")
         past = [n for n in self.depths if n >= t]
@@ -179,7 +177,9 @@ class Response(Observable):
         peak."""
         m = self.model
         fit = (lambda g: peaks.two_peaks(g, m.centre)) if m.has_rays else (lambda g: peaks.central_peak(g, m.centre))
-        return np.asarray([fit(g) for g in self._profiles(tally)]) * m.dx
+        table = np.asarray([fit(g) for g in self._profiles(tally)]) * m.dx
+        table[:, :2 if m.has_rays else 1] += m.x()[m.centre]     # positions: from the site's to the load's
+        return table
 
     def peak_speed(self, tally, use, table=None):
         """Slope of the half peak separation against depth over the depth indices `use`
@@ -212,7 +212,7 @@ class Response(Observable):
     def finalize(self, total, blocks):
         m = self.model
         n, mean, err = self.moments(total, "G")
-        x = (np.arange(m.L) - m.centre) * m.dx
+        x = m.x()
         z = np.asarray(self.depths, dtype=np.float64) * m.dz
         q = {
             "x": Quantity(x, "1", "horizontal position of each site", dims=("x",), scene_units="length"),
@@ -339,7 +339,7 @@ class Response(Observable):
                         ref_c if ok else math.nan,
                         f"reference: {ref_c_name}, {what}" if ok else c_refused or "REFUSED: " + c_note,
                         exact and ok))
-        if ok and self.scene.kind == "wave":      # a refused c_R has nothing to compare
+        if ok:      # a refused c_R has nothing to compare
             rows += self._theory_rows(val["c_R"][0], err["c_R"][0])
         if leaning:
             self._store_leaning(val, err, n, q, rows, refused, use)
@@ -447,13 +447,11 @@ class Response(Observable):
         return note
 
     def _theory_rows(self, c, se):
-        """Rows of the theory for the wave equation's c_R on the headline window."""
-        from ..theory import wave_ray_speed
-
-        s, m = self.scene.model, self.model
+        """Rows of the model's theory for c_R on the headline window (Model.ray_speed_theory)."""
+        m = self.model
         a, b = self.c_window
         out = []
-        for name, value, _exact, valid, reason in wave_ray_speed(s.law, s.courant, s.ell, s.tau, a, b, se / m.c0):
+        for name, value, _exact, valid, reason in m.ray_speed_theory(a, b, se / m.c0):
             pred = value * m.c0
             z = (c - pred) / se if se > 0 else math.nan
             z_note = f"z = {z:+.2f}" if math.isfinite(z) else "no z-score: c_R refused" if not math.isfinite(c) else ""

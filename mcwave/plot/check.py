@@ -14,6 +14,8 @@
     tails          three-leg beta against disorder, extrapolated in depth, per assumed
                    prefactor of the fit, and beta per depth at the fit's own prefactor
     negative       negative-force frequencies against disorder
+    pile_point     the response to a point force at the apex of an OSL wedge on two grids, against
+                   the closure's rays x = +-l+ z
     coverage       per estimate, the scatter over seeds over the mean quoted error, with the
                    range the coverage test accepts
 """
@@ -200,12 +202,28 @@ def plot_tails(g):
     return fig
 
 
+def plot_pile_point(g):
+    plt = pyplot()
+    d = g["pile_point"]
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    x = _g(d, "x")
+    ax.plot(x, _g(d, "G"), label="dx = 1")
+    ax.plot(x, _g(d, "G_fine"), label="dx = 1/2 (interpolated)")
+    for s in (-1.0, 1.0):
+        ax.axvline(s, color="k", lw=0.6, ls="--")
+    ax.set_xlabel("x / (l+ z) at the deepest depth")
+    ax.set_ylabel("G = szz / F (1/length)")
+    ax.set_title("point force at the apex of an OSL wedge: the rays x = +-l+ z (dashed)", fontsize=9)
+    ax.legend(fontsize=8)
+    return fig
+
+
 def figures(path):
     """[(name, Figure, data)] of every check the file has data for."""
     todo = [("cR_sweep", plot_cR, ("cR_frozen", "cR_block")), ("broadening", plot_broadening, ("peaks",)),
             ("correlation", plot_correlation, ("correlation",)), ("qmodel", plot_qmodel, ("qmodel",)),
             ("tails", plot_tails, ("tails",)),
-            ("negative", plot_negative, ("negative", "cR_frozen"))]
+            ("negative", plot_negative, ("negative", "cR_frozen")), ("pile_point", plot_pile_point, ("pile_point",))]
     with h5py.File(path, "r") as f:
         g = f["checks"]
         return [(name, fn(g), {}) for name, fn, need in todo if any(n in g for n in need)]

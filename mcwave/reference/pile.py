@@ -189,7 +189,7 @@ def _cone_step(P, S, loss, c, C2, m, side, w, wf, left, right, inner_edge, rho, 
 def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nsteps: int,
                 ntot: int, *, limiter: str | None = "mc", enforce_surface: bool = True,
                 z_end: float | None = None, c0sq_at=None, geometry: str = "wedge",
-                hoop: str = "uniaxial"):
+                hoop: str = "uniaxial", top=None):
     """The depth march of ``solve_wedge`` on an explicit grid; returns ``(P, S, surface_loss)``.
 
     ``ntot`` (even) cells of width ``dx`` centred on the axis (``wedge_edges``), ``nsteps``
@@ -206,6 +206,9 @@ def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nst
     closure ``hoop`` (theory/pile.py ``hoop_stress``). ``P, S`` are then ``|x| szz`` and
     ``|x| sxz``, whose conservation law has the wedge's flux times ``|x|``, ``d_z (|x| U) +
     d_x (|x| A(x) U) = (rho |x| chi, sign(x) s_hh)``, marched by ``_cone_step`` (MUSCL-Hancock).
+
+    ``top``: the wedge's ``szz`` at the apex before the first step, shape ``(ntot,)`` (a point
+    force at the apex, docs/physics.md section 7.10; zero stress by default).
     """
     edges = wedge_edges(ntot, dx)
     xc = 0.5 * (edges[1:] + edges[:-1])
@@ -235,6 +238,8 @@ def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nst
     else:
         B = np.shape(c0sq_at(0))[1]
     P = np.zeros((ntot, B))
+    if top is not None:
+        P += np.asarray(top, dtype=float)[:, None]
     S = np.zeros((ntot, B))
     surface_loss = np.zeros(B)
     zero_row = np.zeros((1, B))

@@ -112,6 +112,15 @@ def _check_z(z) -> np.ndarray:
     return z
 
 
+def osl_homogenised_slopes(c0sq, mu, eps):
+    """``(l+, l-)`` of the homogenised closure of an x-layered medium c0^2 (1 + v), v ~ U[-eps,
+    eps] frozen in depth (docs/physics.md section 7.10): sxx and sxz are continuous across the
+    layers, so <szz> = (sxx - mu sxz) <1 / c0^2 (1 + v)> and the effective closure is OSL with the
+    same mu and c0^2 / <(1 + v)^-1> = c0^2 eps / atanh(eps)."""
+    c2 = c0sq * (eps / math.atanh(eps) if eps > 0 else 1.0)
+    return characteristic_slopes_c0sq(c2, mu)
+
+
 def characteristic_slopes_c0sq(c0sq, mu: float):
     """``(l+, l-)`` for ``c0^2 = c0sq``, a number (floats back) or an array (elementwise); no checks.
 

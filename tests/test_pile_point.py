@@ -1,0 +1,161 @@
+"""A point force at the apex of a wedge (docs/physics.md section 7.10): the kernel against its
+numpy twin with the force on the apex, the apex force conserved per realisation (E7), the two
+apex rays at x = +-l+ z against the closure under grid refinement (first order in dx; exact on
+the grid for BCC without a limiter), the mirror symmetry, linear superposition on the weight
+for the linear (first-order) scheme, and c_R of a frozen disordered OSL wedge against the
+homogenised closure."""
+
+import numpy as np
+import pytest
+from conftest import run_in_process, scene_text
+from test_pile_engine import min_width
+
+from mcwave.models import pile as pm
+from mcwave.plan import Plan
+from mcwave.reference.pile import march_wedge
+from mcwave.scene import parse_scene
+from mcwave.theory.pile import characteristic_slopes_c0sq, osl_homogenised_slopes
+
+OSL_DIP = 'closure = "osl"\nmu = -0.5\nslip_plane = true'
+OSL_PEAK = 'closure = "osl"\nmu = 0.4\nslip_plane = true'
+BCC = 'closure = "bcc"\nslip_plane = true'
+ROUNDOFF = 1e-13
+
+
+def point_scene(model, depth, path, depths=None, observables="response = true", ensemble="realisations = 1",
+                dx=1.0, limiter="mc", courant=0.9, rho=1.0, point=1.0):
+    model = f'kind = "pile"\nphi = 30.0\n{model}\nlimiter = "{limiter}"\ncourant = {courant}\ndx = {dx}'
+    return parse_scene(scene_text(model, lattice=f"width = {min_width(model, depth)}\ndepth = {depth}",
+                                  load=f"gravity = {rho}\npoint = {point}",
+                                  observables=f"depths = {list(depths or [depth])}\n{observables}",
+                                  ensemble=ensemble, output=str(path)))
+
+
+def response(scene):
+    sections = run_in_process(scene)[2]
+    return {s.name: s for s in sections}
+
+
+@pytest.mark.parametrize("closure", [OSL_DIP, OSL_PEAK, BCC])
+@pytest.mark.parametrize("noise", ["", 'noise = {amplitude = 0.3, ell = 3, tau = 5}'])
+def test_kernel_equals_numpy_march_with_the_apex_force(closure, noise, tmp_path):
+    """The engine's point channel (the force F / 2 dx in the two cells beside the axis, no
+    weight) and reference/pile.py's march started from the same row: the same bits."""
+    s = point_scene(closure + "\n" + noise, 40, tmp_path / "p.h5", courant=0.8)
+    m = Plan(s).model
+    B, rid0 = 3, 7
+    state = m.new_state(1, B)
+    m.set_top(state, 0, np.repeat(m.point_row(s.load)[:, None], B, axis=1))
+    for a, b in ((0, 11), (11, 40)):
+        m.advance(state, np.array([0.0]), rid0, a, b)
+    c0sq_at = None
+    if noise:
+        def c0sq_at(step):
+            return s.model.c0sq * pm.noise_np(m.medium_key, step // 5, m.L, 3, rid0, B, 0.3)
+    Pn, Sn, ln = march_wedge(s.model.c, s.model.c0sq, s.model.mu, 0.0, m.dx, m.dz, 40, m.L, c0sq_at=c0sq_at,
+                             top=m.point_row(s.load))
+    if not noise:
+        Pn, Sn = np.repeat(Pn, B, axis=1), np.repeat(Sn, B, axis=1)
+    assert np.array_equal(state[0][0], Pn) and np.array_equal(state[1][0], Sn)
+    # the apex force conserved per realisation (E7 with F)
+    total = state[0][0].sum(axis=0) * m.dx + state[2][0]
+    np.testing.assert_allclose(total, 1.0, rtol=0, atol=ROUNDOFF)
+
+
+def test_point_row_puts_the_force_beside_the_axis(tmp_path):
+    s = point_scene(OSL_DIP, 20, tmp_path / "p.h5", dx=0.5, point=3.0)
+    m = Plan(s).model
+    row = m.point_row(s.load)
+    assert row.sum() * m.dx == pytest.approx(3.0, rel=1e-15)
+    assert np.flatnonzero(row).tolist() == [m.centre - 1, m.centre]
+    assert m.x()[m.centre - 1] == -0.5 * m.dx and m.x()[m.centre] == 0.5 * m.dx
+
+
+@pytest.mark.parametrize("closure,limiter", [(OSL_DIP, "mc"), (OSL_PEAK, "mc"), (OSL_DIP, "none"), (BCC, "mc")])
+def test_apex_rays_converge_to_the_closure_at_first_order(closure, limiter, tmp_path):
+    """c_R from the growth of J = sum x sxz dx tends to l+ as dx -> 0 at fixed physical depth,
+    halving with dx (first order: the last ratio of successive errors is 2 within 10%; BCC's
+    error, the limiter's alone, is still pre-asymptotic on the first pair), and the
+    peaks sit at +-l+ z to within the coarse grid's c_R error."""
+    errs, peak = [], []
+    for k in (1, 2, 4):
+        s = point_scene(closure, 40 * k, tmp_path / f"p{k}.h5", depths=[20 * k, 40 * k], dx=1.0 / k,
+                        limiter=limiter)
+        m = Plan(s).model
+        q = response(s)["response"].quantities
+        errs.append(float(q["c_R"].data) - m.lp)
+        peak.append(float(q["peak_speed"].data) - m.lp)
+    errs = np.abs(errs)
+    assert errs[2] < errs[1] < errs[0] < 0.01 * m.lp
+    assert errs[0] / errs[1] > 1.5 and 1.8 < errs[1] / errs[2] < 2.2, errs
+    assert abs(peak[-1]) < errs[0]
+
+
+def test_bcc_first_order_scheme_keeps_the_moment_identity_exactly(tmp_path):
+    """mu = 0 without a limiter: the f-waves' slopes are +-c0 in every cell, the dissipative
+    part of the fluctuations telescopes, and J grows by dz sum_i sxx_i dx exactly, so c_R = c0
+    to round-off on any grid (7.10)."""
+    s = point_scene(BCC, 60, tmp_path / "p.h5", depths=[10, 30, 60], limiter="none", dx=0.7)
+    m = Plan(s).model
+    q = response(s)["response"].quantities
+    np.testing.assert_allclose(q["c_R_windows"].data, m.lp, rtol=1e-13)
+
+
+@pytest.mark.parametrize("closure", [OSL_DIP, OSL_PEAK])
+def test_response_is_mirror_symmetric_with_half_the_force_each_side(closure, tmp_path):
+    s = point_scene(closure, 60, tmp_path / "p.h5", depths=[30, 60])
+    m = Plan(s).model
+    q = response(s)["response"].quantities
+    G = q["G"].data
+    np.testing.assert_allclose(G, G[:, ::-1], rtol=0, atol=1e-13 * np.abs(G).max())
+    right = G[:, m.centre:].sum(axis=1) * m.dx
+    np.testing.assert_allclose(right, 0.5, atol=1e-13)
+    np.testing.assert_allclose(q["peak_right"].data, -q["peak_left"].data, rtol=1e-12)
+
+
+def test_first_order_response_superposes_on_the_weight(tmp_path):
+    """Without a limiter the scheme is linear: the differential response on top of the pile's
+    weight equals the point response to round-off (the limited scheme is not: 7.10)."""
+    G = {}
+    for bg in ("none", "body"):
+        obs = "response = true" if bg == "none" else 'response = { background = "body" }'
+        s = point_scene(OSL_DIP, 80, tmp_path / f"{bg}.h5", depths=[40, 80], observables=obs, limiter="none")
+        G[bg] = response(s)["response"].quantities["G"].data
+    rho_z = 80 * Plan(s).model.dz
+    np.testing.assert_allclose(G["body"], G["none"], rtol=0, atol=1e-12 * rho_z)
+
+
+def test_frozen_disorder_apex_rays_follow_the_homogenised_closure(tmp_path):
+    """c_R of the apex rays in a frozen x-layered OSL wedge against the homogenised closure
+    c0^2 / <(1+v)^-1> with the same mu: within 4 standard errors plus the scheme's own error
+    without noise on the same grid and window (seeded)."""
+    noise = 'noise = {amplitude = 0.4, ell = 4, tau = "frozen"}'
+    s = point_scene(OSL_DIP + "\n" + noise, 200, tmp_path / "p.h5", depths=[25, 50, 100, 150, 200],
+                    ensemble="realisations = 512\nblock = 16\nseed = 11", courant=0.8)
+    plan = Plan(s)
+    sections = response(s)
+    q = sections["response"]
+    assert sections["diagnostics"].quantities["conservation"].data.max() < ROUNDOFF
+    c, se = float(q.quantities["c_R"].data), float(q.quantities["c_R"].stderr)
+    resp = plan.observable("response")
+    clean = float(resp.speeds(plan.baseline()["response"], [resp.c_window])[0])
+    hom = osl_homogenised_slopes(s.model.c0sq, s.model.mu, 0.4)[0]
+    lp = characteristic_slopes_c0sq(s.model.c0sq, s.model.mu)[0]
+    assert resp.c_window[0] >= plan.model.ray_transient() > 0
+    assert abs(c - hom) < 4 * se + abs(clean - lp), (c, se, hom, clean, lp)
+    assert lp - hom > 10 * se          # the disorder's shift is resolved
+    theory = [r for r in q.rows if r.label.startswith("c_R theory: homogenised OSL")]
+    assert len(theory) == 1 and theory[0].value == pytest.approx(hom, rel=1e-14)
+
+
+def test_homogenised_closure_of_uniform_cells():
+    """c0^2 / <(1+v)^-1> for v ~ U[-eps, eps] by quadrature, and the slopes' root property."""
+    from scipy.integrate import quad
+
+    eps, c0sq, mu = 0.4, 0.7, -0.5
+    inv = quad(lambda v: 1.0 / (1.0 + v), -eps, eps)[0] / (2 * eps)
+    lp, lm = osl_homogenised_slopes(c0sq, mu, eps)
+    c2 = c0sq / inv
+    assert lp * lp - mu * lp - c2 == pytest.approx(0.0, abs=1e-14)
+    assert lm * lm - mu * lm - c2 == pytest.approx(0.0, abs=1e-14)
+    assert osl_homogenised_slopes(c0sq, mu, 0.0) == characteristic_slopes_c0sq(c0sq, mu)
