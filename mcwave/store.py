@@ -92,7 +92,8 @@ def provenance(n_ranks):
 def scene_attrs(scene):
     """The scene's physical parameters as flat attributes (model_*, lattice_*, load_*), so
     that a file can be read without parsing its scene text; distributions as
-    <name>_dist, _lo, _hi, _mean; the wave noise's tau as 'frozen' or layers; model_dx,
+    <name>_dist, _lo, _hi, _mean (a gaussian's _sigma and _margin, a beta's shapes _a, _b); the
+    wave noise's tau as 'frozen' or layers; model_dx,
     model_dz and model_c0 are the geometry actually simulated (physical units)."""
     import dataclasses
 
@@ -111,6 +112,10 @@ def scene_attrs(scene):
                     out.update({name + "_lo": v.a, name + "_hi": v.b})
                 if v.tabled:
                     out.update({name + "_label": v.label, name + "_cdf_error": v.cdf_error()})
+                if v.kind == "gaussian":        # the scene's keys, so a file names its noise as a sweep does
+                    out.update({name + "_sigma": v.values[0], name + "_margin": 1.0 - v.b})
+                elif v.kind == "beta":
+                    out.update({name + "_a": v.values[0], name + "_b": v.values[1]})
             elif v is None:
                 out[name] = "none"
             elif isinstance(v, (bool, int, float, str)):

@@ -259,3 +259,18 @@ def test_frozen_telegraph_noise_c_R_is_the_homogenised_speed(tmp_path):
     s, resp, c, se = wave_run(tmp_path, '{dist = "bimodal", values = [-0.3, 0.3], ell = 1, tau = 1}',
                               [50, 100], 1024, 43)
     assert abs(c - 1.0) < 3 * se, (c, se)
+
+
+def test_file_attributes_name_the_scene_keys_of_the_tabled_laws():
+    """A gaussian noise's sigma and margin and a beta's shapes are stored as the scene wrote
+    them, beside the sampled moments."""
+    from mcwave.store import scene_attrs
+
+    wave = parse_scene(scene_text('kind = "wave"\ncourant = 0.5\nnoise = {dist = "gaussian", sigma = 0.3, '
+                                  'margin = 0.25, ell = 2, tau = 4}'))
+    a = scene_attrs(wave)
+    assert a["model_noise_dist"] == "gaussian" and a["model_noise_sigma"] == 0.3
+    assert a["model_noise_margin"] == pytest.approx(0.25, abs=1e-15) and a["model_noise_vmax"] == 0.75
+    tl = parse_scene(scene_text('kind = "threeleg"\np = {dist = "beta", a = 2.0, b = 5.0, lo = 0.0, hi = 1.0}'))
+    b = scene_attrs(tl)
+    assert (b["model_p_a"], b["model_p_b"], b["model_p_lo"], b["model_p_hi"]) == (2.0, 5.0, 0.0, 1.0)

@@ -115,14 +115,17 @@ from .report import read_table, report, write_check  # noqa: F401
 from .wave import (
     CR_BLOCK_DIMS,
     CR_FROZEN_DIMS,
+    GAUSSIAN_DIMS,
     PEAKS_DIMS,
     WHITE_DIMS,
     _analyse_cR_block,
     _analyse_cR_frozen,
+    _analyse_cR_gaussian,
     _analyse_peaks,
     _analyse_white,
     _scenes_cR_block,
     _scenes_cR_frozen,
+    _scenes_cR_gaussian,
     _scenes_peaks,
     _scenes_white,
 )
@@ -134,6 +137,8 @@ SUITE = [
           _scenes_cR_frozen, _analyse_cR_frozen, CR_FROZEN_DIMS, ("eps",)),
     Check("cR_block", "c_R/c0 against eps, block noise (second moments; second order on the grid)",
           _scenes_cR_block, _analyse_cR_block, CR_BLOCK_DIMS, ("eps", "tau")),
+    Check("cR_gaussian", "c_R/c0, truncated gaussian noise, frozen and block (the same theory with the sampled "
+          "law's moments)", _scenes_cR_gaussian, _analyse_cR_gaussian, GAUSSIAN_DIMS),
     Check("white", "white-in-time noise: c_R = c0 (E9)", _scenes_white, _analyse_white, WHITE_DIMS),
     Check("threeleg", "three-leg lattice, random p: c_R = c0(<p>) (E5, E6)", _scenes_threeleg, _analyse_threeleg,
           THREELEG_DIMS),

@@ -175,6 +175,30 @@ def _analyse_cR_block(runs, mode):
     return rows, data
 
 
+# ---- truncated gaussian noise (docs/physics.md 9.5): the same theory with the sampled table's moments
+
+GAUSSIAN = {"frozen": {"dist": "gaussian", "sigma": 0.2, "margin": 0.3, "ell": 4, "tau": "frozen"},
+            "block": {"dist": "gaussian", "sigma": 0.06, "margin": 0.5, "ell": 4, "tau": 4}}
+GAUSSIAN_DIMS = dims_table({("window",): "window_c window_c_se", **WINDOWS})
+
+
+def _scenes_cR_gaussian(mode):
+    return [("cR_gaussian_frozen", "wave_cR_frozen.toml", {"model.noise": GAUSSIAN["frozen"], "ensemble.seed": 1041}),
+            ("cR_gaussian_block", "wave_cR_block.toml", {"model.noise": GAUSSIAN["block"], "ensemble.seed": 1042})]
+
+
+def _analyse_cR_gaussian(runs, mode):
+    rows, data = [], {}
+    for name, noise in GAUSSIAN.items():
+        label = f"cR_gaussian_{name}"
+        tau = "frozen" if noise["tau"] == "frozen" else f"tau={noise['tau']}"
+        new, m = _cR_rows("cR_gaussian", label, runs[label], f"gaussian sigma={noise['sigma']:g} "
+                          f"|v| < {1 - noise['margin']:g}, ell={noise['ell']} {tau}")
+        rows += new
+        data[name] = {"windows": m["windows"], "window_c": m["window_c"], "window_c_se": m["window_c_se"]}
+    return rows, data
+
+
 # ---- white noise, E9
 
 # white telegraph noise v = +-0.17, about the uniform scene's <v^2> = 0.03 (docs/physics.md 9.5): E9
@@ -233,8 +257,8 @@ def _analyse_peaks(runs, mode):
         run = runs[name]
         ok, why = _common_validity(run)
         w = run.plan.scene.model
-        vb = T.vbar2_uniform(w.noise)
-        vb_hom = 1.0 - T.cR_homogenised(w.noise) ** 2   # k -> 0 resummed (frozen only)
+        vb, hom = T.noise_moments(w.law)          # the sampled law's moments (uniform: the formulas)
+        vb_hom = 1.0 - hom**2                     # k -> 0 resummed (frozen only)
         resp = _obs(run.plan, "response")
         sec = _section(run.sections, "response")
         use, refused = resolved_depths(run)
