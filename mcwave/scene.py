@@ -46,6 +46,7 @@ class Load:
     gravity: float
     overload: Dist | None
     point_width: float = 0.0
+    point_x: float = 0.0      # a pile's point force on its flank, at x (docs/physics.md section 7.10)
 
 
 @dataclass(frozen=True)
@@ -282,6 +283,7 @@ def _load(t):
     point_width = t.number("point_width", 0.0, lo=0.0, hi=1e6)
     if 0.0 < point_width < 0.1:
         raise SceneError(f"{t.key('point_width')}: must be 0 (a point) or at least 0.1 sites, got {point_width:g}")
+    point_x = t.number("point_x", 0.0, lo=-1e12, hi=1e12)
     gravity = t.number("gravity", 0.0, lo=0.0)
     if 0.0 < gravity < TINY_LOAD:
         raise SceneError(f"{t.key('gravity')}: {gravity:g} is so small that the stresses it makes would "
@@ -295,7 +297,7 @@ def _load(t):
             raise SceneError(f"{o.path}: its values (at most {scale:g}) are so small that the stresses and "
                              f"their correlation would underflow; use 0 or at least {TINY_LOAD:.3g} (2^-242)")
     t.finish()
-    return Load(point, gravity, overload, point_width)
+    return Load(point, gravity, overload, point_width, point_x)
 
 
 def _observables(t, lattice):
@@ -374,5 +376,8 @@ def _check_loads(scene):
                          f"|point| / width once spread) would underflow and the estimates with it; use 0 "
                          f"or |point| >= {least:.3g} (width x 2^-242; the response is per unit load, so "
                          f"any larger value gives the same)")
+    if load.point_x != 0.0 and (scene.kind != "pile" or load.point == 0.0):
+        raise SceneError("load.point_x: places a point force on a pile's flank (model.kind = \"pile\" with "
+                         "load.point); the strip models are translation invariant, their load sits at x = 0")
     for name in scene.observables.names:
         REGISTRY[name].check(scene)

@@ -83,12 +83,17 @@ PILE_POINT = scene_text('kind = "pile"\nphi = 30.0\nclosure = "osl"\nmu = -0.5\n
                                     'negative = true',
                         ensemble="realisations = 90\nblock = 10\nbatch = 4\nseed = 77", output="result.h5")
 
+# the force on the flank instead, entering at layer 29 below the surface (width 300 covers depth 100)
+PILE_FLANK = PILE_POINT.replace("point = 1.0", "point = 1.0\npoint_x = 40.0", 1).replace(
+    'response = {background = "body"}\nprofile = true\nnegative = true', "response = true\nprofile = true", 1).replace(
+    "depths = [50, 100]", "depths = [50, 70]", 1)
+
 
 @pytest.mark.parametrize("text", [THREELEG, THREELEG_DROP, THREELEG_DROP_DIFF, THREELEG_OSL, QMODEL, MEAN_FIELD, WAVE,
-                                  THREELEG_BIMODAL, QMODEL_BETA, WAVE_GAUSSIAN, WAVE_TELEGRAPH, PILE_POINT],
+                                  THREELEG_BIMODAL, QMODEL_BETA, WAVE_GAUSSIAN, WAVE_TELEGRAPH, PILE_POINT, PILE_FLANK],
                          ids=["threeleg", "threeleg-drop_tensile", "threeleg-drop_tensile-differential", "threeleg-mu",
                               "qmodel", "mean_field", "wave", "threeleg_bimodal", "qmodel_beta", "wave_gaussian",
-                              "wave_telegraph", "pile_point"])
+                              "wave_telegraph", "pile_point", "pile_flank"])
 def test_rank_invariance(tmp_path, text):
     """n = 1, 2, 3 ranks (uneven last rounds) give identical datasets, bit for bit, for
     every model with every observable and all three load channels (the correlation of

@@ -345,7 +345,7 @@ def test_profile_needs_a_pile():
 def test_pile_jobs_are_valid():
     from mcwave.scene import load_scene
 
-    for name in ("bcc", "fpa", "osl_dip", "osl_peak", "disordered", "osl_point"):
+    for name in ("bcc", "fpa", "osl_dip", "osl_peak", "disordered", "osl_point", "osl_flank"):
         s = load_scene(os.path.join(ROOT, "jobs", f"pile_{name}.toml"))
         assert s.kind == "pile" and s.observables.profile
     assert load_scene(os.path.join(ROOT, "jobs", "pile_disordered.toml")).model.noise > 0

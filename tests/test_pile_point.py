@@ -1,17 +1,22 @@
-"""A point force at the apex of a wedge (docs/physics.md section 7.10): the kernel against its
-numpy twin with the force on the apex, the apex force conserved per realisation (E7), the two
-apex rays at x = +-l+ z against the closure under grid refinement (first order in dx; exact on
-the grid for BCC without a limiter), the mirror symmetry, linear superposition on the weight
-for the linear (first-order) scheme, and c_R of a frozen disordered OSL wedge against the
-homogenised closure."""
+"""A point force on a wedge (docs/physics.md section 7.10). At the apex: the kernel against its
+numpy twin, the force conserved per realisation (E7), the two apex rays at x = +-l+ z against
+the closure under grid refinement (first order in dx; exact on the grid for BCC without a
+limiter), the mirror symmetry, linear superposition on the weight for the linear (first-order)
+scheme, and c_R of a frozen disordered OSL wedge against the homogenised closure. On the flank:
+the kernel against its twin, the closure's two rays and their exact weights before the inward
+ray reaches the axis, c_R -> c0 = sqrt(-l+ l-), and the scenes refused."""
+import dataclasses
+import math
 
 import numpy as np
 import pytest
 from conftest import run_in_process, scene_text
 from test_pile_engine import min_width
 
+from mcwave.errors import SceneError
+from mcwave.models import model_for
 from mcwave.models import pile as pm
-from mcwave.plan import Plan
+from mcwave.plan import Plan, prepare
 from mcwave.reference.pile import march_wedge
 from mcwave.scene import parse_scene
 from mcwave.theory.pile import characteristic_slopes_c0sq, osl_homogenised_slopes
@@ -159,3 +164,94 @@ def test_homogenised_closure_of_uniform_cells():
     assert lp * lp - mu * lp - c2 == pytest.approx(0.0, abs=1e-14)
     assert lm * lm - mu * lm - c2 == pytest.approx(0.0, abs=1e-14)
     assert osl_homogenised_slopes(c0sq, mu, 0.0) == characteristic_slopes_c0sq(c0sq, mu)
+
+
+# ----------------------------------------------------------------------------- a force on the flank
+
+def flank_scene(model, depth, depths, path, x0, **kw):
+    s = point_scene(model, depth, path, depths=depths, **kw)
+    return s.replace(load=dataclasses.replace(s.load, point_x=x0))
+
+
+@pytest.mark.parametrize("noise", ["", 'noise = {amplitude = 0.3, ell = 3, tau = 5}'])
+@pytest.mark.parametrize("x0", [40.0, -33.3])
+def test_kernel_equals_numpy_march_with_a_flank_force(noise, x0, tmp_path):
+    """The force enters the cell holding x0 at the first layer with that cell wholly inside the
+    pile; the numpy march with the same row at the same layer gives the same bits."""
+    s = flank_scene(OSL_DIP + "\n" + noise, 60, [60], tmp_path / "f.h5", x0, courant=0.8)
+    m = model_for(s)       # the kernel only: past the axis too
+    j, n0 = m.load_site, m.inject_layer
+    assert m.x()[j] - 0.5 * m.dx <= x0 < m.x()[j] + 0.5 * m.dx
+    outer = abs(m.x()[j]) + 0.5 * m.dx
+    assert outer <= s.model.c * n0 * m.dz + 1e-12 and outer > s.model.c * (n0 - 1) * m.dz
+    B, rid0 = 2, 3
+    state = m.new_state(1, B)
+    m.set_top(state, 0, np.repeat(m.point_row(s.load)[:, None], B, axis=1))
+    for a, b in ((0, n0), (n0, n0 + 1), (n0 + 1, 60)):
+        m.advance(state, np.array([0.0]), rid0, a, b)
+    c0sq_at = None
+    if noise:
+        def c0sq_at(step):
+            return s.model.c0sq * pm.noise_np(m.medium_key, step // 5, m.L, 3, rid0, B, 0.3)
+    Pn, Sn, ln = march_wedge(s.model.c, s.model.c0sq, s.model.mu, 0.0, m.dx, m.dz, 60, m.L, c0sq_at=c0sq_at,
+                             top=m.point_row(s.load), top_layer=n0)
+    if not noise:
+        Pn, Sn = np.repeat(Pn, B, axis=1), np.repeat(Sn, B, axis=1)
+    assert np.array_equal(state[0][0], Pn) and np.array_equal(state[1][0], Sn)
+    np.testing.assert_allclose(state[0][0].sum(axis=0) * m.dx + state[2][0], 1.0, rtol=0, atol=ROUNDOFF)
+
+
+@pytest.mark.parametrize("closure", [OSL_DIP, OSL_PEAK])
+@pytest.mark.parametrize("x0", [60.0, -60.0])
+def test_flank_force_splits_with_the_closure_weights_and_rays(closure, x0, tmp_path):
+    """Before its inward ray reaches the axis, a flank force's response is the bulk OSL's:
+    rays of slopes l+ and l- (mirrored left of the axis) with weights -l-/(l+ - l-) and
+    l+/(l+ - l-). The f-waves split the force exactly along the closure's eigenvectors and
+    each family moves only its own way, so the weights hold to round-off at every depth (the
+    force's cell counted half); the slopes and c_R from the growth of J (c0 = sqrt(-l+ l-)) to
+    the grid's error."""
+    m = model_for(flank_scene(closure, 400, [400], tmp_path / "probe.h5", x0))     # unchecked: for its layers
+    n0, na = m.inject_layer, m.axis_layer()
+    depths = [int(n0 + (na - n0) * f) for f in (0.4, 0.6, 0.8, 1.0)]
+    s = flank_scene(closure, na + 5, depths, tmp_path / "f.h5", x0)
+    m = Plan(s).model
+    assert m.axis_layer() == na and m.inject_layer == n0
+    q = response(s)["response"].quantities
+    rp, rm, wp, wm = m.osl_rays()
+    np.testing.assert_allclose(q["weight_right"].data, wp, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(q["weight_left"].data, wm, rtol=0, atol=1e-12)
+    scale = m.dx / m.dz
+    assert float(q["ray_slope_right"].data) == pytest.approx(rp * scale, abs=0.02)
+    assert float(q["ray_slope_left"].data) == pytest.approx(rm * scale, abs=0.02)
+    assert float(q["c_R"].data) == pytest.approx(math.sqrt(s.model.c0sq), abs=0.01)
+    assert (x0 > 0) == (abs(rp) < abs(rm)) if closure == OSL_DIP else True
+
+
+def test_flank_c_R_converges_to_c0(tmp_path):
+    """Away from the axis the limited scheme's c_R error falls faster than first order
+    (observed orders 2.1 and 1.6 on dx = 1, 1/2, 1/4 at fixed physical x0 and depths)."""
+    errs = []
+    for k in (1, 2, 4):
+        s = flank_scene(OSL_DIP, 100 * k, [70 * k, 100 * k], tmp_path / f"f{k}.h5", 60.0, dx=1.0 / k)
+        errs.append(abs(float(response(s)["response"].quantities["c_R"].data) - math.sqrt(s.model.c0sq)))
+    assert errs[0] < 1e-3 and errs[0] / errs[1] > 2.5 and errs[1] / errs[2] > 2.5, errs
+
+
+@pytest.mark.parametrize("load,observables,key", [
+    ("point = 1.0\npoint_x = 60.0", "depths = [30, 80]\nresponse = true", "observables.depths: the force at x"),
+    ("point = 1.0\npoint_x = 60.0", "depths = [60, 200]\nresponse = true", "cells of the axis at layer"),
+    ("point = 1.0\npoint_x = 60.0", "depths = [60, 80]\nresponse = true\nnegative = true", "observables.negative"),
+    ("point = 1.0\npoint_x = 500.0", "depths = [199]\nresponse = true", "load.point_x: the force"),
+    ("point_x = 60.0", "depths = [60, 80]\nprofile = true", "load.point_x: places a point force"),
+])
+def test_bad_flank_scenes_name_the_key(load, observables, key):
+    text = scene_text(f'kind = "pile"\nphi = 30.0\n{OSL_DIP}\ncourant = 0.9', lattice="width = 600\ndepth = 200",
+                      load=f"gravity = 1.0\n{load}", observables=observables)
+    with pytest.raises(SceneError) as e:
+        prepare(parse_scene(text, source="bad.toml"))
+    assert key in str(e.value) and "\n" not in str(e.value), str(e.value)
+
+
+def test_point_x_is_only_for_piles():
+    with pytest.raises(SceneError, match="load.point_x: places a point force on a pile's flank"):
+        parse_scene(scene_text('kind = "wave"', load="point = 1.0\npoint_x = 3.0"))

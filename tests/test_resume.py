@@ -212,6 +212,8 @@ SLOW_SCENES = {
     "threeleg-drop_tensile-differential": SLOW_DIFF_SCENE,
     "correlation-drop_tensile": CORRELATION_DROP_SCENE,
     "pile_point": SLOW_PILE_POINT,
+    "pile_flank": SLOW_PILE_POINT.replace("point = 1.0", "point = 1.0\npoint_x = 40.0", 1).replace(
+        "depths = [50, 100]", "depths = [64, 71]", 1),
 }
 
 

@@ -163,7 +163,8 @@ SUITE = [
           NEGATIVE_DIMS, ("p_M",)),
     Check("pile", "BCC wedge at the slip plane: exact load and plastic edge; the IFE limit states (7.9)",
           _scenes_pile, _analyse_pile, PILE_DIMS),
-    Check("pile_point", "point force at the apex of an OSL wedge: the apex rays, clean and homogenised (7.10)",
+    Check("pile_point", "point force on an OSL wedge: the apex rays, clean and homogenised; a flank force's split "
+          "(7.10)",
           _scenes_pile_point, _analyse_pile_point, POINT_DIMS),
 ]
 

@@ -66,14 +66,20 @@ def _analyse_pile(runs, mode):
 
 POINT_DIMS = dims_table({("x",): "x G G_fine"})
 RICHARDSON_NEXT = 0.25    # the next order of the two-grid extrapolation, as a fraction of the grids' gap
+FLANK_X = 60.0            # the flank force's x on the check's wedge (its inward ray stays clear of the axis)
+WEIGHT_ROUNDOFF = 1e-12   # the flank force's split between its two rays is exact (docs/physics.md 7.10)
 
 
 def _scenes_pile_point(mode):
     fine = {"model.dx": 0.5, "lattice.width": 552, "lattice.depth": 200, "observables.depths": [50, 100, 150, 200],
             "ensemble.realisations": 1}
+    flank = {"load.point_x": FLANK_X, "observables.depths": [60, 80, 100], "ensemble.realisations": 1}
+    flank_fine = {**fine, **flank, "observables.depths": [120, 160, 200]}
     return [("pile_point", "pile_osl_point.toml", {"ensemble.realisations": 1}),
             ("pile_point_fine", "pile_osl_point.toml", fine),
-            ("pile_point_frozen", "pile_osl_point_frozen.toml", {})]
+            ("pile_point_frozen", "pile_osl_point_frozen.toml", {}),
+            ("pile_point_flank", "pile_osl_point.toml", flank),
+            ("pile_point_flank_fine", "pile_osl_point.toml", flank_fine)]
 
 
 def _c_R(run):
@@ -135,7 +141,39 @@ def _analyse_pile_point(runs, mode):
     rows.append(Row("pile_point", f"peak speed of the apex rays, {ftag}", float(qf["peak_speed"].data),
                     float(qf["peak_speed"].stderr), hom, "7.10: homogenised OSL (a k -> 0 statement, not the peaks')",
                     role="reference", valid=ok_n, reason=why_n, scene="pile_point_frozen"))
+    rows += _flank_rows(runs["pile_point_flank"], runs["pile_point_flank_fine"], tag)
     m, mf = coarse.plan.model, fine.plan.model
     g = q["G"].data[-1]
     gf = np.interp(m.x(), mf.x(), _section(fine.sections, "response").quantities["G"].data[-1])
     return rows, {"x": m.x() / (lp * m.height), "G": g, "G_fine": gf}
+
+
+def _flank_rows(run, fine, tag):
+    """A force on the flank, no noise: the right ray's share against the closure's -l-/(l+ - l-)
+    (exact on the grid), c_R on the finer grid against c0 = sqrt(-l+ l-), and the two rays'
+    slopes against the closure (reference rows); the grids' gap is the error of both."""
+    m = run.plan.model
+    ok, why = _common_validity(run)
+    q, qf = (_section(r.sections, "response").quantities for r in (run, fine))
+    rp, rm, wp, _ = m.osl_rays()
+    x, z = m.point_position()
+    ftag = f"{tag}, force at x={x:g} z={z:.4g}, no noise"
+    n = run.plan.depths[-1]
+    rows = [Row("pile_point", f"right ray weight, n={n}, {ftag}", float(q["weight_right"].data[-1]), 0.0, wp,
+                "7.10: -l-/(l+ - l-), exact (the f-waves split the force on the closure's eigenvectors)",
+                se_theory=WEIGHT_ROUNDOFF, valid=ok, reason=why, scene="pile_point_flank")]
+    c0 = m.mean_ray_speed(0, n)
+    c1, c2 = float(q["c_R"].data), float(qf["c_R"].data)
+    # away from the axis the error falls at order 1.6-2.1 (tests/test_pile_point.py), so the finer
+    # grid's error is below its gap to the coarse one
+    rows.append(Row("pile_point", f"c_R, dx = {fine.plan.model.dx:g}, {ftag}", c2, 0.0, c0,
+                    "7.10: c0 = sqrt(-l+ l-) of the closure (continuum); se_theory: the gap to dx = "
+                    f"{m.dx:g} (order >= 1)", se_theory=abs(c2 - c1), valid=ok, reason=why,
+                    scene="pile_point_flank_fine"))
+    scale = m.dx / m.dz
+    for side, closure in (("right", rp), ("left", rm)):
+        v, vf = float(q[f"ray_slope_{side}"].data), float(qf[f"ray_slope_{side}"].data)
+        rows.append(Row("pile_point", f"{side} ray slope, dx = {m.dx:g}, {ftag}", v, 0.0, closure * scale,
+                        "7.10: the OSL closure's l+ and l-; se_theory: the gap to dx/2", se_theory=abs(vf - v),
+                        role="reference", valid=ok, reason=why, scene="pile_point_flank"))
+    return rows

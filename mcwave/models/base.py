@@ -120,6 +120,20 @@ class Model:
         """Load channel k: stress on the top row, shape (L, B)."""
         state[0][k] = top
 
+    site_measure = 1.0        # what a site's G is multiplied by to sum to 1: stress per site (a pile: dx)
+
+    @property
+    def load_site(self):
+        """The site the point load sits on (its peaks are fitted either side of it)."""
+        return self.centre
+
+    osl_rays_name = "OSL closure"
+
+    def osl_rays(self):
+        """(right slope, left slope, right weight, left weight) of the two rays of a leaning
+        model's mean response (cells per layer; docs/physics.md sections 3.7, 7.10)."""
+        raise NotImplementedError
+
     def point_row(self, load):
         """The point load on the top row, shape (L,): F at the centre site, or a Gaussian of
         rms load.point_width sites (cut at 8 widths) normalised to total F."""

@@ -63,6 +63,7 @@ from .wave import draw_noise
 LIMITER_CODES = {name: code for code, name in enumerate(LIMITERS)}   # the codes of _limiter
 PAD = 3                     # empty cells the grid must keep beyond each side of the base
 MARGIN = 4                  # cells computed beyond the pile's reach at each step
+AXIS_CLEARANCE = 8          # cells a flank force's inward ray keeps from the axis at the deepest recorded depth
 CELL_COUNTER0 = 2**32       # site counter of the first noise cell right of the axis (cell q of a
                             # row with q0 cells left of the axis has counter CELL_COUNTER0 + q - q0,
                             # so the medium at a given x does not depend on the width)
@@ -231,6 +232,7 @@ class Medium(NamedTuple):
     limiter: int
     geometry: int       # 0: wedge, 1: cone (the state then holds |x| szz, |x| sxz)
     hoop: int           # the cone's hoop closure, its index in theory.pile.HOOPS
+    inject: int         # the layer at which the load row Q joins szz (a point force; -1: none)
 
 
 def cells_left(L, ell):
@@ -511,13 +513,14 @@ def _set_medium(C2, LP, LM, c0sq, mu, A):
 @njit(cache=True)
 def advance(state, rho, m, rid0, n_from, n_to):
     """Advance P = szz, S = sxz (K, L, B) and the surface loss (K, B) of state = (P, S, loss,
-    A, C2, LP, LM, W) from layer n_from to n_to; m: the Medium.
+    A, C2, LP, LM, W, Q) from layer n_from to n_to; m: the Medium. Q (K, L, B): each channel's
+    load row (a point force), added to P as layer m.inject begins.
 
     rho[k]: weight density of channel k. A, C2, LP, LM (2 cells_left(L, ell), B): 1 + v,
     c0^2 and the slopes of each noise cell, counted from the axis (cells of width L, i.e.
     one each side, when eps = 0); W (10, L, B): scratch. For a cone P, S hold |x| szz and
     |x| sxz (x the cell centre), see PileModel.stress."""
-    P, S, loss, A, C2, LP, LM, W = state
+    P, S, loss, A, C2, LP, LM, W, Q = state
     K, L, B = P.shape
     half = L // 2
     q0 = (half + m.ell - 1) // m.ell
@@ -528,6 +531,8 @@ def advance(state, rho, m, rid0, n_from, n_to):
         A[:, :] = 1.0
         _set_medium(C2, LP, LM, m.c0sq, m.mu, A)
     for n in range(n_from, n_to):
+        if n == m.inject:
+            P += Q
         if noisy and (n == n_from or (tau > 0 and n % tau == 0)):
             draw_noise(A, m.key, n // tau if tau > 0 else 0, rid0, eps, CELL_COUNTER0 - q0)
             _set_medium(C2, LP, LM, m.c0sq, m.mu, A)
@@ -564,9 +569,11 @@ class PileModel(Model):
         self.rho = scene.load.gravity
         ell, _ = self.noise_cells()
         self.cone = s.geometry == "cone"
+        self.site_measure = self.dx
+        self._place_point(scene.load)
         self.medium = Medium(self.medium_key, float(s.c), float(s.c0sq), float(s.mu), float(self.dx),
                              float(self.dz), float(s.noise), int(ell), int(s.tau), self.limiter,
-                             int(self.cone), HOOPS.index(s.hoop))
+                             int(self.cone), HOOPS.index(s.hoop), self.inject_layer)
         # |x| of the cell centres (the cone's weights), computed as the kernel does
         e = (np.arange(self.L + 1) - self.L // 2) * self.dx
         self.radius = np.abs(0.5 * (e[1:] + e[:-1]))
@@ -591,12 +598,59 @@ class PileModel(Model):
     def edges(self):
         return (np.arange(self.L + 1) - self.L // 2) * self.dx
 
+    def _place_point(self, load):
+        """Where the point force enters (docs/physics.md section 7.10): at the apex (layer 0, the
+        two cells beside the axis) or, on the flank (load.point_x = x0 != 0), in the cell holding
+        x0 at the first layer that has the cell wholly inside the pile."""
+        self.inject_layer = -1 if load.point == 0.0 else 0
+        self.point_site = self.centre
+        self.flank = load.point != 0.0 and load.point_x != 0.0
+        if not self.flank:
+            return
+        j = self.centre + int(math.floor(load.point_x / self.dx))
+        self.point_site = j
+        outer = (j - self.centre + 1 if j >= self.centre else self.centre - j) * self.dx
+        self.inject_layer = int(math.ceil(outer / (self.spec.c * self.dz) - 1e-9))
+
+    @property
+    def load_site(self):
+        return self.point_site
+
+    @property
+    def leaning(self):
+        return self.flank          # a flank force's two rays have slopes l+ and l- (an apex force's +-l+)
+
     def point_row(self, load):
-        """The point force F at the apex: szz = F / (2 dx) in the two cells beside the axis,
-        so that sum_i szz_i dx = F (docs/physics.md section 7.10)."""
+        """The point force F: szz = F / (2 dx) in the two cells beside the axis at the apex, or
+        F / dx in the flank cell; sum_i szz_i dx = F (docs/physics.md section 7.10)."""
         top = np.zeros(self.L)
-        top[self.centre - 1:self.centre + 1] = 0.5 * load.point / self.dx
+        if self.flank:
+            top[self.point_site] = load.point / self.dx
+        else:
+            top[self.centre - 1:self.centre + 1] = 0.5 * load.point / self.dx
         return top
+
+    def point_position(self):
+        """(x, z) where the point force acts: the cell centre and the layer it enters."""
+        x = (self.point_site - self.centre + 0.5) * self.dx if self.flank else 0.0
+        return x, self.inject_layer * self.dz
+
+    def axis_layer(self):
+        """The deepest layer at which a flank force's inward ray is still AXIS_CLEARANCE cells
+        from the axis, at the fastest slope the noise allows (c0^2 (1 + eps))."""
+        x, z = self.point_position()
+        # the inward ray has slope l- right of the axis and -l- left of it (the closure's -mu)
+        lm = characteristic_slopes_c0sq(self.spec.c0sq * (1.0 + self.spec.noise), self.spec.mu)[1]
+        return int(math.floor((z + (abs(x) - AXIS_CLEARANCE * self.dx) / -lm) / self.dz))
+
+    osl_rays_name = "OSL closure"
+
+    def osl_rays(self):
+        lp, lm = self.lp, self.lm
+        if self.point_position()[0] < 0:           # left of the axis the closure has -mu
+            lp, lm = -lm, -lp
+        scale = self.dz / self.dx
+        return lp * scale, lm * scale, -lm / (lp - lm), lp / (lp - lm)
 
     def pile_cells(self, n):
         """Sites [i0, i1) whose centres lie inside the pile, |x| < c z, at layer n."""
@@ -610,6 +664,8 @@ class PileModel(Model):
         if load.point != 0.0 and self.cone:
             raise SceneError("load.point: a point load on a cone is not built (only on a wedge's apex); "
                              "set load.point = 0 or geometry = \"wedge\"")
+        if self.flank:
+            self._check_flank()
         if load.point_width != 0.0:
             raise SceneError("load.point_width: a pile's point load sits at its apex, on the axis x = 0 "
                              "between two cells; set load.point_width = 0")
@@ -630,6 +686,27 @@ class PileModel(Model):
                 f"{2 * s.c * self.height / self.dx:.6g} sites (H = depth * dz = {self.height:.6g}) "
                 f"plus {PAD} empty cells each side: need width >= {need}")
 
+    def _check_flank(self):
+        x, z = self.point_position()
+        n0, depths = self.inject_layer, self.scene.observables.depths
+        where = f"the force at x = {x:.6g} (the cell holding load.point_x) enters at layer {n0} (z = {z:.6g})"
+        if self.cone:
+            return                                  # refused as a cone's point load
+        if n0 >= self.depth:
+            raise SceneError(f"load.point_x: {where}, below the pile's depth {self.depth}; put it higher on "
+                             f"the flank (|x| < c H = {self.spec.c * self.height:.6g})")
+        if depths[0] <= n0:
+            raise SceneError(f"observables.depths: {where}; record only deeper layers (the shallowest "
+                             f"recorded is {depths[0]})")
+        na = self.axis_layer()
+        if depths[-1] > na:
+            raise SceneError(f"observables.depths: {where}, and its inward ray comes within {AXIS_CLEARANCE} "
+                             f"cells of the axis at layer {na}, where it reflects and transmits (not estimated); "
+                             f"record depths <= {na}, or move the force out (load.point_x)")
+        if self.scene.observables.negative:
+            raise SceneError("observables.negative: counts the light cone of a force on the axis; remove it "
+                             "with load.point_x, or put the force at the apex (load.point_x = 0)")
+
     # ---- state and kernels
     def noise_cells(self):
         """(cell width, number of cells) of the medium, counted from the axis: one cell each
@@ -642,12 +719,16 @@ class PileModel(Model):
         _, nq = self.noise_cells()
         return (np.zeros((K, L, B)), np.zeros((K, L, B)), np.zeros((K, B)),
                 np.ones((nq, B)), np.empty((nq, B)), np.empty((nq, B)), np.empty((nq, B)),
-                np.zeros((10, L, B)))
+                np.zeros((10, L, B)), np.zeros((K, L, B)))
 
     reusable_state = False   # its state holds running sums and ones, not only fields and scratch
 
     def state_arrays(self, K):
-        return 2 * K + 10 + 4
+        return 3 * K + 10 + 4
+
+    def set_top(self, state, k, top):
+        # the load row waits in Q for its layer (0: the apex; a flank force enters below the surface)
+        state[8][k] = top
 
     def stress(self, state, n):
         """szz at the current layer, shape (K, L, B) (a cone's state holds |x| szz)."""
@@ -707,7 +788,15 @@ class PileModel(Model):
             self._moment_x = self.x() * (self.dz / self.dx)
         return weighted_site_sums(state[1][k], self._moment_x)
 
-    mean_ray_speed_name = "l+ of the closure (continuum)"
+    @property
+    def mean_ray_speed_name(self):
+        return ("c0 = sqrt(-l+ l-) of the closure (continuum)" if self.flank
+                else "l+ of the closure (continuum)")
+
+    def mean_ray_speed(self, a, b):
+        # an apex force's rays both have slope l+; a flank force's rays l+ and l- with the weights
+        # of the OSL closure, whose second moment grows by -l+ l- = c0^2
+        return math.sqrt(self.spec.c0sq) if self.flank else self.lp
 
     def mean_equals_baseline(self):
         # no exact statement for the scheme: its c_R and peaks tend to l+ as dx -> 0
@@ -719,17 +808,20 @@ class PileModel(Model):
         return 0.5 * self.c0_cells * self.spec.noise ** 2 / 3.0 * self.noise_cells()[0] if self.spec.noise else 0.0
 
     def ray_transient(self):
-        # four crossings of a noise cell by the apex ray (frozen cells; as theory.ray_transient)
+        # the layer after the force enters, plus four crossings of a noise cell by the ray
+        # (frozen cells; as theory.ray_transient)
         s = self.spec
-        return int(math.ceil(4.0 * s.ell / self.c0_cells)) if s.noise > 0 and s.tau == 0 else 0
+        t = max(self.inject_layer + 1, 0) if self.flank else 0
+        return t + (int(math.ceil(4.0 * s.ell / self.c0_cells)) if s.noise > 0 and s.tau == 0 else 0)
 
     def ray_speed_theory(self, a, b, se):
         s = self.spec
         if s.noise == 0.0 or s.tau != 0:      # no noise: the reference row is l+ already
             return []
-        lp = osl_homogenised_slopes(s.c0sq, s.mu, s.noise)[0]
+        lp, lm = osl_homogenised_slopes(s.c0sq, s.mu, s.noise)
         t = self.ray_transient()
-        return [("homogenised OSL, c0^2 / <(1+v)^-1> (as k -> 0)", lp / self.lp, False, a >= t,
+        c = math.sqrt(-lp * lm) if self.flank else lp
+        return [("homogenised OSL, c0^2 / <(1+v)^-1> (as k -> 0)", c / self.lp, False, a >= t,
                  "" if a >= t else f"the window starts before the transient, 4 ell / l+ = {t} layers")]
 
     def clean_spec(self):

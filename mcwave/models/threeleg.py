@@ -414,6 +414,13 @@ class ThreeLegModel(Model):
             out["rearranged"] = legs[1]
         return out
 
+    osl_rays_name = "OSL closure of the mean lattice"
+
+    def osl_rays(self):
+        from ..theory import threeleg_osl_rays
+
+        return threeleg_osl_rays(self.spec.p.mean, self.spec.mu)
+
     def horizontal_moment(self, state, k):
         # X = Fx / tan(psi); sum_i x_i X_i grows by sum_i (R_i + Lg_i) per layer: (1 - p_i) Ft_i
         # (+ mu X_i, which sums to 0 under a vertical load), or |X_i| for a grain the rule

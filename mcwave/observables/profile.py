@@ -402,8 +402,8 @@ class PileDiagnostics(Diagnostics):
     tally_dims = {"conservation": ("channel",), "surface_loss": ("channel",)}
 
     @property
-    def apex_load(self):
-        """Per channel, the point force at the apex it carries besides the weight."""
+    def point_load(self):
+        """Per channel, the point force it carries besides the weight (at the apex or on the flank)."""
         F = self.plan.scene.load.point
         return np.array([F if c in ("point", "perturbed") else 0.0 for c in self.channels])
 
@@ -419,7 +419,7 @@ class PileDiagnostics(Diagnostics):
 
     def accumulate(self, tally, di, n, batch):
         m = self.model
-        weight = m.weight(n * m.dz, self.plan.gravity[:, None]) + self.apex_load[:, None]
+        weight = m.weight(n * m.dz, self.plan.gravity[:, None]) + self.point_load[:, None]
         loss = m.surface_loss(batch.state)
         total = m.base_load(batch.state)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -445,7 +445,7 @@ class PileDiagnostics(Diagnostics):
              "surface_loss": Quantity(lost, "1", "largest weight removed at the free surfaces, "
                                       f"relative to {wt}, over realisations", dims=dc)}
         rows = [Row("conservation (E7): worst relative error", float(worst.max()),
-                    note=f"load + surface loss = {wt}{' (+ F at the apex)' if self.apex_load.any() else ''}; "
+                    note=f"load + surface loss = {wt}{' (+ the point force F)' if self.point_load.any() else ''}; "
                          "round-off ~1e-15"),
                 Row(f"surface loss / ({wt}): worst", float(lost.max()),
                     note="O(dx): the scheme's smearing past the free surfaces")]

@@ -176,9 +176,10 @@ class Response(Observable):
         this tally's mean; for models without rays, the centroid and width of the single
         peak."""
         m = self.model
-        fit = (lambda g: peaks.two_peaks(g, m.centre)) if m.has_rays else (lambda g: peaks.central_peak(g, m.centre))
+        c = m.load_site
+        fit = (lambda g: peaks.two_peaks(g, c)) if m.has_rays else (lambda g: peaks.central_peak(g, c))
         table = np.asarray([fit(g) for g in self._profiles(tally)]) * m.dx
-        table[:, :2 if m.has_rays else 1] += m.x()[m.centre]     # positions: from the site's to the load's
+        table[:, :2 if m.has_rays else 1] += m.x()[c]     # positions: from the load's site to x's origin
         return table
 
     def peak_speed(self, tally, use, table=None):
@@ -362,17 +363,16 @@ class Response(Observable):
         m = self.model
         table = self.peak_table(tally) if table is None else table
         z = np.asarray(self.depths, dtype=np.float64)[use] * m.dz
-        G = self._profiles(tally)
-        half = 0.5 * G[:, m.centre]
+        G = self._profiles(tally) * m.site_measure
+        c = m.load_site
+        half = 0.5 * G[:, c]
         return {"slopes": np.array([peaks.ray_speed(z, table[use, 0]), peaks.ray_speed(z, table[use, 1])]),
-                "weights": np.stack([G[:, m.centre + 1:].sum(axis=1) + half, G[:, :m.centre].sum(axis=1) + half])}
+                "weights": np.stack([G[:, c + 1:].sum(axis=1) + half, G[:, :c].sum(axis=1) + half])}
 
     def _store_leaning(self, val, err, n, q, rows, refused, use):
         """The two rays' slopes and weights beside the OSL closure of the mean lattice."""
-        from ..theory import threeleg_osl_rays
-
         m = self.model
-        lp, lm, wp, wm = threeleg_osl_rays(m.spec.p.mean, m.spec.mu)
+        lp, lm, wp, wm = m.osl_rays()
         s, s_err = (val["slopes"], err["slopes"]) if not refused else (np.full(2, np.nan),) * 2
         w, w_err = val["weights"], err["weights"]
         scale = m.dx / m.dz
@@ -382,7 +382,7 @@ class Response(Observable):
             q[f"weight_{side}"] = Quantity(w[j], "1", f"share of the load on the {side} of the load's site (the "
                                            "site itself counted half), per depth", w_err[j], n,
                                            "jackknife over groups", ("depth",))
-        closure = "reference: OSL closure of the mean lattice, l^2 - mu l - c0^2 = 0 (continuum)"
+        closure = f"reference: {m.osl_rays_name}, l^2 - mu l - c0^2 = 0 (continuum)"
         rows.append(Row("right ray slope", s[0], s_err[0], lp * scale, closure))
         rows.append(Row("left ray slope", s[1], s_err[1], lm * scale, closure))
         rows.append(Row(f"right ray weight n={self.depths[-1]}", w[0, -1], w_err[0, -1], wp,
@@ -420,7 +420,8 @@ class Response(Observable):
         out = [("c_R", 0, self.model.mean_ray_speed(*self.c_window) if exact and head else math.nan),
                ("peak_speed", 0, float(q["peak_speed_clean"].data) if exact else math.nan)]
         if "weight_right" in q:        # a leaning middle leg: the weight is linear in <G> (E6 exact)
-            G, c = q["G_clean"].data[-1], self.model.centre      # the baseline: the pure lattice at <p>
+            m = self.model          # the baseline: the pure lattice at <p>
+            G, c = q["G_clean"].data[-1] * m.site_measure, m.load_site
             w = float(G[c + 1:].sum() + 0.5 * G[c])
             out += [("ray_slope_right", 0, math.nan), ("ray_slope_left", 0, math.nan),
                     ("weight_right", -1, w if exact else math.nan)]
@@ -428,7 +429,7 @@ class Response(Observable):
         if used:                        # the deepest depth whose peaks were fitted
             i = list(self.depths).index(used[-1])
             # the baseline's own right peak: the two rays' widths differ when the middle leg leans
-            w_ref = peaks.two_peaks(q["G_clean"].data[i], self.model.centre)[2] * self.model.dx
+            w_ref = peaks.two_peaks(q["G_clean"].data[i], self.model.load_site)[2] * self.model.dx
             out.append(("width_right", i, float(w_ref) if exact else math.nan))
         return out
 

@@ -189,7 +189,7 @@ def _cone_step(P, S, loss, c, C2, m, side, w, wf, left, right, inner_edge, rho, 
 def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nsteps: int,
                 ntot: int, *, limiter: str | None = "mc", enforce_surface: bool = True,
                 z_end: float | None = None, c0sq_at=None, geometry: str = "wedge",
-                hoop: str = "uniaxial", top=None):
+                hoop: str = "uniaxial", top=None, top_layer: int = 0):
     """The depth march of ``solve_wedge`` on an explicit grid; returns ``(P, S, surface_loss)``.
 
     ``ntot`` (even) cells of width ``dx`` centred on the axis (``wedge_edges``), ``nsteps``
@@ -207,8 +207,8 @@ def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nst
     ``|x| sxz``, whose conservation law has the wedge's flux times ``|x|``, ``d_z (|x| U) +
     d_x (|x| A(x) U) = (rho |x| chi, sign(x) s_hh)``, marched by ``_cone_step`` (MUSCL-Hancock).
 
-    ``top``: the wedge's ``szz`` at the apex before the first step, shape ``(ntot,)`` (a point
-    force at the apex, docs/physics.md section 7.10; zero stress by default).
+    ``top``: ``szz`` added to the wedge as step ``top_layer`` begins, shape ``(ntot,)`` (a point
+    force at the apex, layer 0, or on the flank, docs/physics.md section 7.10; none by default).
     """
     edges = wedge_edges(ntot, dx)
     xc = 0.5 * (edges[1:] + edges[:-1])
@@ -238,8 +238,6 @@ def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nst
     else:
         B = np.shape(c0sq_at(0))[1]
     P = np.zeros((ntot, B))
-    if top is not None:
-        P += np.asarray(top, dtype=float)[:, None]
     S = np.zeros((ntot, B))
     surface_loss = np.zeros(B)
     zero_row = np.zeros((1, B))
@@ -248,6 +246,8 @@ def march_wedge(c: float, c0sq, mu: float, rho: float, dx: float, dz: float, nst
         P[:] += (rho * _pile_area(left, right, za, zb, c) / dx)[:, None]
 
     for n in range(nsteps):
+        if top is not None and n == top_layer:
+            P += np.asarray(top, dtype=float)[:, None]
         if c0sq_at is not None:
             c0sq_cells = np.asarray(c0sq_at(n), dtype=float)
             waves = waves_geometry(c0sq_cells)
