@@ -320,7 +320,7 @@ def test_bad_pile_models_name_the_key(model, key):
     ("width = 601\ndepth = 100", "gravity = 1.0", "profile = true", "lattice.width: 601 must be even"),
     ("width = 600\ndepth = 100", "gravity = 0.0", "profile = true", "observables.profile: needs the pile's weight"),
     ("width = 600\ndepth = 100", "gravity = 1.0\npoint = 1.0\npoint_width = 2.0", "response = true",
-     "load.point_width: a pile's point load sits at its apex"),
+     "load.point_width: a pile's point force is not spread"),
     ("width = 600\ndepth = 100", "gravity = 1.0\noverload = {dist = \"fixed\", value = 1.0}",
      "profile = true", "load.overload: a pile"),
     ("width = 600\ndepth = 100", "gravity = 1.0", "response = true", "observables.response: needs a point load"),

@@ -662,16 +662,16 @@ class PileModel(Model):
         s, scene = self.spec, self.scene
         load = scene.load
         if load.point != 0.0 and self.cone:
-            raise SceneError("load.point: a point load on a cone is not built (only on a wedge's apex); "
+            raise SceneError("load.point: a point load on a cone is not built (only on a wedge); "
                              "set load.point = 0 or geometry = \"wedge\"")
         if self.flank:
             self._check_flank()
         if load.point_width != 0.0:
-            raise SceneError("load.point_width: a pile's point load sits at its apex, on the axis x = 0 "
-                             "between two cells; set load.point_width = 0")
+            raise SceneError("load.point_width: a pile's point force is not spread: it sits in one cell (on the "
+                             "flank) or the two beside the axis (at the apex); set load.point_width = 0")
         if load.overload is not None:
             raise SceneError("load.overload: a pile carries its own weight (load.gravity = rho) and at most "
-                             "a point load at its apex (load.point); "
+                             "a point force (load.point); "
                              "remove load.overload")
         if not load.gravity > 0.0:
             raise SceneError("load.gravity: a pile needs its weight density rho > 0 (e.g. gravity = 1.0)")
