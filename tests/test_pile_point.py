@@ -255,3 +255,21 @@ def test_bad_flank_scenes_name_the_key(load, observables, key):
 def test_point_x_is_only_for_piles():
     with pytest.raises(SceneError, match="load.point_x: places a point force on a pile's flank"):
         parse_scene(scene_text('kind = "wave"', load="point = 1.0\npoint_x = 3.0"))
+
+
+def test_light_cone_of_the_apex_force_is_symmetric_and_its_levels_are_per_length(tmp_path):
+    """negative = true with an apex force counts the cells whose centres lie in |x| <= l+ z, as
+    many each side of the axis, and its -10% level is of F spread over the cone's length."""
+    s = point_scene(OSL_DIP, 60, tmp_path / "p.h5", depths=[30, 60], observables="response = true\nnegative = true",
+                    dx=0.5)
+    plan = Plan(s)
+    m, neg = plan.model, plan.observable("negative")
+    x = m.x()
+    for n in (1, 30, 60):
+        i0, i1 = m.light_cone(n)
+        assert m.centre - i0 == i1 - m.centre
+        inside = np.abs(x) <= m.lp * n * m.dz + 1e-12
+        assert np.flatnonzero(inside).tolist() == list(range(i0, i1))
+        assert neg.mean_stress("point", n) * (i1 - i0) * m.dx == pytest.approx(1.0, rel=1e-15)
+    q = response(s)["negative"].quantities
+    assert np.all(q["point_stress"].data == 0.0)        # no noise: the response is positive

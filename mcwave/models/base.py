@@ -61,6 +61,12 @@ class Model:
         return (self.c0_cells * depth + 4.0 * math.sqrt(self.diffusion_cells() * depth)
                 + 4.0 * self.scene.load.point_width + 2.0)
 
+    def light_cone(self, n):
+        """Sites [i0, i1) of the point load's light cone |x| <= c0 z at layer n (models without
+        rays: |x| <= n)."""
+        h = self.cone_halfwidth(n) if self.has_rays else n
+        return self.centre - h, self.centre + h + 1
+
     def cone_halfwidth(self, depth):
         """Half-width (sites) of the light cone |x| <= c0 z at `depth`."""
         return int(math.floor(self.c0_cells * depth + 1e-9))

@@ -652,6 +652,11 @@ class PileModel(Model):
         scale = self.dz / self.dx
         return lp * scale, lm * scale, -lm / (lp - lm), lp / (lp - lm)
 
+    def light_cone(self, n):
+        # the cells whose centres lie within |x| <= l+ z of the axis (the axis is a cell interface)
+        h = int(math.floor(self.c0_cells * n + 0.5 + 1e-9))
+        return self.centre - h, self.centre + h
+
     def pile_cells(self, n):
         """Sites [i0, i1) whose centres lie inside the pile, |x| < c z, at layer n."""
         h = self.spec.c * n * self.dz / self.dx - 0.5

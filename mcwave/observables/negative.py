@@ -78,8 +78,7 @@ class Negative(Observable):
         m = self.model
         if channel == "body":
             return 0, m.L     # point, perturbed: the light cone
-        h = m.cone_halfwidth(n) if m.has_rays else n
-        return m.centre - h, m.centre + h + 1
+        return m.light_cone(n)
 
     def mean_stress(self, channel, n):
         """The scale of the levels, fixed by the scene: the exact mean body stress (E2, E7), or
@@ -87,7 +86,7 @@ class Negative(Observable):
         if channel == "body":
             return self.model.mean_body_stress(n)
         i0, i1 = self.region(channel, n)
-        return abs(self.scene.load.point) / (i1 - i0)
+        return abs(self.scene.load.point) / ((i1 - i0) * self.model.site_measure)
 
     def accumulate(self, tally, di, n, batch):
         for c in self.channels:
