@@ -41,30 +41,34 @@ def response(scene):
     return {s.name: s for s in sections}
 
 
+def assert_kernel_equals_twin(s, m, B, rid0, bounds):
+    """The engine's point channel (no weight) advanced in the segments `bounds` and
+    reference/pile.py's march with the same load row at the model's injection layer and the
+    same medium: the same bits; and the force conserved per realisation (E7 with F = 1)."""
+    state = m.new_state(1, B)
+    m.set_top(state, 0, np.repeat(m.point_row(s.load)[:, None], B, axis=1))
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        m.advance(state, np.array([0.0]), rid0, a, b)
+    w = s.model
+    c0sq_at = None
+    if w.noise > 0:
+        def c0sq_at(step):
+            return w.c0sq * pm.noise_np(m.medium_key, step // w.tau if w.tau else 0, m.L, w.ell, rid0, B, w.noise)
+    Pn, Sn, _ = march_wedge(w.c, w.c0sq, w.mu, 0.0, m.dx, m.dz, bounds[-1], m.L, c0sq_at=c0sq_at,
+                            top=m.point_row(s.load), top_layer=m.inject_layer)
+    if c0sq_at is None:
+        Pn, Sn = np.repeat(Pn, B, axis=1), np.repeat(Sn, B, axis=1)
+    assert np.array_equal(state[0][0], Pn) and np.array_equal(state[1][0], Sn)
+    np.testing.assert_allclose(state[0][0].sum(axis=0) * m.dx + state[2][0], 1.0, rtol=0, atol=ROUNDOFF)
+
+
 @pytest.mark.parametrize("closure", [OSL_DIP, OSL_PEAK, BCC])
 @pytest.mark.parametrize("noise", ["", 'noise = {amplitude = 0.3, ell = 3, tau = 5}'])
 def test_kernel_equals_numpy_march_with_the_apex_force(closure, noise, tmp_path):
     """The engine's point channel (the force F / 2 dx in the two cells beside the axis, no
     weight) and reference/pile.py's march started from the same row: the same bits."""
     s = point_scene(closure + "\n" + noise, 40, tmp_path / "p.h5", courant=0.8)
-    m = Plan(s).model
-    B, rid0 = 3, 7
-    state = m.new_state(1, B)
-    m.set_top(state, 0, np.repeat(m.point_row(s.load)[:, None], B, axis=1))
-    for a, b in ((0, 11), (11, 40)):
-        m.advance(state, np.array([0.0]), rid0, a, b)
-    c0sq_at = None
-    if noise:
-        def c0sq_at(step):
-            return s.model.c0sq * pm.noise_np(m.medium_key, step // 5, m.L, 3, rid0, B, 0.3)
-    Pn, Sn, ln = march_wedge(s.model.c, s.model.c0sq, s.model.mu, 0.0, m.dx, m.dz, 40, m.L, c0sq_at=c0sq_at,
-                             top=m.point_row(s.load))
-    if not noise:
-        Pn, Sn = np.repeat(Pn, B, axis=1), np.repeat(Sn, B, axis=1)
-    assert np.array_equal(state[0][0], Pn) and np.array_equal(state[1][0], Sn)
-    # the apex force conserved per realisation (E7 with F)
-    total = state[0][0].sum(axis=0) * m.dx + state[2][0]
-    np.testing.assert_allclose(total, 1.0, rtol=0, atol=ROUNDOFF)
+    assert_kernel_equals_twin(s, Plan(s).model, 3, 7, (0, 11, 40))
 
 
 def test_point_row_puts_the_force_beside_the_axis(tmp_path):
@@ -184,21 +188,7 @@ def test_kernel_equals_numpy_march_with_a_flank_force(noise, x0, tmp_path):
     assert m.x()[j] - 0.5 * m.dx <= x0 < m.x()[j] + 0.5 * m.dx
     outer = abs(m.x()[j]) + 0.5 * m.dx
     assert outer <= s.model.c * n0 * m.dz + 1e-12 and outer > s.model.c * (n0 - 1) * m.dz
-    B, rid0 = 2, 3
-    state = m.new_state(1, B)
-    m.set_top(state, 0, np.repeat(m.point_row(s.load)[:, None], B, axis=1))
-    for a, b in ((0, n0), (n0, n0 + 1), (n0 + 1, 60)):
-        m.advance(state, np.array([0.0]), rid0, a, b)
-    c0sq_at = None
-    if noise:
-        def c0sq_at(step):
-            return s.model.c0sq * pm.noise_np(m.medium_key, step // 5, m.L, 3, rid0, B, 0.3)
-    Pn, Sn, ln = march_wedge(s.model.c, s.model.c0sq, s.model.mu, 0.0, m.dx, m.dz, 60, m.L, c0sq_at=c0sq_at,
-                             top=m.point_row(s.load), top_layer=n0)
-    if not noise:
-        Pn, Sn = np.repeat(Pn, B, axis=1), np.repeat(Sn, B, axis=1)
-    assert np.array_equal(state[0][0], Pn) and np.array_equal(state[1][0], Sn)
-    np.testing.assert_allclose(state[0][0].sum(axis=0) * m.dx + state[2][0], 1.0, rtol=0, atol=ROUNDOFF)
+    assert_kernel_equals_twin(s, m, 2, 3, (0, n0, n0 + 1, 60))
 
 
 @pytest.mark.parametrize("closure", [OSL_DIP, OSL_PEAK])

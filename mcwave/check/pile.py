@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .core import Row, _common_validity, _section, dims_table
+from .core import Row, _common_validity, _obs, _section, dims_table
 
 PILE_DIMS = dims_table({("xi",): "xi szz ife_active ife_passive"})
 LOAD_ROUNDOFF = 1e-12     # relative: the march's load identity holds to round-off
@@ -93,7 +93,6 @@ def _analyse_pile_point(runs, mode):
     homogenised closure, allowing the scheme's own error on the same grid and window (its
     baseline without noise against l+); the apex force conserved to round-off (E7)."""
     from ..theory.pile import characteristic_slopes_c0sq, osl_homogenised_slopes
-    from .core import _obs
 
     coarse, fine, frozen = runs["pile_point"], runs["pile_point_fine"], runs["pile_point_frozen"]
     s = coarse.plan.scene.model

@@ -396,16 +396,10 @@ class Profile(Observable):
 
 
 class PileDiagnostics(Diagnostics):
-    """E7 for a pile: sum_i szz_i dx + surface_loss = rho c z^2 (+ F, a point force at the apex)
-    per realisation, to round-off."""
+    """E7 for a pile: sum_i szz_i dx + surface_loss = rho c z^2 (+ F, a point force) per
+    realisation, to round-off."""
 
     tally_dims = {"conservation": ("channel",), "surface_loss": ("channel",)}
-
-    @property
-    def point_load(self):
-        """Per channel, the point force it carries besides the weight (at the apex or on the flank)."""
-        F = self.plan.scene.load.point
-        return np.array([F if c in ("point", "perturbed") else 0.0 for c in self.channels])
 
     def new_tally(self):
         t = {}
@@ -419,7 +413,8 @@ class PileDiagnostics(Diagnostics):
 
     def accumulate(self, tally, di, n, batch):
         m = self.model
-        weight = m.weight(n * m.dz, self.plan.gravity[:, None]) + self.point_load[:, None]
+        # the weight above z, plus what the channel's load row carries (a point force: Plan.top_row)
+        weight = m.weight(n * m.dz, self.plan.gravity[:, None]) + batch.top_sums * m.dx
         loss = m.surface_loss(batch.state)
         total = m.base_load(batch.state)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -440,12 +435,12 @@ class PileDiagnostics(Diagnostics):
         dc = ("depth", "channel")
         q = {**self.axes(),
              "conservation": Quantity(worst, "1", f"worst relative error of {wsum} + "
-                                      f"surface_loss = {wt} (+ the apex load F) over realisations (rows: depths, "
+                                      f"surface_loss = {wt} (+ the point force F) over realisations (rows: depths, "
                                       f"columns: channels {cols})", dims=dc),
              "surface_loss": Quantity(lost, "1", "largest weight removed at the free surfaces, "
                                       f"relative to {wt}, over realisations", dims=dc)}
         rows = [Row("conservation (E7): worst relative error", float(worst.max()),
-                    note=f"load + surface loss = {wt}{' (+ the point force F)' if self.point_load.any() else ''}; "
+                    note=f"load + surface loss = {wt}{' (+ the point force F)' if self.plan.scene.load.point else ''}; "
                          "round-off ~1e-15"),
                 Row(f"surface loss / ({wt}): worst", float(lost.max()),
                     note="O(dx): the scheme's smearing past the free surfaces")]
