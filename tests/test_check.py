@@ -356,13 +356,13 @@ def test_end_to_end_mean_field(tmp_path):
 
 def test_end_to_end_pile(tmp_path):
     """The pile check: the BCC wedge's load identity and plastic edge, the passive IFE solution's
-    exact identities (all agree), and BCC's distance below both IFE states as a measurement close to
+    base load by quadrature (all agree), and BCC's distance below both IFE states as a measurement close to
     the closed form's (the grid's kinks move it by at most a few cells' slope)."""
     code, out = _run_check(tmp_path, "pile", 1.0)
     rows = C.read_table(out)
-    assert code == 0 and len(rows) == 6
+    assert code == 0 and len(rows) == 4
     checks = [r for r in rows if r["role"] == "check"]
-    assert len(checks) == 5 and all(r["verdict"] == C.AGREES for r in checks), checks
+    assert len(checks) == 3 and all(r["verdict"] == C.AGREES for r in checks), checks
     (m,) = [r for r in rows if r["role"] == "measurement"]
     assert m["verdict"] == C.MEASURED and m["measured"] == pytest.approx(m["prediction"], abs=2e-3)
     with h5py.File(out) as f:

@@ -11,9 +11,9 @@ from mcwave.theory.pile_ife import (
     ife_passive_profile,
     ife_passive_similarity,
     ife_wing,
+    mohr_coulomb_stresses,
     passive_outer_bracket,
     passive_turning_point,
-    yield_residual,
 )
 from mcwave.theory.pile_numerics import ife_active_similarity, ife_sxx
 
@@ -49,14 +49,9 @@ def _pq_reference(phi, p0, s_end, branch):
 def test_passive_solution_is_at_failure_in_equilibrium_and_carries_the_weight(sim):
     n, sg, p, q, X = sim["n_inner"], sim["sigma"], sim["p"], sim["q"], sim["sxx"]
     assert sim["c"] == pytest.approx(C)
-    # base load rho c z^2: quadrature of the inner solution plus the wing's triangle, and the
-    # same from the traction on the plane (2 int_0^s p = s - (q - s p))
+    # base load rho c z^2: quadrature of the inner solution plus the wing's triangle
     assert sim["load"] == pytest.approx(C, rel=1e-10)
-    assert sim["load_from_traction"] == pytest.approx(C, rel=1e-10)
-    # Mohr-Coulomb saturated everywhere, with the yield map's yield function
-    assert yield_residual(sim, PHI) < 1e-12
-    # the traction on the matching plane is continuous; szz is not
-    assert sim["traction_mismatch"] < 1e-10
+    # the traction on the matching plane is continuous in the sampled stresses; szz is not
     s_m = sim["sigma_m"]
     tx = lambda i: X[i] - s_m * q[i]  # noqa: E731
     tz = lambda i: q[i] - s_m * p[i]  # noqa: E731
@@ -162,9 +157,18 @@ def test_passive_profile_is_rsf_scaled_and_symmetric(sim):
     assert szz[1] == pytest.approx(3.0 * sim["p0"])
     w = ife_wing(PHI)
     assert szz[3] == pytest.approx(1.5 * w["a"] * (C * 2.0 - 0.9))
-    assert yield_function(*ife_passive_profile(0.1, 1.0, PHI, 1.0),
-                          ife_sxx(*ife_passive_profile(0.1, 1.0, PHI, 1.0), PHI, "passive"),
-                          PHI) == pytest.approx(1.0)
+    inner = ife_passive_profile(0.1, 1.0, PHI, 1.0)
+    assert yield_function(*inner, ife_sxx(*inner, PHI, "passive"), PHI) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("deg", [20.0, 30.0, 40.0])
+def test_states_at_failure_have_yield_function_one(deg):
+    """mohr_coulomb_stresses, from which every IFE state is built, is at failure with the yield
+    map's yield function, at any mean stress and major axis."""
+    phi = math.radians(deg)
+    P, psi = np.array([0.3, 1.0, 2.5]), np.array([0.0, 0.7, math.pi / 2.0])
+    for p, q, g in zip(*mohr_coulomb_stresses(P[:, None], psi[None, :], phi)):
+        np.testing.assert_allclose(yield_function(p, q, g, phi), 1.0, rtol=1e-13)
 
 
 @pytest.mark.parametrize("deg", [20.0, 40.0])
@@ -172,7 +176,9 @@ def test_passive_solution_at_other_repose_angles(deg):
     phi = math.radians(deg)
     s = ife_passive_similarity(phi)
     assert s["load"] == pytest.approx(s["c"], rel=1e-10)
-    assert s["traction_mismatch"] < 1e-10 and yield_residual(s, phi) < 1e-12
+    n, m = s["n_inner"], s["sigma_m"]
+    for a, b in ((s["sxx"], s["q"]), (s["q"], s["p"])):      # tx = sxx - s sxz, tz = sxz - s szz
+        assert a[n - 1] - m * b[n - 1] == pytest.approx(a[n] - m * b[n], abs=1e-10)
     # at 40 degrees the inner region leaves the passive root continuously before the plane
     assert math.isnan(s["sigma_switch"]) == (deg < 30.0)
     assert ife_bounds(phi)["outside"]

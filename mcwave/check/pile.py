@@ -1,7 +1,7 @@
 """Checks of the sandpile: the BCC wedge at the slip plane against its exact statements (the base
 load, the plastic edge on the apex ray; docs/physics.md 7.4, 7.8), and the IFE limit states
-(7.9): the passive solution's own exact statements and where the simulated BCC profile lies
-outside the band between active and passive."""
+(7.9): the passive solution's base load and where the simulated BCC profile lies outside the
+band between active and passive; a point force on an OSL wedge (7.10)."""
 import math
 
 import numpy as np
@@ -18,7 +18,7 @@ def _scenes_pile(mode):
 
 
 def _analyse_pile(runs, mode):
-    from ..theory.pile_ife import ife_bounds, ife_passive_profile, ife_passive_similarity, yield_residual
+    from ..theory.pile_ife import ife_bounds, ife_passive_profile, ife_passive_similarity
     from ..theory.pile_numerics import ife_active_profile
 
     run = runs["pile_bcc"]
@@ -40,12 +40,10 @@ def _analyse_pile(runs, mode):
     phi = math.radians(float(a["phi_deg"]))
     sim = ife_passive_similarity(phi)
     ife = "7.9: the passive IFE solution"
-    rows += [Row("pile", "IFE passive: base load 2 int szz dx / (rho c z^2)", sim["load"] / sim["c"], 0.0, 1.0,
-                 f"{ife}, exact", se_theory=SOLVER_TOL),
-             Row("pile", "IFE passive: max |Y - 1| (Mohr-Coulomb everywhere)", yield_residual(sim, phi), 0.0, 0.0,
-                 f"{ife}, exact", se_theory=SOLVER_TOL),
-             Row("pile", "IFE passive: traction jump on the matching plane", sim["traction_mismatch"], 0.0, 0.0,
-                 f"{ife}, exact", se_theory=SOLVER_TOL)]
+    # (Y = 1 holds by construction and the solver refuses a traction jump above 1e-10: the base
+    # load, a quadrature of the solution, is the passive state's one independent exact row)
+    rows.append(Row("pile", "IFE passive: base load 2 int szz dx / (rho c z^2)", sim["load"] / sim["c"], 0.0, 1.0,
+                    f"{ife}, exact", se_theory=SOLVER_TOL))
     # the simulated BCC profile against the band between the IFE states, on x > 0
     xi = q["xi"].data[-1]
     szz = q["szz"].data[-1] / (float(a["rho"]) * z)

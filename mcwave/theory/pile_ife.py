@@ -36,12 +36,13 @@ import math
 import warnings
 
 import numpy as np
+from scipy.optimize import brentq
 
-from .pile import _check_phi, osl_profile, slip_plane_c0sq, yield_function
-from .pile_numerics import ife_active_profile, similarity_args
+from .pile import _check_phi, osl_profile, slip_plane_c0sq
+from .pile_numerics import ife_active_profile, ife_wing, similarity_args
 
 __all__ = ["mohr_coulomb_stresses", "ife_wing", "ife_passive_similarity", "ife_passive_profile",
-           "passive_turning_point", "passive_outer_bracket", "ife_bounds", "yield_residual"]
+           "passive_turning_point", "passive_outer_bracket", "ife_bounds"]
 
 
 def mohr_coulomb_stresses(P, psi, phi: float):
@@ -50,16 +51,6 @@ def mohr_coulomb_stresses(P, psi, phi: float):
     P, psi = np.asarray(P, dtype=float), np.asarray(psi, dtype=float)
     C, S = np.cos(2.0 * psi), np.sin(2.0 * psi)
     return P * (1.0 + s * C), P * s * S, P * (1.0 - s * C)
-
-
-def ife_wing(phi: float) -> dict:
-    """The surface (wing) state ``szz = rho a (c z - x)``, ``sxz = b szz``, ``sxx = c b szz``, as a
-    dict: ``a``, ``b``, ``psi`` (its major axis, ``pi/4 - phi/2``), ``c``."""
-    phi = _check_phi(phi)
-    t = math.tan(phi)
-    c = 1.0 / t
-    b = t / (1.0 + 2.0 * t * t)
-    return {"a": 1.0 / (c - b), "b": b, "psi": math.pi / 4.0 - phi / 2.0, "c": c}
 
 
 def _coefficients(phi, sig, P, psi):
@@ -106,12 +97,15 @@ def _shoot(phi, y0, rtol=1e-12):
                          method="DOP853", dense_output=True)
 
 
+def _tau_at(sol, sig, hi=None):
+    """The parameter ``tau`` at which the trajectory ``sol`` reaches ``s = sig`` (before turning;
+    ``hi``: an upper bracket, the end of the trajectory by default)."""
+    return brentq(lambda u: sol.sol(u)[0] - sig, sol.t[0], sol.t[-1] if hi is None else hi, xtol=1e-15, rtol=1e-14)
+
+
 def _at(sol, sig):
     """The state ``(s, Pi, psi)`` where the trajectory ``sol`` reaches ``s = sig`` (before turning)."""
-    from scipy.optimize import brentq
-
-    tau = brentq(lambda u: sol.sol(u)[0] - sig, sol.t[0], sol.t[-1], xtol=1e-15, rtol=1e-14)
-    return sol.sol(tau)
+    return sol.sol(_tau_at(sol, sig))
 
 
 def passive_turning_point(phi: float, Pi0: float) -> dict:
@@ -149,12 +143,11 @@ def ife_passive_similarity(phi: float, npts: int = 2001) -> dict:
     Returns a dict: ``sigma`` (``x/z``, 0..c; ``s_m`` appears twice, inner then outer value),
     ``p, q, sxx`` (``szz, sxz, sxx`` over ``rho z``), ``psi``, ``Pi0``, ``p0`` (the centre value
     ``szz(0)/(rho z)``), ``sigma_m``, ``p_in, p_out`` (``szz`` on both sides of the plane),
-    ``psi_in`` (the inner major axis at the plane: above ``pi/4 + phi/2``, the passive root),
-    ``traction_mismatch`` (max over both components), ``load`` (``2 int p ds``, must be ``c``),
+    ``load`` (``2 int p ds`` by quadrature, must be ``c``),
     ``sigma_switch`` (where the inner region passes continuously from the passive to the active
     root, ``psi = pi/4 + phi/2``, NaN if it stays passive up to the plane, as at 30 degrees),
-    ``sigma_turn`` (where the inner trajectory would meet the characteristic, beyond ``s_m``),
-    ``slopes`` (the characteristic slopes ``tan(psi -+ (pi/4 - phi/2))`` on each side).
+    ``sigma_turn`` (where the inner trajectory would meet the characteristic, beyond ``s_m``).
+    The traction conditions are solved to 1e-10 (else ValueError).
     """
     from scipy.optimize import fsolve
 
@@ -190,18 +183,16 @@ def ife_passive_similarity(phi: float, npts: int = 2001) -> dict:
         return [1e3, 1e3] if r is None else r
 
     (Pi0, sm), info, ier, msg = fsolve(F, [best[1], best[2]], full_output=True, xtol=1e-13)
-    res = F([Pi0, sm])
-    if ier != 1 or max(abs(v) for v in res) > 1e-10:
-        raise ValueError(f"no passive IFE matching plane found for phi = {phi!r} rad ({msg})")
     sol = shoot(Pi0)
+    res = mismatch(sol, float(sm))
+    if ier != 1 or res is None or max(abs(v) for v in res) > 1e-10:
+        raise ValueError(f"no passive IFE matching plane found for phi = {phi!r} rad ({msg})")
     sigma_turn = float(sol.y[0, -1])
     # the inner region sampled in s: invert s(tau), monotone before the turning point
-    from scipy.optimize import brentq
-
-    tau_m = brentq(lambda u: sol.sol(u)[0] - sm, sol.t[0], sol.t[-1], xtol=1e-15)
+    tau_m = _tau_at(sol, sm)
     n_in = max(3, int(round(npts * sm / c)))
     s_grid = np.linspace(0.0, sm, n_in)
-    taus = [0.0] + [brentq(lambda u, v=v: sol.sol(u)[0] - v, 0.0, tau_m, xtol=1e-15) for v in s_grid[1:-1]]
+    taus = [0.0] + [_tau_at(sol, v, tau_m) for v in s_grid[1:-1]]
     _, P_g, psi_g = sol.sol(np.array(taus + [tau_m]))
     p_i, q_i, g_i = mohr_coulomb_stresses(P_g, psi_g, phi)
     s_out = np.linspace(sm, c, max(3, int(npts) - n_in))
@@ -209,16 +200,14 @@ def ife_passive_similarity(phi: float, npts: int = 2001) -> dict:
     psi_o = np.full_like(s_out, w["psi"])
     p_o[-1] = q_o[-1] = g_o[-1] = 0.0
     # exact integral: inner by quadrature of the dense solution, outer the wing's triangle
-    load_in = 0.5 * (sm - (q_i[-1] - sm * p_i[-1]))     # 2 int_0^s p = s - (q - s p), section 7.9
     from scipy.integrate import quad
 
     def p_of(s):
-        u = brentq(lambda v: sol.sol(v)[0] - s, 0.0, tau_m, xtol=1e-15) if s > 0 else 0.0
+        u = _tau_at(sol, s, tau_m) if s > 0 else 0.0
         return float(mohr_coulomb_stresses(*sol.sol(u)[1:], phi)[0])
 
     load_quad = quad(p_of, 0.0, sm, epsabs=1e-12, epsrel=1e-11, limit=200)[0]
     load = 2.0 * (load_quad + 0.5 * w["a"] * (c - sm) ** 2)
-    mu = math.pi / 4.0 - phi / 2.0
     # the continuous switch of root inside the inner region, where psi = pi/4 + phi/2, if any
     psi_b = math.pi / 4.0 + phi / 2.0
     switch = math.nan
@@ -228,11 +217,7 @@ def ife_passive_similarity(phi: float, npts: int = 2001) -> dict:
            "q": np.concatenate([q_i, q_o]), "sxx": np.concatenate([g_i, g_o]),
            "psi": np.concatenate([psi_g, psi_o]), "Pi0": float(Pi0), "p0": float(p_i[0]),
            "sigma_m": float(sm), "p_in": float(p_i[-1]), "p_out": float(p_o[0]),
-           "psi_in": float(psi_g[-1]), "traction_mismatch": float(max(abs(v) for v in res)),
-           "load": float(load), "load_from_traction": float(2.0 * (load_in + 0.5 * w["a"] * (c - sm) ** 2)),
-           "sigma_turn": sigma_turn, "c": c, "n_inner": n_in,
-           "slopes": {"inner": (math.tan(psi_g[-1] - mu), math.tan(psi_g[-1] + mu)),
-                      "outer": (math.tan(w["psi"] - mu), math.tan(w["psi"] + mu))}}
+           "load": float(load), "sigma_turn": sigma_turn, "c": c, "n_inner": n_in}
     _PASSIVE_CACHE[key] = out
     return dict(out)
 
@@ -256,8 +241,6 @@ def _jump(phi, sig, P, psi):
     """The states at failure behind a stress discontinuity on the ray ``s = sig`` from ``(P, psi)``:
     the roots other than ``psi`` itself of traction continuity, as ``[(P', psi'), ...]`` with
     ``P' > 0``."""
-    from scipy.optimize import brentq
-
     s = math.sin(phi)
     tx, tz = _traction(sig, *mohr_coulomb_stresses(P, psi, phi))
 
@@ -323,12 +306,4 @@ def ife_bounds(phi: float, n: int = 4001, tol: float = 1e-6) -> dict:
     outside = [(float(xi[a]), float(xi[b - 1])) for a, b in zip(edges[::2], edges[1::2])]
     exc = np.where(below, lo - bcc, np.where(above, bcc - hi, 0.0))
     return {"xi": xi, "bcc": bcc, "active": act, "passive": pas, "below": below, "above": above,
-            "outside": outside, "max_excursion": float(exc.max()),
-            "xi_max_excursion": float(xi[int(np.argmax(exc))])}
-
-
-def yield_residual(sim: dict, phi: float) -> float:
-    """``max |Y - 1|`` over a similarity solution's sampled stresses (inside the pile)."""
-    inside = sim["p"] > 0.0
-    return float(np.max(np.abs(yield_function(sim["p"][inside], sim["q"][inside],
-                                              sim["sxx"][inside], phi) - 1.0)))
+            "outside": outside, "max_excursion": float(exc.max())}

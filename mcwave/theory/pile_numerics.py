@@ -251,6 +251,17 @@ def _sample(sol, n=40001):
 _IFE_CACHE: dict = {}
 
 
+def ife_wing(phi: float) -> dict:
+    """The surface (wing) state of the IFE wedge at the slip plane, ``szz = rho a (c z - x)``,
+    ``sxz = b szz``, ``sxx = c b szz``, as a dict: ``a``, ``b``, ``psi`` (its major axis,
+    ``pi/4 - phi/2``), ``c``."""
+    phi = _check_phi(phi)
+    t = math.tan(phi)
+    c = 1.0 / t
+    b = t / (1.0 + 2.0 * t * t)
+    return {"a": 1.0 / (c - b), "b": b, "psi": math.pi / 4.0 - phi / 2.0, "c": c}
+
+
 def ife_active_similarity(phi: float, npts: int = 2001) -> dict:
     """Active IFE (Mohr-Coulomb everywhere, ``-`` branch) wedge solution at the repose angle.
 
@@ -273,7 +284,6 @@ def ife_active_similarity(phi: float, npts: int = 2001) -> dict:
     if key in _IFE_CACHE:
         return dict(_IFE_CACHE[key])
     c = 1.0 / math.tan(phi)
-    t = math.tan(phi)
     hi = lo = None
     prev = None
     for p0 in np.arange(1.3, 0.2, -0.01):
@@ -320,9 +330,9 @@ def ife_active_similarity(phi: float, npts: int = 2001) -> dict:
     # exact integral of the (piecewise linear) sampled p, plus the linear tail
     keep = s_lo <= s_a
     load = 2.0 * (trapezoid(p_lo[keep], s_lo[keep]) + 0.5 * p_a * (c - s_a))
+    w = ife_wing(phi)
     out = {"sigma": sigma, "p": p, "q": q, "p0": 0.5 * (lo + hi), "load": float(load),
-           "sigma_matched": float(s_a), "c": c, "wing_ratio": t / (1.0 + 2.0 * t * t),
-           "wing_slope": t * (1.0 + 2.0 * t * t) / (1.0 + t * t)}
+           "sigma_matched": float(s_a), "c": c, "wing_ratio": w["b"], "wing_slope": w["a"]}
     _IFE_CACHE[key] = out
     return dict(out)
 
