@@ -107,17 +107,20 @@ def test_E6_and_the_rays_through_the_engine(tmp_path):
     assert float(q["ray_slope_left"].data) == pytest.approx(lm * tan_psi, abs=0.01)
 
 
-def test_no_lean_keeps_the_linear_kernels():
-    """mu = 0 (the default) is the old lattice: the same Medium, the fused kernels, the same
-    numbers as before the key existed."""
-    a = parse_scene(osl_text(0.0))
-    from mcwave.plan import prepare
+@pytest.mark.parametrize("mu", [0.0, 0.3])
+def test_model_state_at_a_large_batch_gives_the_pure_lattice(mu):
+    """Through the model's own state (new_state, whose scratch the leaning split needs three more
+    rows of) and a batch of 1024: fixed p gives the pure lattice of theory to round-off, with
+    and without a lean (mu = 0: the fused linear kernels)."""
+    from mcwave.models import model_for
 
-    m = prepare(a).model
-    assert m.medium.mu == 0.0 and not m.leaning and m.ray_slopes == pytest.approx((m.c0_cells, -m.c0_cells))
-    F0 = run_kernel(64, 3, 20, 0.0, 1.0, 0.0)
-    F1, X1 = np.zeros((1, 64, 3)), np.zeros((1, 64, 3))
-    F1[0, 32] = 1.0
-    threeleg.advance((F1, X1, np.full((64, 3), np.nan), np.full((5, 3), np.nan)), np.zeros(1),
-                     threeleg.Medium(rng.stream_key(3, rng.STREAM_MEDIUM), 0.0, 1.0), 0, 0, 20)
-    assert np.array_equal(F0, F1[0])
+    m = model_for(parse_scene(osl_text(mu, kind="fixed", p=0.5)))
+    assert m.leaning == (mu != 0.0)
+    B, n = 1024, 40
+    state = m.new_state(1, B)
+    top = np.zeros((m.L, B))
+    top[m.centre] = 1.0
+    m.set_top(state, 0, top)
+    m.advance(state, np.zeros(1), 0, 0, n)
+    ref = theory.threeleg_pure_response(0.5, n, m.L, 0.8, mu)
+    assert np.abs(state[0][0] - ref[:, None]).max() < 1e-15

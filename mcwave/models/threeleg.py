@@ -327,17 +327,9 @@ class ThreeLegModel(Model):
         return math.sqrt(1.0 - self.spec.p.mean)
 
     @property
-    def ray_slopes(self):
-        """(l+, l-) of the mean lattice in cells per layer: the OSL closure's rays (section
-        3.7), +-c0 when the middle leg does not lean."""
-        mu, c2 = self.spec.mu, 1.0 - self.spec.p.mean
-        d = math.sqrt(mu * mu + 4.0 * c2)
-        return 0.5 * (mu + d), 0.5 * (mu - d)
-
-    @property
     def max_slope(self):
         """The faster ray's |slope| in cells per layer (c0 when the middle leg does not lean)."""
-        return max(abs(x) for x in self.ray_slopes)
+        return max(abs(x) for x in self.osl_rays()[:2])
 
     @property
     def leaning(self):
@@ -402,7 +394,9 @@ class ThreeLegModel(Model):
         return max(self.p_hi, 0.05) / 2.0
 
     def new_state(self, K, B):
-        return skewed_arrays([(K, self.L, B), (K, self.L, B), (max(self.L, 5), B), (8 if self.rearranged else 5, B)])
+        # the rule's and the leaning split's path (_layer_middle) keeps three more rows of scratch
+        rows = 8 if self.rearranged or self.leaning else 5
+        return skewed_arrays([(K, self.L, B), (K, self.L, B), (max(self.L, 5), B), (rows, B)])
 
     def negative_fractions(self, state, rid0, n, k, i0, i1, cuts):
         # a diagonal leg carries (1 - <p>)/2 of its grain's stress on average
