@@ -37,7 +37,7 @@ import os
 
 import numpy as np
 
-from .cost import refined_text
+from .cost import SCHEME_ORDER, refined_text
 from .ensemble import RunOptions, collective
 from .errors import RunError
 from .observables.base import jackknife_groups
@@ -51,7 +51,6 @@ FORMAT, FORMAT_VERSION = "mcwave-mlmc", 1
 QUANTITY = "response.c_R"
 FIRST_LEVELS = 3          # the pilot starts with levels 0, 1, 2 (two differences: alpha measurable)
 MAX_LEVEL = 5
-SCHEME_ORDER = 2          # the leapfrog's order, assumed for alpha when the differences do not resolve it
 RESOLVED = 2.0            # a level mean is resolved when |m| > RESOLVED stderr
 
 
@@ -87,8 +86,9 @@ def check_options(scene, args):
     pilot = 16 * block if args.pilot is None else args.pilot
     if pilot < 4 * block:
         raise RunError(f"--pilot: needs at least 4 blocks ({4 * block} realisations) for a jackknife, got {pilot}")
-    if not 1 <= args.max_level <= 8:
-        raise RunError(f"--max-level: must be between 1 and 8, got {args.max_level}")
+    if not FIRST_LEVELS - 1 <= args.max_level <= 8:
+        raise RunError(f"--max-level: must be between {FIRST_LEVELS - 1} and 8 (the pilot measures levels 0 to "
+                       f"{FIRST_LEVELS - 1} before it decides), got {args.max_level}")
     if args.max_time is not None and not (0 < args.max_time < math.inf):
         raise RunError(f"--max-time: must be a positive number of seconds, got {args.max_time:g}")
     return target, _round_up(pilot, block)
@@ -172,15 +172,15 @@ def allocate(V, W, eps2):
     return np.ceil(lam * np.sqrt(V / W)).astype(np.int64)
 
 
-def combine(plans_by_level, groups_by_level):
-    """c_R from the telescoping sum of the levels' Y differences, with its error: per level
-    the jackknife of c_R with that level's groups deleted one at a time (the others at their
-    full value); the levels are independent, so the variances add."""
-    stats = [level_stats(p, g) for p, g in zip(plans_by_level, groups_by_level)]
+def combine(plans_by_level, groups_by_level, stats):
+    """(c_R, its error, Y = c_R^2) from the telescoping sum of the levels' Y differences
+    (`stats`: each level's level_stats): per level the jackknife of c_R with that level's
+    groups deleted one at a time (the others at their full value); the levels are independent,
+    so the variances add. The error is NaN when a replicate has Y <= 0."""
     means = [s[0] for s in stats]
     Y = sum(means)
     if not Y > 0:
-        return math.nan, math.nan, Y, stats
+        return math.nan, math.nan, Y
     var = 0.0
     for level, (plans, groups) in enumerate(zip(plans_by_level, groups_by_level)):
         rest = Y - means[level]
@@ -191,7 +191,7 @@ def combine(plans_by_level, groups_by_level):
             return np.array([math.sqrt(rest + d) if rest + d > 0 else math.nan])
 
         var += float(jackknife_groups(groups, est)[1][0]) ** 2
-    return math.sqrt(Y), math.sqrt(var), Y, stats
+    return math.sqrt(Y), math.sqrt(var), Y
 
 
 # ------------------------------------------------------------------ driver
@@ -316,8 +316,8 @@ def _report(scene, target, plans, pilots, extra, decision, runner, n_ranks):
     L = decision["L"]
     top = L if L is not None else len(plans) - 1
     groups = [level_groups([r] + ([extra[k]] if extra[k] is not None else [])) for k, r in enumerate(pilots)]
-    c, c_err, Y, _ = combine(plans[:top + 1], groups[:top + 1])
     stats = [level_stats(p, g) for p, g in zip(plans, groups)]     # every level run (pilot-only ones too)
+    c, c_err, Y = combine(plans[:top + 1], groups[:top + 1], stats[:top + 1])
     means, errs = [s[0] for s in stats], [s[1] for s in stats]
     bias_y, alpha, measured, bias_note = bias_estimate(means, errs, top)
     N = np.array([s[4] for s in stats])
@@ -338,11 +338,14 @@ def _report(scene, target, plans, pilots, extra, decision, runner, n_ranks):
     eps = decision["eps"]
     planned = decision.get("N") or []
     notes = []
-    if L is None:
+    if not Y > 0:
+        notes.append("REFUSED: c_R^2 <= 0 from the telescoping sum: no real ray speed")
+    elif L is None:
         notes.append(f"REFUSED: the bias criterion |m_L| / (2^alpha - 1) <= eps / sqrt 2 fails up to level {top} "
                      f"(--max-level {len(plans) - 1}): refine further or ask for less")
-    if L is not None and not math.isfinite(c):
-        notes.append("REFUSED: c_R^2 <= 0 from the telescoping sum: no real ray speed")
+    elif not math.isfinite(c_err):
+        notes.append("REFUSED: c_R^2 <= 0 in a jackknife replicate: its error is as large as c_R^2 itself; "
+                     "use more realisations (--pilot)")
     bias_c = bias_y / (2.0 * c) if math.isfinite(c) else math.nan
     var_y = (2.0 * c * c_err) ** 2          # the variance of Y the levels reached (before any refusal)
     if notes:

@@ -134,6 +134,7 @@ def test_bias_estimate():
     ("wave", ["--target", "response.c_R"], "--target"),
     ("wave", ["--target", "response.c_R=1e-3", "--pilot", "8"], "--pilot"),
     ("wave", ["--target", "response.c_R=1e-3", "--max-level", "0"], "--max-level"),
+    ("wave", ["--target", "response.c_R=1e-3", "--max-level", "1"], "--max-level: must be between 2 and 8"),
 ])
 def test_bad_input_is_one_line_before_any_file(scene, args, expect, tmp_path, monkeypatch, capsys):
     from mcwave import cli
@@ -146,3 +147,16 @@ def test_bad_input_is_one_line_before_any_file(scene, args, expect, tmp_path, mo
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and err.startswith("mcwave: error: ") and expect in err, err
     assert sorted(os.listdir(tmp_path)) == ["s.toml"]
+
+
+def test_unreachable_accuracy_is_refused_with_nan_and_a_note(tmp_path):
+    """A target the bias criterion cannot meet by --max-level: c_R and its error are NaN in the
+    file and the note says why (no number that could be confidently wrong)."""
+    (tmp_path / "w.toml").write_text(WAVE)
+    args = ["--target", "response.c_R=1e-9", "--pilot", "64", "--max-level", "2"]
+    r = mcwave(["mlmc", "w.toml", "--output", "m.h5"] + args, cwd=tmp_path, timeout=300)
+    assert r.returncode == 0, r.stderr
+    with h5py.File(tmp_path / "m.h5") as f:
+        a = f["multilevel"].attrs
+        assert math.isnan(a["c_R"]) and math.isnan(a["c_R_stderr"])
+        assert a["c_R_note"].startswith("REFUSED: the bias criterion"), a["c_R_note"]
