@@ -212,9 +212,10 @@ def plot_bounds(out, phi_deg, profiles=()):
         rz = p["attrs"]["rho"] * float(p["z"])
         inside = np.abs(p["xi"]) <= 1.0
         pick = slice(None, None, max(1, int(np.count_nonzero(inside) / 60)))
-        axes[0].plot(p["xi"][inside][pick], p["szz"][inside][pick] / rz, MARKERS[k], ms=3.5, mfc="none",
+        marker = MARKERS[k % len(MARKERS)]
+        axes[0].plot(p["xi"][inside][pick], p["szz"][inside][pick] / rz, marker, ms=3.5, mfc="none",
                      color="C0", label=f"mcwave: {label_of(p)}")
-        axes[1].plot(p["xi"][inside][pick], p["sxz"][inside][pick] / rz, MARKERS[k], ms=3.5, mfc="none",
+        axes[1].plot(p["xi"][inside][pick], p["sxz"][inside][pick] / rz, marker, ms=3.5, mfc="none",
                      color="C0")
     axes[0].set_ylabel("szz / (rho z)")
     axes[1].set_ylabel("sxz / (rho z)")
@@ -244,6 +245,13 @@ def main(argv=None):
         phi = args.phi if args.phi is not None else (float(profiles[0]["attrs"]["phi_deg"]) if profiles else 30.0)
         if not 0.0 < phi < 90.0:
             ap.error(f"--phi must be in (0, 90) degrees, got {phi!r}")
+        for path, p in zip(args.files, profiles):      # the curves are BCC at the slip plane, on a wedge, at phi
+            a = p["attrs"]
+            if (str(a["closure"]) != "bcc" or is_cone(p) or abs(float(a["phi_deg"]) - phi) > 1e-9
+                    or abs(float(a["c0sq"]) - slip_plane_c0sq(math.radians(phi))) > 1e-12):
+                ap.error(f"{path}: --bounds draws BCC at the slip plane on a wedge at phi = {phi:g} degrees; "
+                         f"this file is {label_of(p)} (phi = {float(a['phi_deg']):.6g}, "
+                         f"{'cone' if is_cone(p) else 'wedge'})")
         out = args.out or (os.path.splitext(args.files[0])[0] + "_bounds.png" if args.files else "ife_bounds.png")
         os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
         print(plot_bounds(out, phi, profiles))

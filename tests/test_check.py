@@ -368,3 +368,14 @@ def test_end_to_end_pile(tmp_path):
     with h5py.File(out) as f:
         d = f["checks/pile"]
         assert d["szz"].shape == d["ife_passive"].shape == d["xi"].shape
+
+
+def test_end_to_end_pile_point_and_its_figure(tmp_path):
+    """The point-force check: every row that counts agrees (the apex rays' extrapolated c_R, E7
+    with the force, the homogenised c_R, the flank force's exact split and its c_R), and `mcwave
+    plot` draws its figure."""
+    code, out = _run_check(tmp_path, "pile_point", 1 / 4)
+    rows = C.read_table(out)
+    checks = [r for r in rows if r["role"] == "check"]
+    assert code == 0 and len(checks) == 6 and all(r["verdict"] == C.AGREES for r in checks), checks
+    assert any(p.endswith("-pile_point.png") for p in _plots(out, tmp_path))

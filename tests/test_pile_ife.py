@@ -203,3 +203,17 @@ def test_plot_script_draws_the_bounds_and_refuses_a_bad_angle(tmp_path):
     r = subprocess.run([sys.executable, script, "--bounds", "--phi", "95", "-o", str(tmp_path / "x.png")],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode != 0 and "--phi" in r.stderr and not (tmp_path / "x.png").exists()
+    # a file that is not BCC at the slip plane at that angle is refused, not drawn under the curves
+    from conftest import run_in_process, scene_text
+
+    from mcwave.scene import parse_scene
+
+    osl = tmp_path / "osl.h5"
+    run_in_process(parse_scene(scene_text('kind = "pile"\nphi = 30.0\nclosure = "osl"\nmu = -0.5\nslip_plane = true',
+                                          lattice="width = 120\ndepth = 40", load="gravity = 1.0",
+                                          observables="profile = true", ensemble="realisations = 1",
+                                          output=str(osl))))
+    r = subprocess.run([sys.executable, script, "--bounds", str(osl), "-o", str(tmp_path / "y.png")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "--bounds draws BCC at the slip plane" in r.stderr, r.stderr
+    assert not (tmp_path / "y.png").exists()

@@ -569,9 +569,9 @@ def _limit_law_row(run, q_M, ok, why):
     obs = _obs(run.plan, "histogram")
 
     def est(t):
-        loc = obs.local_exponents(t)
-        r_hi, r_lo = 2 * loc[-1] - loc[-2], 2 * loc[-2] - loc[-3]
-        return {"R": r_hi, "residual": (r_lo - r_hi) / 3.0}
+        # depths n/4, n/2, n in 1/n: the same arithmetic as j, 4j, 16j in j^-1/2
+        R, residual = tails.richardson(*obs.local_exponents(t)[-3:])
+        return {"R": R, "residual": residual}
 
     val, err = jackknife(run.result, "histogram", est)
     pred = limit_law_local_exponents(obs, q_M)

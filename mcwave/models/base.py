@@ -181,6 +181,8 @@ class Model:
         load = self.scene.load
         return (load.overload.mean if load.overload is not None else 0.0) + n * load.gravity
 
+    exact_v2_name = ""        # where exact_v2 comes from, for the labels
+
     def exact_v2(self, depths):
         """<v^2> (v = w/<w>, under gravity) at each depth where theory knows it exactly, or None."""
         return None

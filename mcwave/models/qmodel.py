@@ -267,10 +267,6 @@ class QModel(Model):
 
     SPATIAL = ("response", "correlation")    # observables that need positions, which a tree has not
 
-    def check_observables(self):
-        self._check_mean_field()
-        super().check_observables()
-
     def _check_mean_field(self):
         """Refuse what needs positions on the mean-field tree: the spatial observables, a point load."""
         if not self.mean_field:
@@ -316,6 +312,11 @@ class QModel(Model):
         q = self.spec.q
         return dataclasses.replace(self.spec, q=Dist("fixed", q.mean, q.mean)) if q.random else self.spec
 
+    @property
+    def exact_v2_name(self):
+        return ("the mean-field tree's exact recursion (theory.mean_field_v2)" if self.mean_field
+                else "the exact two-point recursion (theory.qmodel_two_point)")
+
     def exact_v2(self, depths):
         """<v^2> from the exact two-point recursion (derived for <q+> = 1/2, i.i.d. q+ of any
         distribution, which enters through its variance alone, and an i.i.d. overload;
@@ -324,14 +325,12 @@ class QModel(Model):
         from ..theory import mean_field_v2, qmodel_two_point
 
         q, load = self.spec.q, self.scene.load
+        m0 = load.overload.mean if load.overload is not None else 0.0
+        s2 = load.overload.variance if load.overload is not None else 0.0
         if self.mean_field:
-            m0 = load.overload.mean if load.overload is not None else 0.0
-            s2 = load.overload.variance if load.overload is not None else 0.0
             return mean_field_v2(depths, self.L, q.mean, q.variance, load.gravity, m0, s2)
         if abs(q.mean - 0.5) > 1e-12 or not depths or depths[-1] < 1:
             return None
-        m0 = load.overload.mean if load.overload is not None else 0.0
-        s2 = load.overload.variance if load.overload is not None else 0.0
         initial = np.full(self.L, m0 * m0)
         initial[0] += s2
         W = qmodel_two_point(depths[-1], self.L, q.variance, w_g=load.gravity, initial=initial, mean0=m0)

@@ -215,11 +215,10 @@ class Histogram(Observable):
             rows.append(Row(f"beta extrapolated from n={j}, {4 * j}, {16 * j}", b_inf, b_inf_err,
                             note=b_note[len("REFUSED: "):] if b_note else f"residual {b_res:+.2g} from n={j}"))
         if v2_exact is not None:
-            q["v2_exact"] = Quantity(np.asarray(v2_exact), "1", "<v^2> of the exact two-point recursion "
-                                     "(theory.qmodel_two_point)", dims=d)
+            q["v2_exact"] = Quantity(np.asarray(v2_exact), "1", f"<v^2> of {self.model.exact_v2_name}", dims=d)
         rows.append(Row(f"<v^2> n={self.depths[-1]}", v2[-1, 0], v2_err[-1, 0],
                         math.nan if v2_exact is None else float(v2_exact[-1]),
-                        "reference: exact two-point recursion" if v2_exact is not None else "",
+                        f"reference: {self.model.exact_v2_name}" if v2_exact is not None else "",
                         v2_exact is not None))
         return self.section(q, attrs, rows)
 
