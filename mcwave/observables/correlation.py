@@ -190,7 +190,8 @@ class Correlation(Observable):
     def side_table(self, total, blocks, name):
         """The jackknifed side_peaks of `name`, with the depths whose side peak is resolved
         and the reasons of those where it is not; a resolved depth whose width has no finite
-        error (the fit fails in a replicate) is refused too."""
+        error (the fit fails in a replicate) is refused too. The side peak's position and
+        height are NaN where it is not resolved (C(0), column 2, stays)."""
         use, why = self.resolved(total, name)
         table, table_err = jackknife_groups(blocks, lambda t: self.side_peaks(t, name, use))
         if len(blocks) >= 2:
@@ -198,6 +199,7 @@ class Correlation(Observable):
                 use[di] = False
                 why[di] = "the fit fails in a jackknife replicate (the peak is not stable)"
                 table[di, 3] = table_err[di, 3] = math.nan
+        table[~use, :2], table_err[~use, :2] = math.nan, math.nan
         return table, table_err, use, why
 
     def _finalize_fluct(self, total, blocks, q, attrs, rows):
@@ -222,8 +224,9 @@ class Correlation(Observable):
                           err, n, "standard error over realisations", ("depth", "D"), "stress^2"),
             "central_height": Quantity(table[:, 2], "1", "C(0)", table_err[:, 2], n, jk, d, "stress^2"),
             "side_position": Quantity(table[:, 0], "1", "position of the highest peak at D > 0 "
-                                      "outside the central region", table_err[:, 0], n, jk, d, "length"),
-            "side_height": Quantity(table[:, 1], "1", "C at the side-peak position",
+                                      "outside the central region (NaN where not resolved)", table_err[:, 0], n,
+                                      jk, d, "length"),
+            "side_height": Quantity(table[:, 1], "1", "C at the side-peak position (NaN where not resolved)",
                                     table_err[:, 1], n, jk, d, "stress^2"),
             "side_max_z": Quantity(np.array(side_z), "1", "largest C/stderr in the side region "
                                    "(a side peak stands out when this is large)", dims=d),
@@ -235,7 +238,7 @@ class Correlation(Observable):
                         note=f"overload variance {o.variance:g}"))
         if m.has_rays:
             rows.append(Row(f"side peak D n={self.depths[-1]}", table[-1, 0], table_err[-1, 0],
-                            2 * m.c0 * z[-1], "reference: 2 c0 z"))
+                            2 * m.c0 * z[-1], "reference: 2 c0 z" if use[-1] else "REFUSED: " + why[-1]))
         rows.append(Row(f"side region max C/stderr n={self.depths[-1]}", side_z[-1],
                         note="no side peak expected" if not m.has_rays else ""))
         attrs.update({"channel": "fluct", "part": "zero-mean part of the overload (mean load not run)",
@@ -245,7 +248,6 @@ class Correlation(Observable):
         m = self.model
         n, mean, err = self.moments(total, "C_total")
         table, table_err, use, why = self.side_table(total, blocks, "C_total")
-        table[~use, :2], table_err[~use, :2] = math.nan, math.nan      # refused where not resolved
         d, jk = ("depth",), "jackknife over groups"
         q.setdefault("D", Quantity((np.arange(m.L) - m.centre) * m.dx, "1", "separation D", dims=("D",),
                                    scene_units="length"))
