@@ -127,11 +127,10 @@ def paired(paths, quantity, index=-1):
     if len(paths) < 2 or len(set(ens)) != 1:
         raise RunError(f"mcwave.paired: needs two or more files of the same ensemble (seed, realisations, block, "
                        f"groups), got {len(paths)} with {sorted(set(ens))}")
-    results = [type("Result", (), {"state": st}) for st in states]
-    try:
-        return paired_differences(plans, results, (obs, name, index))
-    except KeyError:
-        raise RunError(f"mcwave.paired: {quantity!r}: no such observable.dataset in these files") from None
+    plan = plans[0]
+    if not any(o.name == obs for o in plan.observables) or name not in plan.observable(obs).estimates:
+        raise RunError(f"mcwave.paired: {quantity!r}: no such observable.dataset in these files")
+    return paired_differences(plans, states, (obs, name, index))
 
 
 # ------------------------------------------------------------------ scenes

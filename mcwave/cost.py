@@ -150,10 +150,10 @@ def refined_text(scene, f, realisations, output, seed=None, header=None):
     return tomlw.derive(d, changes, header=header)
 
 
-def paired_differences(plans, results, q):
+def paired_differences(plans, states, q):
     """Q(f) and Q(f) - Q(2f) with jackknife errors over the groups the grids share (the
-    grids run the same ensemble, so group g holds the same realisation ids on each)."""
-    states = [r.state for r in results]
+    grids run the same ensemble, so group g holds the same realisation ids on each); `states`:
+    each grid's ensemble state (Result.state, or a file's store.read_groups)."""
     ids = [g for g in range(states[0].ensemble.groups)
            if all(st.ensemble.groups == states[0].ensemble.groups and st.counts[g] == states[0].counts[g] > 0
                   for st in states)]
@@ -168,7 +168,7 @@ def paired_differences(plans, results, q):
         return np.array(vals + [a - b for a, b in zip(vals[:-1], vals[1:])])
 
     joined = [{level: st.tallies[g][obs] for level, st in enumerate(states)} for g in ids]
-    return jackknife_groups(joined, lambda merged: estimator([merged[level] for level in range(len(results))]))
+    return jackknife_groups(joined, lambda merged: estimator([merged[level] for level in range(len(states))]))
 
 
 SCHEME_ORDER = 2   # the leapfrog's formal order, assumed when only two grids were run
@@ -257,7 +257,7 @@ def _discretisation(runs, levels, quantities):
     for q in quantities:
         if q[0] != "response":
             continue
-        est, err = paired_differences(plans, results, q)
+        est, err = paired_differences(plans, [r.state for r in results], q)
         k = len(levels)
         values, diffs, diff_err = list(est[:k]), list(est[k:]), list(err[k:])
         out["quantities"][label(q)] = {"values": values, "stderr": list(err[:k]), "diffs": diffs,
