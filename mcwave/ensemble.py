@@ -287,7 +287,9 @@ class _Root:
         self.comm.send(msg, dest=rank, tag=CONTROL)      # small: never waits for the receiver
 
     def stop(self, words, why):
-        if self.stop_reason is None:
+        # a met target ends the run whatever asked it to stop first: the judged prefix is
+        # the finished result, and a resume would have nothing left to do
+        if self.stop_reason is None or why is StopReason.TARGET:
             self.stop_reason = (words, why)
 
     def _loop(self):

@@ -133,6 +133,32 @@ def test_stop_rule_stops_at_block_boundary(tmp_path):
     assert res.timings["realisations"] == 48
 
 
+def test_target_met_as_the_time_runs_out_is_a_finished_run(tmp_path, monkeypatch):
+    """--max-time fires in the same pass as the judged prefix meets the target: the run
+    ends on the target (a finished file, exit 0), not as a stop to resume."""
+    import types
+
+    import mcwave.ensemble as ensemble
+    from mcwave.ensemble import StopReason
+
+    s = threeleg_scene(tmp_path, "race", batch=24)
+    plan = Plan(s)
+    now = [0.0]
+    monkeypatch.setattr(ensemble, "time", types.SimpleNamespace(perf_counter=lambda: now[0], sleep=lambda _: None))
+
+    def block_then_time_up(block_id):
+        if block_id == 1:
+            now[0] = 1e9                   # the clock runs out with the second block
+        return Plan.compute_block(plan, block_id)
+
+    monkeypatch.setattr(plan, "compute_block", block_then_time_up)
+    rule = FirstPrefix(2)
+    res = run_ensemble(plan, MPI.COMM_WORLD, RunOptions(stop_rule=rule, max_time=10.0))
+    assert rule.seen == [(2, [1, 1, 0, 0, 0])]
+    assert res.stop is StopReason.TARGET and res.stop_reason == "target accuracy reached after 2 blocks"
+    assert res.state.counts.tolist() == [1, 1, 0, 0, 0]
+
+
 def test_groups_cut_the_blocks_round_robin():
     """Block b is in group b mod G; a group's blocks come in id order; any prefix of the
     blocks is a state with prefix_counts; realisations count the short last block once."""

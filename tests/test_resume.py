@@ -279,18 +279,20 @@ def test_ten_billion_realisations_in_small_blocks_start_and_stay_small(tmp_path)
 
 
 def test_target_run_stopped_and_resumed_stops_on_the_same_prefix(tmp_path):
-    """A target run is judged on fixed prefixes of blocks; a --max-time stop in between
-    and a resume on another number of ranks judge the same prefixes: the same file."""
+    """A target run is judged on fixed prefixes of blocks; a stop in between (a SIGTERM as
+    block 30 starts, before the prefix the straight run stops on: not a race against the
+    clock) and a resume on another number of ranks judge the same prefixes: the same file."""
     files = []
-    for name, n, first in (("straight", 2, None), ("stopped", 2, "0.4")):
+    for name, n, fault in (("straight", 2, None), ("stopped", 2, "signal:30")):
         d = tmp_path / name
         d.mkdir()
         (d / "scene.toml").write_text(TARGET_SCENE)
         args = ["run", "--quiet", "--target", "response.c_R=6e-5", "scene.toml"]
-        if first:
-            r = mcwave(args[:1] + ["--max-time", first] + args[1:], cwd=d, np_=n)
+        if fault:
+            r = mcwave(args, cwd=d, np_=n, env=dict(os.environ, MCWAVE_INJECT_FAULT=fault))
             assert r.returncode == 3, r.stderr
-            assert status(d / "out.h5")[0] == "partial"
+            st, done = status(d / "out.h5")
+            assert st == "partial" and 0 < done < status(files[0])[1]
             r = mcwave(args[:1] + ["--resume"] + args[1:], cwd=d, np_=3)
         else:
             r = mcwave(args, cwd=d, np_=n)
