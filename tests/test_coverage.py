@@ -42,6 +42,44 @@ def test_quantities_without_error_are_untested():
     assert coverage.summarise(v, e)["verdict"] == coverage.UNTESTED
 
 
+def test_pooled_coverage_is_the_rms_ratio_over_the_elements_that_vary():
+    rng = np.random.default_rng(3)
+    S, m = 64, 50
+    true = np.linspace(0.5, 2.0, m)
+    v = 1.0 + true * rng.standard_normal((S, m))
+    e = np.tile(true, (S, 1))
+    r = coverage.summarise_pooled(v, e)
+    assert r["verdict"] == coverage.PASS and r["elements"] == m and abs(r["ratio"] - 1) < 0.05
+    assert coverage.summarise_pooled(v, 0.5 * e)["verdict"] == coverage.FAIL          # errors half the scatter
+    # an element zero in one seed (an empty bin: the one-count floor) stays out of the pool,
+    # as do constant elements and elements without an error
+    v[5, 0], v[:, 1], e[:, 2] = 0.0, 1.0, np.nan
+    r = coverage.summarise_pooled(v, e)
+    assert r["elements"] == m - 3 and "47 of 50" in r["reason"]
+    assert coverage.summarise_pooled(np.zeros((8, 3)), np.ones((8, 3)))["verdict"] == coverage.UNTESTED
+
+
+def test_dominated_flags_elements_whose_variance_one_group_holds():
+    """stats.dominated: one realisation far out in one group (a heavy tail) is flagged;
+    Gaussian scatter over 64 groups is not; the groups' parts add up to the whole."""
+    from mcwave.stats import Moments, dominated, merge_all
+
+    rng = np.random.default_rng(4)
+    x = rng.standard_normal((3, 64 * 32))
+    x[1, 100] = 1e3                       # element 1: one huge realisation in group 3
+    x[2] = np.exp(4.0 * rng.standard_normal(x.shape[1]))      # element 2: lognormal, sigma 4
+    groups = []
+    for g in range(64):
+        t = Moments.empty(3)
+        t.add(x[:, g * 32:(g + 1) * 32])
+        groups.append(t)
+    flags = dominated(groups)
+    assert flags.tolist() == [False, True, True]
+    whole = merge_all(groups)
+    assert whole.m2[0] == pytest.approx(((x[0] - x[0].mean()) ** 2).sum(), rel=1e-12)
+    assert not dominated(groups[:1]).any()      # one group: nothing to compare
+
+
 def test_every_model_has_a_coverage_scene():
     kinds = {coverage.coverage_scene(n, 1).kind for n in coverage.scene_names()}
     assert kinds == {"threeleg", "qmodel", "wave", "pile"}
@@ -65,10 +103,20 @@ def test_small_coverage_run_end_to_end(tmp_path):
         assert g.attrs["ratio"] == pytest.approx(v.std(ddof=1) / e.mean())
         assert g.attrs["exact"] == 1.0
         assert "response.c_R" in f["wave_white"] and "correlation.central_height" in f["qmodel_correlation"]
-        ratios = [d.attrs["ratio"] for scene in f.values() for d in scene.values() if isinstance(d, h5py.Group)]
-    # mcwave plot draws each estimate's ratio, in the file's order
-    (name, _, data), = plot.figures(str(tmp_path / "cov.h5"))
-    assert name == "coverage" and list(data["ratio"][0]) == ratios
+        # every other quoted error: the response G(x) pooled over the sites it reaches in every seed
+        g = f["wave_white"]["response.G[*]"]
+        v, e = g["values"][()], g["stderr"][()]
+        pool = (e > 0).all(axis=0) & (v != 0).all(axis=0)
+        assert v.shape == (4, 3 * 512) and g.attrs["elements"] == pool.sum() > 100
+        r = v[:, pool].std(axis=0, ddof=1) / e[:, pool].mean(axis=0)
+        assert g.attrs["ratio"] == pytest.approx(np.sqrt(np.mean(r * r)))
+        rows = [(q.endswith("[*]"), d.attrs["ratio"]) for scene in f.values() for q, d in scene.items()
+                if isinstance(d, h5py.Group)]
+    # mcwave plot draws each estimate's ratio, in the file's order: headline, then pooled
+    (name, _, data), (name2, _, data2) = plot.figures(str(tmp_path / "cov.h5"))
+    assert (name, name2) == ("coverage", "coverage_pooled")
+    np.testing.assert_array_equal(data["ratio"][0], [r for p, r in rows if not p])
+    np.testing.assert_array_equal(data2["ratio"][0], [r for p, r in rows if p])     # nan: untested
 
 
 @pytest.mark.slow

@@ -44,7 +44,7 @@ def test_every_family_of_a_run_is_drawn_from_the_file(run_file):
         for di in range(2):
             x, G, err = figs["response"][f"G {di}"]
             assert np.array_equal(x, r["x"][()]) and np.array_equal(G, r["G"][di])
-            assert np.array_equal(err, r["G_stderr"][di])
+            assert np.array_equal(err, r["G_stderr"][di], equal_nan=True)     # nan: refused (heavy tail)
             assert np.array_equal(figs["response"][f"G_clean {di}"][1], r["G_clean"][di])
             v, P, _ = figs["histogram"][f"P {di}"]
             assert np.array_equal(P, h["P"][di][h["P"][di] > 0])

@@ -58,8 +58,12 @@ def test_E4_mean_response_is_binomial_walk(tmp_path, lo, hi):
         other_sublattice = (np.arange(160) - 80 + n) % 2 == 1
         assert np.all(q["G"].data[di][other_sublattice] == 0.0)   # parity of i + n is conserved
         # the bulk of the walk: in the far tails the per-realisation weights are products
-        # of many q's, so heavy-tailed that the mean is far from Gaussian at this sample size
-        ok = exact > 1e-3 * exact.max()
+        # of many q's, so heavy-tailed that the mean is far from Gaussian at this sample size;
+        # where a few realisations carry the variance the run refuses the error (nan), and
+        # only there
+        refused = np.isnan(q["G"].stderr[di])
+        assert not refused[exact > 0.05 * exact.max()].any()
+        ok = (exact > 1e-3 * exact.max()) & ~refused
         err = q["G"].stderr[di][ok]
         z.append((q["G"].data[di][ok] - exact[ok]) / err)
         z_wrong.append((q["G"].data[di][ok] - binomial_walk(n + 2, 160)[ok]) / err)

@@ -276,4 +276,6 @@ def test_show_refuses_an_older_check_coverage_or_cost_file_in_one_line(files, tm
             del f.attrs["format_version"]              # the layout before format_version 2
         assert cli.main(["show", old]) == 2
         err = capsys.readouterr().err
-        assert err == f"mcwave: error: {old}: an mcwave {kind} file of format_version 1; this mcwave shows version 2\n"
+        shows = 3 if kind == "coverage" else 2         # coverage 3: the pooled quantities
+        assert err == (f"mcwave: error: {old}: an mcwave {kind} file of format_version 1; "
+                       f"this mcwave shows version {shows}\n")

@@ -15,6 +15,14 @@ estimate's exact expectation (c_R = c0 exactly for the three-leg lattice and whi
 the q-model's <v^2> from the recursion and its width from E4, ...) the bias of the mean
 over seeds is tested too, in standard errors of that mean.
 
+Every other quantity a run stores with an error bar (the response G(x), the histogram
+P(v), C(D), the profiles, every negative-fraction level, peak positions and widths per
+depth, local exponents, ...) is tested too, pooled over its elements: the rms over
+elements of the per-element ratio (label `name[*]`). An element enters the pool when it
+is finite, nonzero and has a positive error in every seed: an element that is zero in a
+seed is an empty histogram bin or a site the load has not reached, whose quoted error is
+the one-count floor (a bound, not a standard error) or nothing.
+
 A quantity passes when its ratio lies in RATIO_RANGE and its bias within Z_BIAS. The
 exit code is 4 (like a disagreeing check) when any fails. Quantities that carry no error
 (an exact zero, or a refusal) are listed as untested, with the reason.
@@ -30,6 +38,7 @@ FIRST_SEED = 20000
 RATIO_RANGE = (0.75, 1.3)
 Z_BIAS = 3.0
 PASS, FAIL, UNTESTED = "pass", "FAIL", "untested"
+POOLED = "[*]"       # the label's suffix for a quantity tested pooled over its elements
 
 
 def scene_names():
@@ -72,10 +81,16 @@ def run_once(scene, comm, task=None):
         if o.name not in sections:
             continue
         sec = sections[o.name]
-        for name, i, exact in o.headline(sec):
+        head = o.headline(sec)
+        for name, i, exact in head:
             q = sec.quantities[name]
             out.append((f"{o.name}.{name}" + ("" if np.size(q.data) == 1 else f"[n={plan.depths[i]}]"),
                         float(np.atleast_1d(q.data)[i]), float(np.atleast_1d(q.stderr)[i]), exact))
+        named = {name for name, _, _ in head}
+        for name, q in sec.quantities.items():      # every other quoted error, all its elements
+            if q.stderr is not None and name not in named:
+                out.append((f"{o.name}.{name}{POOLED}", np.ravel(np.asarray(q.data, dtype=np.float64)),
+                            np.ravel(np.asarray(q.stderr, dtype=np.float64)), math.nan))
     return out
 
 
@@ -107,6 +122,33 @@ def summarise(values, errors, exact=math.nan):
     return {**out, "verdict": FAIL if problems else PASS, "reason": "; ".join(problems)}
 
 
+def summarise_pooled(values, errors):
+    """Coverage of a quantity with many elements, values and errors of shape (seeds,
+    elements): the rms over the pooled elements of each one's ratio (scatter over seeds /
+    mean quoted error). Neighbouring elements are correlated, so no standard error is
+    claimed for it (ratio_se is nan); the reason names the pool and its extreme ratios."""
+    v, e = np.asarray(values, float), np.asarray(errors, float)
+    S, m = v.shape
+    out = {"seeds": S, "mean": math.nan, "exact": math.nan, "ratio": math.nan, "ratio_se": math.nan,
+           "mean_se": math.nan, "bias_z": math.nan, "elements": 0}
+    with np.errstate(invalid="ignore"):
+        finite = np.isfinite(v).all(axis=0) & np.isfinite(e).all(axis=0)
+        pool = finite & (e > 0).all(axis=0) & (v != 0).all(axis=0) & (np.ptp(v, axis=0) > 0)
+    k = int(pool.sum())
+    if S < 4 or k == 0:
+        why = ("refused (nan) in some seed" if not finite.any() else
+               "zero in some seed (an empty count: its error is the one-count bound) or the same in every seed")
+        return {**out, "verdict": UNTESTED, "reason": f"none of its {m} elements enters: {why}"}
+    r = np.std(v[:, pool], axis=0, ddof=1) / e[:, pool].mean(axis=0)
+    ratio = float(np.sqrt(np.mean(r * r)))
+    out.update(ratio=ratio, elements=k)
+    pooled = f"rms over {k} of {m} elements (per element {r.min():.2f} to {r.max():.2f})"
+    if not RATIO_RANGE[0] <= ratio <= RATIO_RANGE[1]:
+        return {**out, "verdict": FAIL, "reason": f"scatter/stderr {ratio:.2f} outside "
+                                                  f"[{RATIO_RANGE[0]:g}, {RATIO_RANGE[1]:g}]; {pooled}"}
+    return {**out, "verdict": PASS, "reason": pooled}
+
+
 def measure(name, seeds, scale, comm, stages=None, at=0):
     """{quantity: summary} for one coverage scene over `seeds` seeds (root; None elsewhere);
     the runs are stages at, at + 1, ... of `stages` (progress.Stages, root)."""
@@ -116,9 +158,12 @@ def measure(name, seeds, scale, comm, stages=None, at=0):
         return None
     out = {}
     for j, (label, _, _, exact) in enumerate(runs[0]):
-        values = [r[j][1] for r in runs]
-        errors = [r[j][2] for r in runs]
-        out[label] = {**summarise(values, errors, exact), "values": values, "errors": errors}
+        values = np.array([r[j][1] for r in runs])
+        errors = np.array([r[j][2] for r in runs])
+        if label.endswith(POOLED) and not np.any(errors):
+            continue                     # exact in every seed (a noise-free baseline): no error to test
+        stats = summarise_pooled(values, errors) if label.endswith(POOLED) else summarise(values, errors, exact)
+        out[label] = {**stats, "values": values, "errors": errors}
     return out
 
 
@@ -130,10 +175,12 @@ def report(results, seeds, times, total):
     lines += [head, "-" * len(head)]
     for scene, qs in results.items():
         for label, r in qs.items():
-            ratio = f"{r['ratio']:.2f} +- {r['ratio_se']:.2f}" if math.isfinite(r["ratio"]) else "-"
+            ratio = ("-" if not math.isfinite(r["ratio"]) else f"{r['ratio']:.2f}"
+                     + (f" +- {r['ratio_se']:.2f}" if math.isfinite(r["ratio_se"]) else ""))
             exact = f"{r['exact']:.6g}" if math.isfinite(r["exact"]) else ""
             bias = f"{r['bias_z']:+.1f}" if math.isfinite(r["bias_z"]) else ""
-            lines.append(f"{scene:22s} {label:40s} {r['mean']:12.6g} {ratio:>13s} {exact:>11s} {bias:>6s}  "
+            mean = f"{r['mean']:12.6g}" if math.isfinite(r["mean"]) else ""
+            lines.append(f"{scene:22s} {label:40s} {mean:>12s} {ratio:>13s} {exact:>11s} {bias:>6s}  "
                          f"{r['verdict']}{': ' + r['reason'] if r['reason'] else ''}")
     n = [r["verdict"] for qs in results.values() for r in qs.values()]
     lines += ["", f"{n.count(PASS)} pass, {n.count(FAIL)} fail, {n.count(UNTESTED)} untested; "
@@ -141,7 +188,8 @@ def report(results, seeds, times, total):
     return "\n".join(lines)
 
 
-FORMAT, FORMAT_VERSION = "mcwave-coverage", 2    # 2: netCDF-4 dimensions (store.write_group)
+# 2: netCDF-4 dimensions (store.write_group); 3: the pooled quantities, (seed, element)
+FORMAT, FORMAT_VERSION = "mcwave-coverage", 3
 STATS = ("ratio", "ratio_se", "mean", "mean_se", "exact", "bias_z", "verdict", "reason")
 
 
@@ -162,10 +210,13 @@ def write(path, results, seeds, times, total, n_ranks):
                                         {"description": "ensemble.seed of each run"})})
             for label, r in qs.items():
                 d = g.create_group(label.replace("/", "_"))
-                write_group(d, {"values": Var(np.asarray(r["values"]), ("seed",), {"description": "the estimate"}),
-                                "stderr": Var(np.asarray(r["errors"]), ("seed",),
+                dims = ("seed",) if np.ndim(r["values"]) == 1 else ("seed", "element")
+                write_group(d, {"values": Var(np.asarray(r["values"]), dims, {"description": "the estimate"}),
+                                "stderr": Var(np.asarray(r["errors"]), dims,
                                               {"description": "the standard error the run quotes"})})
                 d.attrs.update({k: r[k] for k in STATS})
+                if label.endswith(POOLED):
+                    d.attrs["elements"] = r["elements"]       # how many entered the pool
     write_h5(path, fill, key="--output")
     return path
 

@@ -29,7 +29,11 @@ peak speed is the least-squares slope of the half separation over those depths.
 Also how well the mean is resolved: the spread of single responses (sqrt of the summed
 per-site variances), its growth rate per layer (parametric growth under noise redrawn in
 time, docs/physics.md section 8.3), and the signal-to-noise ratio of the mean,
-||<G>|| / ||stderr||. Below SNR_BURIED the mean is buried in noise and the peak estimates refuse (NaN and a note)."""
+||<G>|| / ||stderr||. Below SNR_BURIED the mean is buried in noise and the peak estimates refuse (NaN and a note).
+
+A site's standard error is NaN where one jackknife group holds far more than its share of
+the squared deviations (stats.dominated): a few realisations set the mean there (the
+light cone's edge), and the error would be as rough as they are (docs/physics.md 8.8)."""
 import math
 from dataclasses import dataclass
 
@@ -38,6 +42,7 @@ import numpy as np
 from .. import peaks
 from ..errors import SceneError
 from ..results import Quantity, Row
+from ..stats import DOMINANT_EXCESS, dominated
 from .base import Moments, Observable, jackknife_groups, key
 
 SNR_BURIED = 3.0
@@ -215,12 +220,17 @@ class Response(Observable):
         n, mean, err = self.moments(total, "G")
         x = m.x()
         z = np.asarray(self.depths, dtype=np.float64) * m.dz
+        # the far edges of the light cone, where a few realisations set the mean: no error there
+        untrusted = np.stack([dominated([t[key("G", di)] for t in blocks]) for di in range(len(self.depths))])
         q = {
             "x": Quantity(x, "1", "horizontal position of each site", dims=("x",), scene_units="length"),
             "depth": self.depth_quantity(),
             "z": Quantity(z, "1", "recorded depths, z = n dz", dims=("depth",), scene_units="length"),
             "G": Quantity(mean, "1", "averaged response <G(x, z)> per unit point load, per "
-                          "site (rows: recorded depths)", err, n, "standard error over realisations",
+                          "site (rows: recorded depths)", np.where(untrusted, np.nan, err), n,
+                          "standard error over realisations; NaN where one jackknife group holds more than "
+                          f"{DOMINANT_EXCESS:g} beyond its share of the squared deviations (a few realisations "
+                          "set the mean, and the error would be as rough as they are)",
                           ("depth", "x"), "1/length"),
         }
         spread = np.sqrt(np.nansum(err**2, axis=1) * n)
@@ -240,7 +250,8 @@ class Response(Observable):
         attrs = {"channel": "point" if self.background == "none" else "perturbed - body",
                  "background": self.background, "point_load": self.scene.load.point,
                  "point_width": self.scene.load.point_width, "mean_buried_in_noise": buried,
-                 "snr_buried_below": SNR_BURIED}
+                 "snr_buried_below": SNR_BURIED,
+                 "G_stderr_refused_sites": untrusted.sum(axis=1).astype(np.int64)}
         base = self.plan.baseline()["response"]
         exact = self.exact
         if m.has_rays:

@@ -232,28 +232,34 @@ def figures(path):
 def coverage_figures(path):
     """The coverage file: each estimate's scatter over seeds / mean quoted error (1 when the
     error bars are right), with its standard error and the accepted range."""
+    from ..check.coverage import PASS, POOLED
+
     plt = pyplot()
-    labels, ratio, err, verdict = [], [], [], []
+    rows = {False: [], True: []}         # headline scalars; quantities pooled over their elements
     with h5py.File(path, "r") as f:
         lo, hi = (float(r) for r in f.attrs["ratio_range"])
         for scene, g in f.items():
             for q, d in g.items():
                 if isinstance(d, h5py.Group):
-                    labels.append(f"{scene}: {q}")
-                    ratio.append(float(d.attrs["ratio"]))
-                    err.append(float(d.attrs["ratio_se"]))
-                    verdict.append(str(d.attrs["verdict"]))
-    y = np.arange(len(labels))
-    fig, ax = plt.subplots(figsize=(8, 0.28 * len(labels) + 1.5))
-    ax.axvspan(lo, hi, color="C2", alpha=0.15, label=f"accepted: [{lo:g}, {hi:g}]")
-    ax.axvline(1.0, color="k", lw=0.6)
-    ok = np.array([v == "PASS" for v in verdict])
-    ax.errorbar(np.array(ratio)[ok], y[ok], xerr=np.array(err)[ok], fmt="o", ms=3, label="pass")
-    if (~ok).any():
-        ax.errorbar(np.array(ratio)[~ok], y[~ok], xerr=np.array(err)[~ok], fmt="x", ms=5, color="C3",
-                    label="fail or untested")
-    ax.set_yticks(y, labels, fontsize=6)
-    ax.set_xlabel("scatter over seeds / mean quoted standard error")
-    ax.set_title("coverage of the quoted error bars", fontsize=9)
-    ax.legend(fontsize=7)
-    return [("coverage", fig, {"ratio": (np.array(ratio), y, np.array(err))})]
+                    rows[q.endswith(POOLED)].append((f"{scene}: {q}", float(d.attrs["ratio"]),
+                                                     float(d.attrs["ratio_se"]), str(d.attrs["verdict"])))
+    out = []
+    for name, pooled, title in (("coverage", False, "coverage of the quoted error bars: headline estimates"),
+                                ("coverage_pooled", True, "every other quoted error, rms ratio over its elements")):
+        if not rows[pooled]:
+            continue
+        labels, ratio, err, verdict = zip(*rows[pooled])
+        ratio, err, y = np.array(ratio), np.array(err), np.arange(len(labels))
+        fig, ax = plt.subplots(figsize=(8, 0.2 * len(labels) + 1.5))
+        ax.axvspan(lo, hi, color="C2", alpha=0.15, label=f"accepted: [{lo:g}, {hi:g}]")
+        ax.axvline(1.0, color="k", lw=0.6)
+        ok = np.array([v == PASS for v in verdict])
+        ax.errorbar(ratio[ok], y[ok], xerr=err[ok], fmt="o", ms=3, label="pass")
+        if (~ok).any():
+            ax.errorbar(ratio[~ok], y[~ok], xerr=err[~ok], fmt="x", ms=5, color="C3", label="fail or untested")
+        ax.set_yticks(y, labels, fontsize=6)
+        ax.set_xlabel("scatter over seeds / mean quoted standard error")
+        ax.set_title(title, fontsize=9)
+        ax.legend(fontsize=7)
+        out.append((name, fig, {"ratio": (ratio, y, err)}))
+    return out
