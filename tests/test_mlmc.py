@@ -160,3 +160,33 @@ def test_unreachable_accuracy_is_refused_with_nan_and_a_note(tmp_path):
         a = f["multilevel"].attrs
         assert math.isnan(a["c_R"]) and math.isnan(a["c_R_stderr"])
         assert a["c_R_note"].startswith("REFUSED: the bias criterion"), a["c_R_note"]
+
+
+def test_stat_error_covers_the_scatter_over_seeds(tmp_path, monkeypatch, capsys):
+    """64 seeds of the multilevel run. For the seeds that chose the same levels L (the same
+    estimator) the scatter of c_R is its quoted c_R_stderr (coverage.summarise's ratio in
+    the coverage test's range). Over all seeds, choice of L included, the quoted rms error
+    (stderr and grid bias) covers the distance to the finest grid's c_R, pooled over every
+    seed's pilots on all three grids: rms of (c_R - that) / rmse below the range's top."""
+    from mcwave import cli
+    from mcwave.check import coverage
+
+    monkeypatch.chdir(tmp_path)
+    rows, means = [], []
+    for k in range(64):
+        (tmp_path / f"w{k}.toml").write_text(WAVE.replace("seed = 7", f"seed = {1000 + k}"))
+        assert cli.main(["mlmc", f"w{k}.toml", "--output", f"m{k}.h5"] + ARGS) == 0
+        with h5py.File(tmp_path / f"m{k}.h5") as f:
+            a = f["multilevel"].attrs
+            rows.append((int(a["levels"]), a["c_R"], a["c_R_stderr"], a["rmse"]))
+            means.append(f["multilevel/mean"][:3])        # the pilots reach grid x4 in every seed
+    capsys.readouterr()
+    L, c, se, rmse = np.array(rows).T
+    for level in (1, 2):
+        pick = L == level
+        assert pick.sum() >= 16, np.bincount(L.astype(int))          # both estimators seen, often
+        r = coverage.summarise(c[pick], se[pick])
+        assert coverage.RATIO_RANGE[0] <= r["ratio"] <= coverage.RATIO_RANGE[1], (level, r)
+    finest = math.sqrt(np.mean(means, axis=0).sum())        # c_R on grid x4, all seeds' pilots
+    z = (c - finest) / rmse
+    assert 0.5 < math.sqrt(np.mean(z * z)) < coverage.RATIO_RANGE[1], z
