@@ -257,6 +257,11 @@ def main(args, comm):
     work = os.path.splitext(out)[0]
     runner = _Runner(scene, work, args, comm)
     seed = scene.ensemble.seed
+    # every level's window scales with its grid, as its depths and the medium's transient do:
+    # level 0's decides, before any run
+    a, why = runner.plan(0, 1, "pilot", pilot, level_seed(seed, 0, "pilot")).observable("response").c_window
+    if a is None:
+        raise RunError(f"{scene.source}: c_R: {why}")
 
     plans, pilots = [], []          # per level: (fine, coarse) plans and pilot results
     decision = None

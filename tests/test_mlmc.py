@@ -135,12 +135,16 @@ def test_bias_estimate():
     ("wave", ["--target", "response.c_R=1e-3", "--pilot", "8"], "--pilot"),
     ("wave", ["--target", "response.c_R=1e-3", "--max-level", "0"], "--max-level"),
     ("wave", ["--target", "response.c_R=1e-3", "--max-level", "1"], "--max-level: must be between 2 and 8"),
+    # frozen cells of 2 sites at courant 0.5: a 16-layer transient, and only n = 40 past it
+    ("frozen", ["--target", "response.c_R=1e-3"], "c_R: the medium's transient lasts 16 layers"),
 ])
 def test_bad_input_is_one_line_before_any_file(scene, args, expect, tmp_path, monkeypatch, capsys):
     from mcwave import cli
 
     text = WAVE if scene == "wave" else scene_text('kind = "threeleg"\np = {dist = "uniform", lo = 0.0, hi = 1.0}',
                                                    observables="response = true", output="t.h5")
+    if scene == "frozen":
+        text = WAVE.replace("tau = 2", 'tau = "frozen"').replace("depths = [20, 40]", "depths = [10, 40]")
     monkeypatch.chdir(tmp_path)
     (tmp_path / "s.toml").write_text(text)
     rc = cli.main(["mlmc", "s.toml", "--output", "m.h5"] + args)
