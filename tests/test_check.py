@@ -352,6 +352,9 @@ def test_end_to_end_mean_field(tmp_path):
     with h5py.File(out) as f:
         d = f["checks/mean_field"]
         assert d["local_tree"].shape == d["local_lattice"].shape == (3, d["v_local"].shape[0])
+        assert d["beta_e3"][()] == pytest.approx(math.log(2) / math.log(2 * 0.8), rel=1e-12), d["beta_e3"][()]
+    written = _plots(out, tmp_path)
+    assert [os.path.basename(w) for w in written] == ["check-mean_field.png"]
 
 
 def test_end_to_end_pile(tmp_path):

@@ -494,7 +494,8 @@ def _analyse_qmodel(runs, mode):
 MEAN_FIELD_DIMS = dims_table({("depth",): "depth v2 v2_se v2_exact beta_tree beta_tree_se beta_lattice "
                                           "beta_lattice_se",
                               ("local",): "v_local local_limit",
-                              ("depth", "local"): "local_tree local_tree_se local_lattice local_lattice_se"})
+                              ("depth", "local"): "local_tree local_tree_se local_lattice local_lattice_se",
+                              (): "beta_e3"})
 MOMENT_ORDER = 1020  # the exact moments of the tree's limit law used for its exponent
 FLAT_RATIO = 2.0     # E3's row needs the tree's local exponent flat over a factor FLAT_RATIO in v
 
@@ -642,9 +643,10 @@ def _analyse_mean_field(runs, mode):
                         float(b_hi), abs(b_hi - b_lo), float(T.qmodel_beta(qM)),
                         "E3 (se: the change from half the order)", scene="tree"))
     if symmetric:
-        data_local = {"local_limit": limit_law_local_exponents(_obs(plan, "histogram"), qM)}
+        data_local = {"local_limit": limit_law_local_exponents(_obs(plan, "histogram"), qM),
+                      "beta_e3": np.float64(T.qmodel_beta(qM))}
     else:
-        data_local = {"local_limit": np.full(v.shape, np.nan)}
+        data_local = {"local_limit": np.full(v.shape, np.nan), "beta_e3": np.float64(math.nan)}
     data = {**data_local, "depth": np.asarray(depths), "v2": v2, "v2_se": v2e, "v2_exact": exact, "beta_tree": bt,
             "beta_tree_se": bte, "beta_lattice": bl, "beta_lattice_se": ble, "v_local": v, "local_tree": lt,
             "local_tree_se": lte, "local_lattice": ll, "local_lattice_se": lle}

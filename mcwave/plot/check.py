@@ -14,6 +14,9 @@
     tails          three-leg beta against disorder, extrapolated in depth, per assumed
                    prefactor of the fit, and beta per depth at the fit's own prefactor
     negative       negative-force frequencies against disorder
+    mean_field     the local tail exponent against v on the mean-field tree and the lattice at
+                   the deepest depth, with the tree's deep limit law and E3; the fitted beta
+                   against depth
     pile_point     the response to a point force at the apex of an OSL wedge on two grids, against
                    the closure's rays x = +-l+ z
     coverage       per estimate, the scatter over seeds over the mean quoted error, with the
@@ -202,6 +205,49 @@ def plot_tails(g):
     return fig
 
 
+def _plain_ticks(ax):
+    """Plain numbers on a log x axis that spans less than a decade (not 2 x 10^0)."""
+    from matplotlib.ticker import ScalarFormatter
+
+    for put in (ax.xaxis.set_major_formatter, ax.xaxis.set_minor_formatter):
+        f = ScalarFormatter()
+        f.set_scientific(False)
+        put(f)
+
+
+def plot_mean_field(g):
+    plt = pyplot()
+    d = g["mean_field"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    v, depth = _g(d, "v_local"), _g(d, "depth")
+    ax = axes[0]
+    for name, mark in (("tree", "o"), ("lattice", "s")):
+        ax.errorbar(v, _g(d, f"local_{name}")[-1], _g(d, f"local_{name}_se")[-1], fmt=mark, ms=4,
+                    label=f"{'mean-field tree' if name == 'tree' else 'lattice'}, n={depth[-1]}")
+    if np.isfinite(_g(d, "local_limit")).any():
+        ax.plot(v, _g(d, "local_limit"), "k-", lw=1, label="the tree's deep limit law")
+    e3 = float(_g(d, "beta_e3", np.nan))
+    if np.isfinite(e3):
+        ax.axhline(e3, color="C3", ls="--", lw=0.8, label=f"E3: log 2 / log(2 q_M) = {e3:.3f}")
+    ax.set_xscale("log")
+    _plain_ticks(ax)
+    ax.set_xlabel("v = w / <w>")
+    ax.set_ylabel("local exponent d log(-log S) / d log v")
+    ax.set_title("tail exponent of the weight distribution, lattice against its mean-field tree", fontsize=9)
+    ax.legend(fontsize=7)
+    ax = axes[1]
+    for name, mark in (("tree", "o-"), ("lattice", "s-")):
+        ax.errorbar(depth, _g(d, f"beta_{name}"), _g(d, f"beta_{name}_se"), fmt=mark, ms=4, label=name)
+    if np.isfinite(e3):
+        ax.axhline(e3, color="C3", ls="--", lw=0.8, label="E3")
+    ax.set_xscale("log")
+    _plain_ticks(ax)
+    ax.set_xlabel("depth n")
+    ax.set_ylabel("beta fitted on the tail window")
+    ax.legend(fontsize=8)
+    return fig
+
+
 def plot_pile_point(g):
     plt = pyplot()
     d = g["pile_point"]
@@ -222,7 +268,7 @@ def figures(path):
     """[(name, Figure, data)] of every check the file has data for."""
     todo = [("cR_sweep", plot_cR, ("cR_frozen", "cR_block")), ("broadening", plot_broadening, ("peaks",)),
             ("correlation", plot_correlation, ("correlation",)), ("qmodel", plot_qmodel, ("qmodel",)),
-            ("tails", plot_tails, ("tails",)),
+            ("tails", plot_tails, ("tails",)), ("mean_field", plot_mean_field, ("mean_field",)),
             ("negative", plot_negative, ("negative", "cR_frozen")), ("pile_point", plot_pile_point, ("pile_point",))]
     with h5py.File(path, "r") as f:
         g = f["checks"]
