@@ -72,6 +72,10 @@ def test_E4_mean_response_is_binomial_walk(tmp_path, lo, hi):
     # is a sharp test. Its power: the walk two layers deeper (variance n + 2) is rejected.
     assert np.abs(np.concatenate(z)).max() < 5
     assert np.abs(np.concatenate(z_wrong)).max() > 8
+    # the run's summary says how many sites of the deepest depth have no error
+    said = [r.value for r in sections[0].rows if r.label.startswith("sites of <G> without an error")]
+    assert said == ([np.isnan(q["G"].stderr[-1]).sum()] if np.isnan(q["G"].stderr[-1]).any() else [])
+    assert lo > 0 or said                  # q ~ U[0, 1]: products of many q's near the light cone
     # variance n: the width is sqrt(n) within its jackknife error
     w, werr = q["width"].data, q["width"].stderr
     assert np.all(np.abs(w**2 - np.array(depths)) < 4 * 2 * w * werr)

@@ -245,6 +245,9 @@ class Response(Observable):
                                              "in layers (parametric growth per layer)")
         rows = [Row(f"SNR of <G> n={self.depths[-1]}", snr[-1],
                     note="BURIED IN NOISE: the mean is not resolved" if buried else "")]
+        if untrusted[-1].any():
+            rows.append(Row(f"sites of <G> without an error n={self.depths[-1]}", float(untrusted[-1].sum()),
+                            note="stderr NaN: a few realisations set the mean there (docs/physics.md 8.8)"))
         if np.isfinite(rate) and rate > 1e-3:
             rows.append(Row("variance growth rate per layer", rate))
         attrs = {"channel": "point" if self.background == "none" else "perturbed - body",
