@@ -300,9 +300,10 @@ def coverage_figures(path):
         ax.axvspan(lo, hi, color="C2", alpha=0.15, label=f"accepted: [{lo:g}, {hi:g}]")
         ax.axvline(1.0, color="k", lw=0.6)
         ok = np.array([v == PASS for v in verdict])
-        ax.errorbar(ratio[ok], y[ok], xerr=err[ok], fmt="o", ms=3, label="pass")
+        bar = np.nan_to_num(err)      # no bar where none is claimed (pooled) or known (untested)
+        ax.errorbar(ratio[ok], y[ok], xerr=bar[ok], fmt="o", ms=3, label="pass")
         if (~ok).any():
-            ax.errorbar(ratio[~ok], y[~ok], xerr=err[~ok], fmt="x", ms=5, color="C3", label="fail or untested")
+            ax.errorbar(ratio[~ok], y[~ok], xerr=bar[~ok], fmt="x", ms=5, color="C3", label="fail or untested")
         ax.set_yticks(y, labels, fontsize=6)
         ax.set_xlabel("scatter over seeds / mean quoted standard error")
         ax.set_title(title, fontsize=9)
