@@ -110,9 +110,7 @@ def squared_speed(plan, tally):
     """Physical c_R^2 (horizontal length per unit depth, squared) of a response tally:
     linear in the tally (the growth of <J> on the headline window)."""
     o = plan.observable("response")
-    a, b = o.c_window
-    if a is None:
-        raise RunError(f"{plan.scene.source}: c_R: {b}")
+    a, b = o.c_window            # _Runner.level refused a plan without one
     m = plan.model
     return float(o.squared_speeds(tally, [(a, b)])[0]) * (m.dx / m.dz) ** 2
 
@@ -243,6 +241,10 @@ class _Runner:
         """(plans (fine, coarse or None), results (fine, coarse or None)) of one ensemble of a level."""
         grids = [2**level] + ([2 ** (level - 1)] if level else [])
         plans = [self.plan(level, f, part, n, seed) for f in grids]
+        for p in plans:         # before any run: level 0's refusal leaves no file behind
+            a, why = p.observable("response").c_window
+            if a is None:
+                raise RunError(f"{p.scene.source}: c_R: {why}")
         results = [self.run(p) for p in plans]
         return (plans + [None])[:2], (results + [None])[:2]
 
@@ -257,11 +259,6 @@ def main(args, comm):
     work = os.path.splitext(out)[0]
     runner = _Runner(scene, work, args, comm)
     seed = scene.ensemble.seed
-    # every level's window scales with its grid, as its depths and the medium's transient do:
-    # level 0's decides, before any run
-    a, why = runner.plan(0, 1, "pilot", pilot, level_seed(seed, 0, "pilot")).observable("response").c_window
-    if a is None:
-        raise RunError(f"{scene.source}: c_R: {why}")
 
     plans, pilots = [], []          # per level: (fine, coarse) plans and pilot results
     decision = None

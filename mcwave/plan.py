@@ -179,7 +179,7 @@ class Plan:
     def top_row(self, channel, rid0, B):
         L, load = self.model.L, self.scene.load
         if channel == "point":
-            return np.repeat(self.point_profile()[:, None], B, axis=1)
+            return np.repeat(self.model.point_row(load)[:, None], B, axis=1)
         o = load.overload
         if o is None:
             top = np.zeros((L, B))
@@ -187,12 +187,8 @@ class Plan:
             shift = o.mean if channel == "fluct" else 0.0
             top = overload_rows(self.overload_key, rid0, L, B, _DIST_CODES[o.kind], o.a, o.b, shift)
         if channel == "perturbed":
-            top += self.point_profile()[:, None]
+            top += self.model.point_row(load)[:, None]
         return top
-
-    def point_profile(self):
-        """The point load on the top row (Model.point_row)."""
-        return self.model.point_row(self.scene.load)
 
     def new_tallies(self):
         return {o.name: o.new_tally() for o in self.observables}

@@ -72,12 +72,12 @@ class Moments:
 DOMINANT_EXCESS = 0.25   # a group's share of the squared deviations beyond its sample share
 
 
-def dominated(groups, excess=DOMINANT_EXCESS):
+def dominated(whole, groups, excess=DOMINANT_EXCESS):
     """Where a mean's standard error cannot be trusted: the elements at which one group of
-    `groups` (the jackknife groups' Moments of one quantity, in any order) holds more than
-    its share n_g / N of the total squared deviations plus `excess`.
+    `groups` (the jackknife groups' Moments of one quantity, in any order; `whole`: their
+    merge) holds more than its share n_g / N of the total squared deviations plus `excess`.
 
-    The total sum of squared deviations splits exactly into the groups' parts,
+    The total sum of squared deviations whole.m2 splits exactly into the groups' parts,
     c_g = m2_g + n_g (mean_g - mean)^2. For a sample whose variance is spread over many
     realisations every c_g / C is near n_g / N; when a handful of realisations carry it
     (a heavy-tailed element, such as a product of many random fractions at the edge of a
@@ -87,17 +87,13 @@ def dominated(groups, excess=DOMINANT_EXCESS):
     compare) and where no element varies."""
     groups = [g for g in groups if g.n > 0]
     if len(groups) < 2:
-        return np.zeros(np.shape(groups[0].mean) if groups else (), dtype=bool)
-    n = np.array([g.n for g in groups], dtype=np.float64)
-    N = n.sum()
-    means = np.stack([g.mean for g in groups])
-    shape = (-1,) + (1,) * (means.ndim - 1)
-    mean = (means * n.reshape(shape)).sum(axis=0) / N
-    c = np.stack([g.m2 for g in groups]) + n.reshape(shape) * (means - mean) ** 2
-    total = c.sum(axis=0)
+        return np.zeros(np.shape(whole.mean), dtype=bool)
+    out = np.zeros(np.shape(whole.mean), dtype=bool)
     with np.errstate(invalid="ignore", divide="ignore"):
-        share = c / total
-    return (total > 0) & np.any(share - (n / N).reshape(shape) > excess, axis=0)
+        for g in groups:
+            share = (g.m2 + g.n * (g.mean - whole.mean) ** 2) / whole.m2
+            out |= share - g.n / whole.n > excess
+    return out & (whole.m2 > 0)
 
 
 @dataclass

@@ -73,11 +73,10 @@ def test_dominated_flags_elements_whose_variance_one_group_holds():
         t = Moments.empty(3)
         t.add(x[:, g * 32:(g + 1) * 32])
         groups.append(t)
-    flags = dominated(groups)
-    assert flags.tolist() == [False, True, True]
     whole = merge_all(groups)
     assert whole.m2[0] == pytest.approx(((x[0] - x[0].mean()) ** 2).sum(), rel=1e-12)
-    assert not dominated(groups[:1]).any()      # one group: nothing to compare
+    assert dominated(whole, groups).tolist() == [False, True, True]
+    assert not dominated(groups[0], groups[:1]).any()      # one group: nothing to compare
 
 
 def test_every_model_has_a_coverage_scene():

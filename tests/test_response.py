@@ -8,7 +8,7 @@ import pytest
 from conftest import run_in_process, scene_text
 
 from mcwave import peaks, reference, rng, theory
-from mcwave.models import threeleg, wave
+from mcwave.models import base, threeleg, wave
 from mcwave.scene import parse_scene
 from mcwave.store import open_result
 
@@ -69,7 +69,7 @@ def test_threeleg_moment_identity_per_realisation():
         p = rng.draw_np(key, n, np.arange(L)[:, None], np.arange(B)[None, :], *rng.affine_np(0.1, 0.6))
         growth = ((1.0 - p) * Ft[0]).sum(axis=0)
         reference.threeleg.advance((Ft, X, P, buf), np.zeros(1), threeleg.Medium(key, 0.1, 0.7), 0, n, n + 1)
-        J = threeleg.weighted_site_sums(X[0], x)
+        J = base.weighted_site_sums(X[0], x)
         np.testing.assert_allclose(J - J_prev, growth, rtol=1e-12, atol=1e-12)
         J_prev = J
 

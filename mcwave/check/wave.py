@@ -242,7 +242,7 @@ def _peak_predictions(run, vbar2, use):
     from .. import theory as T
 
     w, plan = run.plan.scene.model, run.plan
-    G = T.bourret_mean_response(w.courant, plan.point_profile() / plan.scene.load.point, plan.depths,
+    G = T.bourret_mean_response(w.courant, plan.model.point_row(plan.scene.load) / plan.scene.load.point, plan.depths,
                                 vbar2, w.ell, w.tau, cells="fixed")
     resp = _obs(plan, "response")
     fake = _fake("G", G)

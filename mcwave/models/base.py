@@ -8,6 +8,7 @@ point load sits at j = L//2; layer n lies at depth z = n * dz. Layer 0 is the lo
 top row; gravity adds its weight to every layer n >= 1, so the mean stress at depth
 n is (top load)/L + n * gravity in every model (docs/physics.md E2, E7).
 """
+import functools
 import math
 
 import numpy as np
@@ -189,9 +190,14 @@ class Model:
 
     # ---- the ray speed from second moments (models with rays)
     def horizontal_moment(self, state, k):
-        """Per realisation (B,): sum_i x_i h_i of the horizontal stress h of channel k, in
-        cells (x_i = i - centre), whose growth per layer is c^2 times the load (see
-        observables/response.py)."""
+        """Per realisation (B,): sum_i x_i h_i of the horizontal stress h = state[1] of channel
+        k, x_i = moment_positions (cells from the load's axis), whose growth per layer is c^2
+        times the load (see observables/response.py)."""
+        return weighted_site_sums(state[1][k], self.moment_positions)
+
+    @functools.cached_property
+    def moment_positions(self):
+        """Where each site's horizontal stress sits, in cells from the axis (models with rays)."""
         raise NotImplementedError
 
     def moment_time(self, n):

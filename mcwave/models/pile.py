@@ -37,6 +37,7 @@ translation invariant: the mean profile carries structure on the scale of the ce
 a fixed x it depends on the depth modulo tau.
 """
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import ClassVar, NamedTuple
@@ -57,7 +58,7 @@ from ..theory.pile import (
     osl_homogenised_slopes,
     slip_plane_c0sq,
 )
-from .base import Model, negative_levels, weighted_site_sums
+from .base import Model, negative_levels
 from .wave import draw_noise
 
 LIMITER_CODES = {name: code for code, name in enumerate(LIMITERS)}   # the codes of _limiter
@@ -786,12 +787,11 @@ class PileModel(Model):
         return (1.0 / 3.0 if self.cone else 0.5) * self.rho * n * self.dz
 
     # ---- the response to a point force at the apex (docs/physics.md section 7.10)
-    def horizontal_moment(self, state, k):
+    @functools.cached_property
+    def moment_positions(self):
         # J = sum_i x_i sxz_i dx grows by int sxx dx per unit depth, l+^2 F for the two apex rays;
         # in the units of observables/response.py (cells, per layer): dz/dx^2 times that
-        if not hasattr(self, "_moment_x"):
-            self._moment_x = self.x() * (self.dz / self.dx)
-        return weighted_site_sums(state[1][k], self._moment_x)
+        return self.x() * (self.dz / self.dx)
 
     @property
     def mean_ray_speed_name(self):
@@ -813,11 +813,12 @@ class PileModel(Model):
         return 0.5 * self.c0_cells * self.spec.noise ** 2 / 3.0 * self.noise_cells()[0] if self.spec.noise else 0.0
 
     def ray_transient(self):
-        # the layer after the force enters, plus four crossings of a noise cell by the ray
-        # (frozen cells; as theory.ray_transient)
+        # the layer after the force enters, plus the medium's own transient for the apex ray
+        from ..theory import ray_transient
+
         s = self.spec
         t = max(self.inject_layer + 1, 0) if self.flank else 0
-        return t + (int(math.ceil(4.0 * s.ell / self.c0_cells)) if s.noise > 0 and s.tau == 0 else 0)
+        return t + ray_transient(s.noise, self.c0_cells, s.ell, s.tau)
 
     def ray_speed_theory(self, a, b, se):
         s = self.spec

@@ -22,6 +22,7 @@ c0^2 = 1 - <p> and this mu: two rays of slopes l+- = [mu +- sqrt(mu^2 + 4 c0^2)]
 per layer, of weights -l-/(l+ - l-) and l+/(l+ - l-). Still linear in p, so E6 holds.
 """
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import ClassVar, NamedTuple
@@ -32,7 +33,7 @@ from numba import njit
 from .. import rng
 from ..errors import SceneError
 from ..schema import DIST_KINDS, Dist, dist
-from .base import Model, count_tension, medium_draw, negative_levels, skewed_arrays, tension_floor, weighted_site_sums
+from .base import Model, count_tension, medium_draw, negative_levels, skewed_arrays, tension_floor
 
 
 @dataclass(frozen=True)
@@ -415,13 +416,12 @@ class ThreeLegModel(Model):
 
         return threeleg_osl_rays(self.spec.p.mean, self.spec.mu)
 
-    def horizontal_moment(self, state, k):
+    @functools.cached_property
+    def moment_positions(self):
         # X = Fx / tan(psi); sum_i x_i X_i grows by sum_i (R_i + Lg_i) per layer: (1 - p_i) Ft_i
         # (+ mu X_i, which sums to 0 under a vertical load), or |X_i| for a grain the rule
         # rearranged (docs/physics.md sections 3.6, 3.7)
-        if not hasattr(self, "_x"):
-            self._x = (np.arange(self.L) - self.centre).astype(np.float64)
-        return weighted_site_sums(state[1][k], self._x)
+        return (np.arange(self.L) - self.centre).astype(np.float64)
 
     def baseline_name(self):
         return "the pure lattice at <p>" + (f" with rearrange = {self.spec.rearrange!r}" if self.rearranged else "")

@@ -21,6 +21,7 @@ quantile table (docs/physics.md 9.5), constant over cells of `ell` sites and `ta
 draw). The CFL condition r^2 (1 + max v) <= 1 is checked by the scene.
 """
 import dataclasses
+import functools
 from dataclasses import dataclass
 from typing import ClassVar, NamedTuple
 
@@ -30,7 +31,7 @@ from numba import njit
 from .. import rng
 from ..errors import SceneError
 from ..schema import GRID_RANGE, NOISE_KINDS, Dist, noise
-from .base import Model, medium_draw, skewed_arrays, weighted_site_sums
+from .base import Model, medium_draw, skewed_arrays
 
 
 @dataclass(frozen=True)
@@ -306,12 +307,11 @@ class WaveModel(Model):
     def state_arrays(self, K):
         return 2 * K + 1
 
-    def horizontal_moment(self, state, k):
+    @functools.cached_property
+    def moment_positions(self):
         # S lives on the half sites i + 1/2; sum_i (x_i + 1/2) S_i grows by
         # r^2 sum_i (1 + v_i) P_i per layer (E10 summed once)
-        if not hasattr(self, "_half_x"):
-            self._half_x = np.arange(self.L) - self.centre + 0.5
-        return weighted_site_sums(state[1][k], self._half_x)
+        return np.arange(self.L) - self.centre + 0.5
 
     def moment_time(self, n):
         # S held at layer n is S[n - 1/2]; the first half step starts it at S = 0

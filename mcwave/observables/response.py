@@ -221,7 +221,8 @@ class Response(Observable):
         x = m.x()
         z = np.asarray(self.depths, dtype=np.float64) * m.dz
         # the far edges of the light cone, where a few realisations set the mean: no error there
-        untrusted = np.stack([dominated([t[key("G", di)] for t in blocks]) for di in range(len(self.depths))])
+        untrusted = np.stack([dominated(total[key("G", di)], [t[key("G", di)] for t in blocks])
+                              for di in range(len(self.depths))])
         q = {
             "x": Quantity(x, "1", "horizontal position of each site", dims=("x",), scene_units="length"),
             "depth": self.depth_quantity(),

@@ -218,33 +218,24 @@ def _plain_ticks(ax):
 def plot_mean_field(g):
     plt = pyplot()
     d = g["mean_field"]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    v, depth = _g(d, "v_local"), _g(d, "depth")
-    ax = axes[0]
-    for name, mark in (("tree", "o"), ("lattice", "s")):
-        ax.errorbar(v, _g(d, f"local_{name}")[-1], _g(d, f"local_{name}_se")[-1], fmt=mark, ms=4,
-                    label=f"{'mean-field tree' if name == 'tree' else 'lattice'}, n={depth[-1]}")
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
+    v, depth, e3 = _g(d, "v_local"), _g(d, "depth"), float(_g(d, "beta_e3", np.nan))
+    for name, label, mark in (("tree", "mean-field tree", "o"), ("lattice", "lattice", "s")):
+        left.errorbar(v, _g(d, f"local_{name}")[-1], _g(d, f"local_{name}_se")[-1], fmt=mark, ms=4,
+                      label=f"{label}, n={depth[-1]}")
+        right.errorbar(depth, _g(d, f"beta_{name}"), _g(d, f"beta_{name}_se"), fmt=mark + "-", ms=4, label=label)
     if np.isfinite(_g(d, "local_limit")).any():
-        ax.plot(v, _g(d, "local_limit"), "k-", lw=1, label="the tree's deep limit law")
-    e3 = float(_g(d, "beta_e3", np.nan))
-    if np.isfinite(e3):
-        ax.axhline(e3, color="C3", ls="--", lw=0.8, label=f"E3: log 2 / log(2 q_M) = {e3:.3f}")
-    ax.set_xscale("log")
-    _plain_ticks(ax)
-    ax.set_xlabel("v = w / <w>")
-    ax.set_ylabel("local exponent d log(-log S) / d log v")
-    ax.set_title("tail exponent of the weight distribution, lattice against its mean-field tree", fontsize=9)
-    ax.legend(fontsize=7)
-    ax = axes[1]
-    for name, mark in (("tree", "o-"), ("lattice", "s-")):
-        ax.errorbar(depth, _g(d, f"beta_{name}"), _g(d, f"beta_{name}_se"), fmt=mark, ms=4, label=name)
-    if np.isfinite(e3):
-        ax.axhline(e3, color="C3", ls="--", lw=0.8, label="E3")
-    ax.set_xscale("log")
-    _plain_ticks(ax)
-    ax.set_xlabel("depth n")
-    ax.set_ylabel("beta fitted on the tail window")
-    ax.legend(fontsize=8)
+        left.plot(v, _g(d, "local_limit"), "k-", lw=1, label="the tree's deep limit law")
+    left.set_title("tail exponent of the weight distribution, lattice against its mean-field tree", fontsize=9)
+    for ax, xlabel, ylabel in ((left, "v = w / <w>", "local exponent d log(-log S) / d log v"),
+                               (right, "depth n", "beta fitted on the tail window")):
+        if np.isfinite(e3):
+            ax.axhline(e3, color="C3", ls="--", lw=0.8, label=f"E3: log 2 / log(2 q_M) = {e3:.3f}")
+        ax.set_xscale("log")
+        _plain_ticks(ax)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.legend(fontsize=7)
     return fig
 
 
