@@ -79,7 +79,7 @@ def assert_files_identical(a, b, skip=()):
     assert sorted(da) == sorted(db)
     for k in da:
         x, y = da[k], db[k]
-        if isinstance(x, np.ndarray) and x.dtype.kind == "f":
+        if isinstance(x, (np.ndarray, np.floating)) and x.dtype.kind == "f":     # a scalar dataset: np.float64
             assert np.array_equal(x, y, equal_nan=True), k
         elif isinstance(x, np.ndarray) and x.dtype.names:
             for field in x.dtype.names:

@@ -83,10 +83,11 @@ PILE_POINT = scene_text('kind = "pile"\nphi = 30.0\nclosure = "osl"\nmu = -0.5\n
                                     'negative = true',
                         ensemble="realisations = 90\nblock = 10\nbatch = 4\nseed = 77", output="result.h5")
 
-# the force on the flank instead, entering at layer 29 below the surface (width 300 covers depth 100)
+# the force on the flank instead, entering at layer 29 below the surface (width 300 covers depth 100);
+# c_R's window starts past the block noise's transient, layer 56
 PILE_FLANK = PILE_POINT.replace("point = 1.0", "point = 1.0\npoint_x = 40.0", 1).replace(
     'response = {background = "body"}\nprofile = true\nnegative = true', "response = true\nprofile = true", 1).replace(
-    "depths = [50, 100]", "depths = [50, 70]", 1)
+    "depths = [50, 100]", "depths = [60, 70]", 1)
 
 
 @pytest.mark.parametrize("text", [THREELEG, THREELEG_DROP, THREELEG_DROP_DIFF, THREELEG_OSL, QMODEL, MEAN_FIELD, WAVE,
